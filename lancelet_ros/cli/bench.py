@@ -1,0 +1,38 @@
+"""Benchmarks: timings and accuracy figures as JSON (the code lives in bench/)."""
+import importlib
+import json
+import sys
+
+# benchmark name -> module in lancelet_ros.bench (the repository's bench/ folder);
+# each module has add_arguments(parser) and run(args) -> dict
+BENCHMARKS = {
+    'plant': 'plant',
+    'estimator': 'estimator',
+    'stack': 'stack',
+}
+
+
+def add_arguments(parser):
+    sub = parser.add_subparsers(dest='benchmark', required=True)
+    for name, module in BENCHMARKS.items():
+        try:
+            mod = importlib.import_module(f'lancelet_ros.bench.{module}')
+        except ModuleNotFoundError as e:
+            if e.name != f'lancelet_ros.bench.{module}':
+                raise
+            continue
+        p = sub.add_parser(name, help=(mod.__doc__ or '').strip().splitlines()[0:1])
+        p.add_argument('--json', metavar='OUT', help='also write the figures to this file')
+        mod.add_arguments(p)
+        p.set_defaults(bench_run=mod.run)
+
+
+def run(args):
+    result = args.bench_run(args)
+    text = json.dumps(result, indent=2, sort_keys=True)
+    print(text)
+    if args.json:
+        with open(args.json, 'w') as f:
+            f.write(text + '\n')
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,364 @@
+"""Vehicle files (config/vehicles/*.yaml): loading, validation, and the parameter records.
+
+Every physical number a candidate unmodelled effect can change lives here, so the gap diagnosis
+and `lancelet trial --inject` change a copy of these records and nothing else.
+Units are SI; body frame FLU with the origin at the centre of buoyancy (DESIGN.md section 2).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from typing import Any
+
+import numpy as np
+import yaml
+
+
+class VehicleFileError(ValueError):
+    """A vehicle file that is missing a key or holds a bad value; the message names both."""
+
+
+@dataclass(frozen=True)
+class Fluid:
+    density: float                   # kg/m^3
+    gravity: float                   # m/s^2
+    kinematic_viscosity: float       # m^2/s
+
+
+@dataclass(frozen=True)
+class Hull:
+    """Myring profile (DESIGN.md appendix A); x_cb is the CB's distance aft of the nose tip."""
+    a: float
+    a_offset: float
+    b: float
+    c: float
+    c_offset: float
+    n: float
+    theta: float
+    d: float
+    x_cb: float
+    strips: int
+
+    @property
+    def length(self) -> float:
+        """Overall length of the trimmed profile, m."""
+        return self.a + self.b + self.c - self.a_offset - self.c_offset
+
+
+@dataclass(frozen=True)
+class Mass:
+    m: float                         # kg
+    r_G: np.ndarray                  # (3,) CG from CB, body, m
+    inertia: np.ndarray              # (3, 3) about the CB, kg m^2
+    buoyancy: float | None           # N; None: rho * displaced volume * g
+
+
+@dataclass(frozen=True)
+class Hydro:
+    elongation_correction: str       # 'pabst' | 'lamb' | 'none'
+    C_ss: float | None               # skin friction; None: ITTC-57 at the trim speed
+    C_dc: float                      # crossflow drag coefficient of a section
+    C_ydbeta_per_deg_per_ld: float   # body lift slope per degree per (l/d), Hoerner
+    x_cp: float | None               # body-lift centre of pressure, body x, m
+    K_pp: float                      # roll damping, N m s^2
+    drag_scale: float = 1.0
+    added_mass_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Appendage:
+    """A lifting surface (fin): its centre of pressure, span axis and lift normal, body frame."""
+    name: str
+    type: str                        # 'fin'
+    position: np.ndarray             # (3,) m
+    span_axis: np.ndarray            # (3,) unit, root to tip
+    normal: np.ndarray               # (3,) unit, the direction a positive angle of attack pushes
+    area: float                      # m^2, planform
+    span: float                      # m
+    effective_aspect_ratio: float    # 2 b^2 / S unless given (fin against a hull)
+    C_D0: float                      # zero-lift drag on the planform area
+    C_D90: float                     # flat-plate normal-force coefficient at 90 degrees
+    actuator: str | None             # deflection input that turns it about span_axis, or None
+    deflection_sign: float           # +1 or -1: how the input maps to a rotation about span_axis
+    max_deflection: float            # rad
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """A jet drive or propeller: where it pushes, which way, and its measured-style curve."""
+    name: str
+    type: str                        # 'jet' | 'propeller'
+    position: np.ndarray             # (3,) nozzle outlet or propeller hub, body, m
+    direction: np.ndarray            # (3,) unit thrust direction for positive duty
+    curve_forward: np.ndarray        # (k, 2) duty fraction -> static thrust, N
+    curve_reverse: np.ndarray        # (k, 2) |duty| -> |thrust| for negative duty, N
+    deadband: float                  # duty fraction
+    time_constant: float             # s, first-order motor + pump lag
+    gain: float                      # thrust multiplier (1 - thrust_loss)
+    nominal_voltage: float           # V; thrust scales with (V / V_nom)^2
+    nozzle_area: float               # m^2, outlet area for the momentum inflow correction
+    reaction_torque: float           # N m of torque about `direction` per N of thrust
+
+    @property
+    def max_thrust(self) -> float:
+        return float(self.curve_forward[-1, 1])
+
+
+@dataclass(frozen=True)
+class Environment:
+    current: np.ndarray              # (3,) m/s, ENU
+    supply_voltage: float            # V
+    atmospheric_pressure: float      # Pa
+    magnetic_field: np.ndarray       # (3,) T, ENU
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    name: str
+    fluid: Fluid
+    hull: Hull
+    mass: Mass
+    hydro: Hydro
+    appendages: tuple[Appendage, ...]
+    thrusters: tuple[Thruster, ...]
+    environment: Environment
+    sensors: dict[str, Any] = field(default_factory=dict)   # validated by lancelet_ros.sensors
+    source: str = '<dict>'
+
+    @property
+    def actuators(self) -> list[str]:
+        """Command inputs in order: each thruster's duty, then each fin deflection input."""
+        fins = []
+        for a in self.appendages:
+            if a.actuator and a.actuator not in fins:
+                fins.append(a.actuator)
+        return [t.name for t in self.thrusters] + fins
+
+    def replace(self, **changes) -> VehicleParams:
+        return dataclasses.replace(self, **changes)
+
+
+# ---- loading --------------------------------------------------------------------------------
+
+class _Section:
+    """A mapping read from the file, which knows its dotted key path for error messages."""
+
+    def __init__(self, data: Any, path: str, source: str):
+        if not isinstance(data, dict):
+            raise VehicleFileError(f'{source}: `{path}` must be a mapping, got {data!r}')
+        self.data, self.path, self.source = data, path, source
+
+    def key(self, name: str) -> str:
+        return f'{self.path}.{name}' if self.path else name
+
+    def fail(self, name: str, why: str) -> VehicleFileError:
+        return VehicleFileError(f'{self.source}: `{self.key(name)}` {why}')
+
+    def raw(self, name: str, default: Any = ...) -> Any:
+        if name not in self.data or self.data[name] is None and default is not ...:
+            if default is ...:
+                raise self.fail(name, 'is missing')
+            return default
+        return self.data[name]
+
+    def section(self, name: str, default: Any = ...) -> _Section:
+        return _Section(self.raw(name, default), self.key(name), self.source)
+
+    def number(self, name: str, default: Any = ..., *, lo: float = -math.inf,
+               hi: float = math.inf, lo_open: bool = False, optional: bool = False) -> Any:
+        if optional and self.data.get(name) is None:
+            return None
+        v = self.raw(name, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.fail(name, f'must be a number in SI units, got {v!r}')
+        v = float(v)
+        if not math.isfinite(v):
+            raise self.fail(name, f'must be finite, got {v!r}')
+        if v < lo or (lo_open and v == lo) or v > hi:
+            lo_b = '(' if lo_open else '['
+            raise self.fail(name, f'must be in {lo_b}{lo}, {hi}], got {v!r}')
+        return v
+
+    def vector(self, name: str, size: int = 3, default: Any = ..., *, unit: bool = False
+               ) -> np.ndarray:
+        v = self.raw(name, default)
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise self.fail(name, f'must be a list of {size} numbers, got {v!r}') from None
+        if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+            raise self.fail(name, f'must be a list of {size} finite numbers, got {v!r}')
+        if unit:
+            norm = float(np.linalg.norm(arr))
+            if abs(norm - 1.0) > 1e-6:
+                raise self.fail(name, f'must be a unit vector, got {v!r} (norm {norm:.6g})')
+        return arr
+
+    def text(self, name: str, default: Any = ..., choices: tuple[str, ...] | None = None):
+        v = self.raw(name, default)
+        if v is not None and not isinstance(v, str):
+            raise self.fail(name, f'must be a string, got {v!r}')
+        if choices is not None and v not in choices:
+            raise self.fail(name, f'must be one of {", ".join(choices)}, got {v!r}')
+        return v
+
+
+def _curve(sec: _Section, name: str) -> np.ndarray:
+    v = sec.raw(name)
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise sec.fail(name, f'must be a list of [duty, thrust_N] pairs, got {v!r}') from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2 or not np.all(np.isfinite(arr)):
+        raise sec.fail(name, 'must be a list of at least two [duty, thrust_N] pairs')
+    if np.any(arr[:, 0] < 0) or np.any(arr[:, 0] > 1) or np.any(np.diff(arr[:, 0]) <= 0):
+        raise sec.fail(name, 'duty values must rise strictly within [0, 1]')
+    if np.any(arr[:, 1] < 0) or np.any(np.diff(arr[:, 1]) < 0):
+        raise sec.fail(name, 'thrust must be non-negative and never fall as duty rises')
+    return arr
+
+
+def _thruster(sec: _Section, defaults: dict) -> Thruster:
+    merged = _Section({**defaults, **sec.data}, sec.path, sec.source)
+    curve = merged.section('curve')
+    t = Thruster(
+        name=merged.text('name'),
+        type=merged.text('type', 'jet', choices=('jet', 'propeller')),
+        position=merged.vector('position'),
+        direction=merged.vector('direction', unit=True),
+        curve_forward=_curve(curve, 'forward'),
+        curve_reverse=_curve(curve, 'reverse'),
+        deadband=merged.number('deadband', 0.0, lo=0.0, hi=0.95),
+        time_constant=merged.number('time_constant', lo=0.0, hi=10.0),
+        gain=merged.number('gain', 1.0, lo=0.0, hi=2.0),
+        nominal_voltage=merged.number('nominal_voltage', lo=0.0, lo_open=True),
+        nozzle_area=merged.number('nozzle_area', lo=0.0, lo_open=True),
+        reaction_torque=merged.number('reaction_torque', 0.0),
+    )
+    return t
+
+
+def _appendage(sec: _Section) -> Appendage:
+    area = sec.number('area', lo=0.0, lo_open=True)
+    span = sec.number('span', lo=0.0, lo_open=True)
+    span_axis = sec.vector('span_axis', unit=True)
+    normal = sec.vector('normal', unit=True)
+    if abs(float(span_axis @ normal)) > 1e-6:
+        raise sec.fail('normal', 'must be perpendicular to span_axis')
+    return Appendage(
+        name=sec.text('name'),
+        type=sec.text('type', 'fin', choices=('fin',)),
+        position=sec.vector('position'),
+        span_axis=span_axis,
+        normal=normal,
+        area=area,
+        span=span,
+        effective_aspect_ratio=sec.number('effective_aspect_ratio', 2.0 * span**2 / area,
+                                          lo=0.0, lo_open=True),
+        C_D0=sec.number('C_D0', 0.01, lo=0.0),
+        C_D90=sec.number('C_D90', 1.2, lo=0.0),
+        actuator=sec.text('actuator', None),
+        deflection_sign=sec.number('deflection_sign', 1.0, lo=-1.0, hi=1.0),
+        max_deflection=sec.number('max_deflection', 0.0, lo=0.0, hi=math.pi / 2),
+    )
+
+
+def _inertia(sec: _Section, name: str) -> np.ndarray:
+    v = sec.raw(name)
+    arr = np.asarray(v, dtype=float) if isinstance(v, (list, tuple)) else None
+    if arr is not None and arr.shape == (3,):
+        arr = np.diag(arr)
+    if arr is None or arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+        raise sec.fail(name, f'must be [Ixx, Iyy, Izz] or a 3x3 matrix in kg m^2, got {v!r}')
+    if not np.allclose(arr, arr.T) or np.any(np.linalg.eigvalsh(arr) <= 0):
+        raise sec.fail(name, 'must be symmetric positive definite')
+    return arr
+
+
+def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
+    """Validate a parsed vehicle file; every error names the key and `source`."""
+    top = _Section(doc, '', source)
+    fl, hu, ma, hy = (top.section(k) for k in ('fluid', 'hull', 'mass', 'hydrodynamics'))
+    fluid = Fluid(density=fl.number('density', lo=1.0, hi=2000.0),
+                  gravity=fl.number('gravity', 9.81, lo=0.0, lo_open=True),
+                  kinematic_viscosity=fl.number('kinematic_viscosity', 1.0e-6, lo=0.0,
+                                                lo_open=True))
+    hull = Hull(a=hu.number('a', lo=0.0, lo_open=True),
+                a_offset=hu.number('a_offset', 0.0, lo=0.0),
+                b=hu.number('b', lo=0.0),
+                c=hu.number('c', lo=0.0, lo_open=True),
+                c_offset=hu.number('c_offset', 0.0, lo=0.0),
+                n=hu.number('n', lo=0.0, lo_open=True),
+                theta=hu.number('theta', lo=0.0, hi=math.pi / 2),
+                d=hu.number('d', lo=0.0, lo_open=True),
+                x_cb=hu.number('x_cb'),
+                strips=int(hu.number('strips', 40, lo=4, hi=10000)))
+    if hull.a_offset >= hull.a or hull.c_offset >= hull.c:
+        raise hu.fail('a_offset', 'and c_offset must be shorter than a and c')
+    if not 0.0 < hull.x_cb < hull.length:
+        raise hu.fail('x_cb', f'must lie on the hull (0, {hull.length:.4g}) m, got {hull.x_cb}')
+    mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
+                r_G=ma.vector('r_G'),
+                inertia=_inertia(ma, 'inertia'),
+                buoyancy=ma.number('buoyancy', lo=0.0, optional=True))
+    am, ax, cf, bl, ro = (hy.section(k, {}) for k in
+                          ('added_mass', 'axial', 'crossflow', 'body_lift', 'roll'))
+    sc = hy.section('scales', {})
+    hydro = Hydro(
+        elongation_correction=am.text('elongation_correction', 'pabst',
+                                      choices=('pabst', 'lamb', 'none')),
+        C_ss=ax.number('C_ss', lo=0.0, optional=True),
+        C_dc=cf.number('C_dc', 1.1, lo=0.0),
+        C_ydbeta_per_deg_per_ld=bl.number('C_ydbeta_per_deg_per_ld', 0.003, lo=0.0),
+        x_cp=bl.number('x_cp', optional=True),
+        K_pp=ro.number('K_pp', 0.0, hi=0.0),
+        drag_scale=sc.number('drag', 1.0, lo=0.0),
+        added_mass_scale=sc.number('added_mass', 1.0, lo=0.0),
+    )
+    apps = top.raw('appendages', [])
+    if not isinstance(apps, list):
+        raise top.fail('appendages', 'must be a list')
+    appendages = tuple(_appendage(_Section(a, f'appendages[{i}]', source))
+                       for i, a in enumerate(apps))
+    th = top.section('thrusters')
+    defaults = th.raw('defaults', {})
+    units = th.raw('units')
+    if not isinstance(units, list) or not units:
+        raise th.fail('units', 'must be a non-empty list of thrusters')
+    thrusters = tuple(_thruster(_Section(u, f'thrusters.units[{i}]', source), defaults)
+                      for i, u in enumerate(units))
+    names = [t.name for t in thrusters] + [a.name for a in appendages]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise th.fail('units', f'names must be unique, repeated: {dup}')
+    en = top.section('environment', {})
+    environment = Environment(
+        current=en.vector('current', default=[0.0, 0.0, 0.0]),
+        supply_voltage=en.number('supply_voltage', thrusters[0].nominal_voltage, lo=0.0,
+                                 lo_open=True),
+        atmospheric_pressure=en.number('atmospheric_pressure', 101325.0, lo=0.0),
+        magnetic_field=en.vector('magnetic_field', default=[0.0, 2.0e-5, -4.0e-5]),
+    )
+    sensors = top.raw('sensors', {})
+    if not isinstance(sensors, dict):
+        raise top.fail('sensors', 'must be a mapping')
+    return VehicleParams(name=top.text('name'), fluid=fluid, hull=hull, mass=mass, hydro=hydro,
+                         appendages=appendages, thrusters=thrusters, environment=environment,
+                         sensors=sensors, source=source)
+
+
+def load_vehicle(path: str) -> VehicleParams:
+    """Read and validate a vehicle file (a path, or a bare name in config/vehicles/)."""
+    from lancelet_ros.paths import vehicle_path
+    path = vehicle_path(path)
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f'vehicle file not found: {path}') from None
+    except yaml.YAMLError as e:
+        raise VehicleFileError(f'{path}: not valid YAML: {e}') from None
+    if not isinstance(doc, dict):
+        raise VehicleFileError(f'{path}: a vehicle file is a YAML mapping')
+    return vehicle_from_dict(doc, source=path)

@@ -1,0 +1,28 @@
+"""Where the package's shared files (config/, the DBC, vehicle files) are."""
+import os
+
+_REPO_CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
+
+
+def config_dir() -> str:
+    """config/ of the source tree when running from it, else share/lancelet_ros/config."""
+    if os.path.isdir(_REPO_CONFIG):
+        return _REPO_CONFIG
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return os.path.join(get_package_share_directory('lancelet_ros'), 'config')
+    except (ImportError, LookupError) as e:
+        raise FileNotFoundError('cannot find lancelet_ros config/ (not in a source tree, '
+                                'and the package is not in the ament index)') from e
+
+
+def config_path(*parts: str) -> str:
+    return os.path.join(config_dir(), *parts)
+
+
+def vehicle_path(name_or_path: str) -> str:
+    """A vehicle file path as given, or a bare name looked up in config/vehicles/."""
+    if os.path.exists(name_or_path) or os.sep in name_or_path:
+        return name_or_path
+    name = name_or_path if name_or_path.endswith('.yaml') else name_or_path + '.yaml'
+    return config_path('vehicles', name)
