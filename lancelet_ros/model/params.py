@@ -52,6 +52,7 @@ class Mass:
     r_G: np.ndarray                  # (3,) CG from CB, body, m
     inertia: np.ndarray              # (3, 3) about the CB, kg m^2
     buoyancy: float | None           # N; None: rho * displaced volume * g
+    buoyancy_offset: float = 0.0     # N, added to B - W (`--inject buoyancy_offset=N`)
 
 
 @dataclass(frozen=True)
@@ -301,7 +302,8 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
     mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
                 r_G=ma.vector('r_G'),
                 inertia=_inertia(ma, 'inertia'),
-                buoyancy=ma.number('buoyancy', lo=0.0, optional=True))
+                buoyancy=ma.number('buoyancy', lo=0.0, optional=True),
+                buoyancy_offset=ma.number('buoyancy_offset', 0.0))
     am, ax, cf, bl, ro = (hy.section(k, {}) for k in
                           ('added_mass', 'axial', 'crossflow', 'body_lift', 'roll'))
     sc = hy.section('scales', {})
