@@ -1,0 +1,154 @@
+"""Datasheet-style error model shared by every sensor (thesis 3.2.2).
+
+    y_k = clip(quantise((1 + s) x_k + b_0 + b_rw,k + n_k), -range, range)
+
+- n_k: white noise, std sigma = noise_density * sqrt(rate) (density per sqrt(Hz));
+- b_0: turn-on bias (the datasheet's `bias`, fixed for one power cycle);
+- b_rw: bias random walk, b_rw,0 = 0, b_rw,k+1 = b_rw,k + bias_random_walk sqrt(1/rate) w_k;
+- s: scale error; quantisation to `resolution` (0: none); `range` (optional) clips.
+
+Each model owns its numpy Generator. Both APIs draw the same normal numbers in the same order
+(white then walk, per sample), so `sample` called N times and `sample_batch` over N samples give
+identical readings from the same seed.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def _name(where: str, key: str) -> str:
+    return f'{where}.{key}' if where else key
+
+
+def spec_number(spec: dict, key: str, where: str, default: Any = ..., *, lo: float = 0.0,
+                lo_open: bool = False) -> float:
+    """A finite number >= lo (or > lo); ValueError naming `where.key` otherwise."""
+    if key not in spec or spec[key] is None:
+        if default is ...:
+            raise ValueError(f'sensor spec {_name(where, key)}: missing key')
+        return default
+    try:
+        v = float(spec[key])
+    except (TypeError, ValueError):
+        raise ValueError(f'sensor spec {_name(where, key)}: must be a number, '
+                         f'got {spec[key]!r}') from None
+    if not math.isfinite(v) or v < lo or (lo_open and v == lo):
+        rel = '>' if lo_open else '>='
+        raise ValueError(f'sensor spec {_name(where, key)}: must be finite and {rel} {lo}, '
+                         f'got {spec[key]!r}')
+    return v
+
+
+def spec_vector(spec: dict, key: str, where: str, dim: int, default: Any = ...) -> np.ndarray:
+    """A scalar (broadcast) or a list of `dim` finite numbers."""
+    if key not in spec or spec[key] is None:
+        if default is ...:
+            raise ValueError(f'sensor spec {_name(where, key)}: missing key')
+        return np.broadcast_to(np.asarray(default, dtype=float), (dim,)).copy()
+    try:
+        v = np.asarray(spec[key], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f'sensor spec {_name(where, key)}: must be numbers, '
+                         f'got {spec[key]!r}') from None
+    if v.ndim == 0:
+        v = np.full(dim, float(v))
+    if v.shape != (dim,):
+        raise ValueError(f'sensor spec {_name(where, key)}: must have {dim} values, '
+                         f'got shape {v.shape}')
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f'sensor spec {_name(where, key)}: must be finite, got {spec[key]!r}')
+    return v
+
+
+class NoiseModel:
+    """The error model of one sensor of `dim` axes, sampled at `rate` Hz."""
+
+    def __init__(self, spec: dict, dim: int, rng: np.random.Generator, where: str = ''):
+        if not isinstance(spec, dict):
+            raise ValueError(f'sensor spec {where or "<sensor>"}: must be a mapping, '  # noqa: TRY004 (a config error)
+                             f'got {type(spec).__name__}')
+        self.dim = dim
+        self.where = where
+        self.rate = spec_number(spec, 'rate', where, lo=0.0, lo_open=True)         # Hz
+        self.noise_density = spec_number(spec, 'noise_density', where)            # unit/sqrt(Hz)
+        self.bias = spec_vector(spec, 'bias', where, dim, 0.0)                    # unit
+        self.bias_random_walk = spec_number(spec, 'bias_random_walk', where, 0.0)  # unit/sqrt(s)
+        self.scale_error = spec_number(spec, 'scale_error', where, 0.0, lo=-1.0, lo_open=True)
+        self.resolution = spec_number(spec, 'resolution', where, 0.0)             # unit per LSB
+        self.range = spec_number(spec, 'range', where, math.inf, lo=0.0, lo_open=True)
+        self.rng = rng
+        self.bias_walk = np.zeros(dim)        # b_rw of the next sample
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+    @property
+    def sigma(self) -> float:
+        """White-noise standard deviation of one sample."""
+        return self.noise_density * math.sqrt(self.rate)
+
+    def _finish(self, y: np.ndarray) -> np.ndarray:
+        if self.resolution > 0.0:
+            y = np.round(y / self.resolution) * self.resolution
+        return np.clip(y, -self.range, self.range)
+
+    def sample(self, x: np.ndarray | float) -> np.ndarray:
+        """One reading of the true value x (shape (dim,)); advances the bias walk one period."""
+        x = np.asarray(x, dtype=float).reshape(self.dim)
+        z = self.rng.standard_normal((2, self.dim))
+        y = (1.0 + self.scale_error) * x + self.bias + self.bias_walk + self.sigma * z[0]
+        self.bias_walk = self.bias_walk + self.bias_random_walk * math.sqrt(self.period) * z[1]
+        return self._finish(y)
+
+    def sample_batch(self, x: np.ndarray) -> np.ndarray:
+        """Readings (N, dim) of N consecutive true values (N, dim) at the sensor's rate."""
+        x = np.asarray(x, dtype=float).reshape(-1, self.dim)
+        n = x.shape[0]
+        z = self.rng.standard_normal((n, 2, self.dim))
+        steps = self.bias_random_walk * math.sqrt(self.period) * z[:, 1]
+        # cumulative sum from the current walk, in the per-sample order of additions
+        walk = np.cumsum(np.vstack([self.bias_walk[None, :], steps]), axis=0)
+        self.bias_walk = walk[-1].copy()
+        y = (1.0 + self.scale_error) * x + self.bias + walk[:-1] + self.sigma * z[:, 0]
+        return self._finish(y)
+
+
+class Sensor:
+    """A sensor: the true quantity from the plant state, read through a NoiseModel.
+
+    Subclasses define `truth(eta, nu_r, nu, nu_dot)`, vectorised over a leading axis
+    (eta (N, 7), nu_r, nu, nu_dot (N, 6)) and returning (N, dim).
+    """
+
+    dim = 3
+    unit = ''
+
+    def __init__(self, name: str, spec: dict, rng: np.random.Generator):
+        self.name = name
+        self.noise = NoiseModel(spec, self.dim, rng, where=name)
+
+    @property
+    def rate(self) -> float:
+        return self.noise.rate
+
+    def truth(self, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
+              nu_dot: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def sample(self, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
+               nu_dot: np.ndarray) -> np.ndarray | float:
+        """One reading from one state; a float for a one-axis sensor."""
+        x = self.truth(np.atleast_2d(eta), np.atleast_2d(nu_r), np.atleast_2d(nu),
+                       np.atleast_2d(nu_dot))[0]
+        y = self.noise.sample(x)
+        return float(y[0]) if self.dim == 1 else y
+
+    def sample_batch(self, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
+                     nu_dot: np.ndarray) -> np.ndarray:
+        """Readings (N, dim), or (N,) for a one-axis sensor, of N consecutive samples."""
+        y = self.noise.sample_batch(self.truth(eta, nu_r, nu, nu_dot))
+        return y[:, 0] if self.dim == 1 else y
