@@ -309,19 +309,12 @@ def apply_to_channels(t: np.ndarray, channels: Mapping[str, np.ndarray],
                       effects: Iterable[Effect]) -> dict[str, np.ndarray]:
     """New channel arrays with the sensor effects: y = gain * x(t - latency) + bias.
 
-    The delayed value is linearly interpolated in time (the sample before t = latency holds
-    the first value, as a log that starts late would). Channels without effects are copied.
+    Delegates to `sensors.channels.apply_channel_faults` (linear interpolation for the delay,
+    the first value held until t0 + latency, roll and yaw kept wrapped). Inputs are not changed.
     """
-    t = np.asarray(t, dtype=float)
+    from lancelet_ros.sensors.channels import apply_channel_faults
     effects = sensor_effects(effects)
     for e in effects:
         check_target(e, channels=list(channels))
     bias, gain, latency = sensor_faults(effects)
-    out = {}
-    for name, x in channels.items():
-        y = np.array(x, dtype=float)
-        if latency.get(name, 0.0) > 0.0:
-            y = np.interp(t - latency[name], t, y)
-        y = gain.get(name, 1.0) * y + bias.get(name, 0.0)
-        out[name] = y
-    return out
+    return apply_channel_faults(np.asarray(t, dtype=float), dict(channels), bias, gain, latency)
