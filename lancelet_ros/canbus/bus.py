@@ -49,13 +49,14 @@ def socketcan_unavailable_reason(channel: str | None = None) -> str | None:
     """Why SocketCAN (and `channel`, if given) cannot be used here, or None if it can."""
     if not hasattr(socket, 'AF_CAN'):
         return 'SocketCAN unavailable: socket.AF_CAN missing (no kernel/Python CAN support)'
-    if channel is not None and not os.path.exists(os.path.join('/sys/class/net', channel)):
-        return f'SocketCAN interface {channel} does not exist (see docs/can.md for ip link)'
     try:
         s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
         s.close()
     except OSError as e:
+        # Python was built with AF_CAN but the kernel has no CAN support (or it is not loaded).
         return f'SocketCAN unavailable: cannot open a CAN_RAW socket ({e})'
+    if channel is not None and not os.path.exists(os.path.join('/sys/class/net', channel)):
+        return f'SocketCAN interface {channel} does not exist (see docs/can.md for ip link)'
     return None
 
 
