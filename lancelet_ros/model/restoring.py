@@ -1,0 +1,53 @@
+"""Gravity and buoyancy, g(q) in body axes from the attitude quaternion (DESIGN.md section 3).
+
+    f_g = R^T [0, 0, -W],  f_b = R^T [0, 0, B],  g(q) = -[f_g + f_b; r_G x f_g + r_B x f_b]
+
+with r_B = 0 (the body origin is the CB). ENU: z up, so the weight points along -z.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from lancelet_ros.model.params import VehicleParams
+
+
+def displaced_volume(params: VehicleParams) -> float | None:
+    """The hull's displaced volume (m^3) from lancelet_ros.model.hull, or None if not available."""
+    try:
+        from lancelet_ros.model import hull
+    except ImportError:
+        return None
+    for name in ('displaced_volume', 'volume', 'hull_volume'):
+        f = getattr(hull, name, None)
+        if callable(f):
+            try:
+                return float(f(params))
+            except TypeError:
+                return float(f(params.hull))
+    return None
+
+
+def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:
+    """(W, B) in N: W = m g; B = the file's buoyancy, else rho V g; plus buoyancy_offset."""
+    g = params.fluid.gravity
+    W = params.mass.m * g
+    if params.mass.buoyancy is not None:
+        B = params.mass.buoyancy
+    else:
+        V = displaced_volume(params)
+        # until the hull volume is known the vehicle is taken as neutrally buoyant
+        B = W if V is None else params.fluid.density * V * g
+    return W, B + params.mass.buoyancy_offset
+
+
+def restoring_force(q: np.ndarray, W: float, B: float, r_G: np.ndarray) -> np.ndarray:
+    """g(q) (6,), N and N m, for a unit scalar-first quaternion q (body -> ENU)."""
+    w, x, y, z = q
+    # third row of R (body -> ENU) is R^T e_z: the earth's up axis in body coordinates
+    up = np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+    f_g = -W * up
+    f_b = B * up
+    out = np.empty(6)
+    out[:3] = -(f_g + f_b)
+    out[3:] = -np.cross(r_G, f_g)
+    return out

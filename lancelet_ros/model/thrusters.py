@@ -1,0 +1,141 @@
+"""Jet drives and propellers: duty -> thrust law, motor lag, allocation matrix, inverse curve.
+
+The law (agreed in the model API, DESIGN.md 3.1.2 and appendix A):
+  s_dot = (clip(duty, -1, 1) - s) / time_constant        first-order motor + pump lag
+  F0(s) = 0 for |s| <= deadband, else the measured curve (forward for s > 0, reverse for s < 0,
+          negative thrust) with its duty axis [d0, 1] remapped onto [deadband, 1],
+          times gain, times (V_supply / V_nom)^2
+  inflow by momentum: F0 = rho A_n V_j^2 at rest; T = rho A_n V_j (V_j - u_in), u_in the axial
+          inflow along the thrust, floored at 0; the reduction never reverses the thrust.
+The thruster pushes T * direction at position, plus reaction_torque * T about direction.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from lancelet_ros.model.params import Thruster, VehicleParams
+
+
+def allocation_matrix(thrusters: Sequence[Thruster]) -> np.ndarray:
+    """B (6, n): tau = B T, columns [d_i; r_i x d_i + k_i d_i] (k_i reaction torque per N)."""
+    B = np.zeros((6, len(thrusters)))
+    for i, t in enumerate(thrusters):
+        d = np.asarray(t.direction, dtype=float)
+        B[:3, i] = d
+        B[3:, i] = np.cross(t.position, d) + t.reaction_torque * d
+    return B
+
+
+def curve_duty(s_abs: float, deadband: float, d0: float) -> float:
+    """The curve's duty for a commanded |s| > deadband: [deadband, 1] maps linearly onto [d0, 1]."""
+    return d0 + (s_abs - deadband) * (1.0 - d0) / (1.0 - deadband)
+
+
+def static_thrust(t: Thruster, s: float, supply_voltage: float) -> float:
+    """F0 (N) at zero inflow for the lagged level s (duty fraction, clipped to [-1, 1])."""
+    s = min(max(float(s), -1.0), 1.0)
+    if abs(s) <= t.deadband:
+        return 0.0
+    curve = t.curve_forward if s > 0.0 else t.curve_reverse
+    c = curve_duty(abs(s), t.deadband, curve[0, 0])
+    F = float(np.interp(c, curve[:, 0], curve[:, 1])) * t.gain
+    F *= (supply_voltage / t.nominal_voltage) ** 2
+    return F if s > 0.0 else -F
+
+
+def inflow_thrust(F0: float, u_in: float, rho: float, nozzle_area: float) -> float:
+    """T (N) from the static thrust F0 and the axial inflow u_in (m/s along +direction).
+
+    Momentum theory: V_j = sqrt(|F0| / (rho A_n)), T = rho A_n V_j (V_j - u_in'), where u_in' is
+    the inflow along the thrust's own sense floored at 0, and the result keeps the sign of F0.
+    """
+    if F0 == 0.0:
+        return 0.0
+    sign = 1.0 if F0 > 0.0 else -1.0
+    Vj = np.sqrt(abs(F0) / (rho * nozzle_area))
+    u = max(sign * u_in, 0.0)
+    return sign * rho * nozzle_area * Vj * max(Vj - u, 0.0)
+
+
+def axial_inflow(t: Thruster, nu_r: np.ndarray) -> float:
+    """Water velocity relative to the thruster along its direction (m/s), from nu_r (6,)."""
+    v = nu_r[:3] + np.cross(nu_r[3:], t.position)
+    return float(np.dot(t.direction, v))
+
+
+class ThrusterSet:
+    """The vehicle's thrusters: lag, thrust from lagged levels, allocation, inverse curve."""
+
+    def __init__(self, params: VehicleParams):
+        self.thrusters = tuple(params.thrusters)
+        self.n = len(self.thrusters)
+        self.rho = params.fluid.density
+        self.supply_voltage = params.environment.supply_voltage
+        self.B = allocation_matrix(self.thrusters)
+        self.time_constant = np.array([t.time_constant for t in self.thrusters])
+
+    def level_rate(self, duty: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """s_dot (n,), 1/s; zero for a thruster without lag (its level is the duty itself)."""
+        target = np.clip(duty, -1.0, 1.0)
+        out = np.zeros(self.n)
+        lag = self.time_constant > 0.0
+        out[lag] = (target[lag] - s[lag]) / self.time_constant[lag]
+        return out
+
+    def effective_level(self, duty: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The level the thrust follows: the lagged state, or the clipped duty without lag."""
+        return np.where(self.time_constant > 0.0, s, np.clip(duty, -1.0, 1.0))
+
+    def thrust(self, level: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+        """T (n,), N, for the effective levels and the velocity relative to the water nu_r."""
+        out = np.zeros(self.n)
+        for i, t in enumerate(self.thrusters):
+            F0 = static_thrust(t, level[i], self.supply_voltage)
+            out[i] = inflow_thrust(F0, axial_inflow(t, nu_r), self.rho, t.nozzle_area)
+        return out
+
+    def wrench(self, T: np.ndarray) -> np.ndarray:
+        """tau_thr (6,) = B T."""
+        return self.B @ T
+
+    def duty_for_thrust(self, T: np.ndarray, u_in: np.ndarray | float = 0.0) -> np.ndarray:
+        """Inverse law: the steady duty (n,) that gives thrust T (N) at axial inflow u_in (m/s).
+
+        Saturates at +-1 when T is beyond reach; T = 0 gives duty 0. Within a flat part of the
+        curve the smallest duty is returned.
+        """
+        T = np.broadcast_to(np.asarray(T, dtype=float), (self.n,))
+        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
+        if not np.all(np.isfinite(T)) or not np.all(np.isfinite(u_in)):
+            raise ValueError(f'thrust and inflow must be finite, got {T}, {u_in}')
+        out = np.zeros(self.n)
+        for i, t in enumerate(self.thrusters):
+            if T[i] == 0.0:
+                continue
+            sign = 1.0 if T[i] > 0.0 else -1.0
+            # invert T = rho A V_j (V_j - u) for V_j, then F0 = rho A V_j^2
+            rA = self.rho * t.nozzle_area
+            u = max(sign * u_in[i], 0.0)
+            Vj = 0.5 * (u + np.sqrt(u * u + 4.0 * abs(T[i]) / rA))
+            F0 = rA * Vj * Vj
+            scale = t.gain * (self.supply_voltage / t.nominal_voltage) ** 2
+            curve = t.curve_forward if sign > 0.0 else t.curve_reverse
+            if scale <= 0.0 or F0 >= curve[-1, 1] * scale:
+                c = float(curve[-1, 0])          # beyond reach: saturate at the curve's end
+            else:
+                c = _invert_monotone(curve, F0 / scale)
+            d0 = curve[0, 0]
+            out[i] = sign * (t.deadband + (c - d0) * (1.0 - t.deadband) / (1.0 - d0))
+        return out
+
+
+def _invert_monotone(curve: np.ndarray, F: float) -> float:
+    """Smallest curve duty whose thrust reaches F (curve thrust non-decreasing)."""
+    duty, thrust = curve[:, 0], curve[:, 1]
+    if F <= thrust[0]:
+        return float(duty[0])
+    j = int(np.searchsorted(thrust, F, side='left'))   # thrust[j-1] < F <= thrust[j]
+    f = (F - thrust[j - 1]) / (thrust[j] - thrust[j - 1])
+    return float(duty[j - 1] + f * (duty[j] - duty[j - 1]))

@@ -1,0 +1,214 @@
+"""The vehicle: rigid body + water + thrusters composed into x_dot = f(t, x, u) (DESIGN.md 3).
+
+    (M_RB + M_A) nu_dot = tau_thr + tau_hydro(nu_r, delta) - C_RB(nu) nu - g(q)
+                          - M_A [omega x v_c; 0]
+
+tau_hydro is everything the water does besides the added-mass inertia (-C_A(nu_r) nu_r,
+damping, lift, fins; lancelet_ros.model.hydrodynamics). nu_r = nu - [R^T v_c; 0] with the ENU
+current v_c; the last term is M_A acting on the relative acceleration (nu_r_dot = nu_dot +
+[omega x R^T v_c; 0] for a constant current), so the motion relative to the water does not
+depend on a uniform current. State and input layouts: /tmp/model_api.md, repeated in
+`Vehicle.__doc__`.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from lancelet_ros.model import fast
+from lancelet_ros.model import quaternion as quat
+from lancelet_ros.model.params import VehicleParams
+from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
+from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
+from lancelet_ros.model.thrusters import ThrusterSet
+
+try:
+    from lancelet_ros.model.hydrodynamics import HydroModel
+except ModuleNotFoundError as e:      # TEMPORARY: until hydrodynamics.py lands
+    if e.name != 'lancelet_ros.model.hydrodynamics':
+        raise
+    from lancelet_ros.model._hydro_standin import HydroModel
+
+
+class SimulationError(ValueError):
+    """A NaN/inf input or state, or a diverged integration; names the time and the state."""
+
+    def __init__(self, message: str, t: float, x: np.ndarray, u: np.ndarray | None = None):
+        self.t, self.x, self.u = float(t), np.array(x, dtype=float), u
+        state = np.array2string(self.x, precision=4, max_line_width=200)
+        text = f'{message} at t = {self.t:.6g} s; state x = {state}'
+        if u is not None:
+            text += f'; input u = {np.array2string(np.asarray(u), precision=4)}'
+        super().__init__(text)
+
+
+@dataclass
+class Trajectory:
+    """Samples of a simulation; u[k] is the input held from t[k] to t[k+1]."""
+    t: np.ndarray            # (N,) s
+    x: np.ndarray            # (N, n_state)
+    u: np.ndarray            # (N, n_u)
+    nu_dot: np.ndarray       # (N, 6) body accelerations at the samples
+    thrust: np.ndarray       # (N, n_thr) N
+    nu_r: np.ndarray         # (N, 6) velocity relative to the water
+
+
+class Vehicle:
+    """x = [p_ENU (3), q (4, w first), nu (6), s (n_thr)]; u = [duties (n_thr), fins (rad)].
+
+    Constant matrices (M = M_RB + M_A and its inverse, the allocation matrix, W and B) are
+    computed here once; `derivatives` is the clear numpy reference, `step`/`simulate` the
+    numba path (lancelet_ros.model.fast), which agrees with it to 1e-9.
+    """
+
+    def __init__(self, params: VehicleParams):
+        self.params = params
+        self.actuators: list[str] = list(params.actuators)
+        self.n_thrusters = len(params.thrusters)
+        self.n_fins = len(self.actuators) - self.n_thrusters
+        self.n_state = fast.N_BASE + self.n_thrusters
+        self.n_u = len(self.actuators)
+        ma = params.mass
+        self.m, self.r_G, self.I_o = ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float)
+        self.hydro = HydroModel(params)
+        self.M_RB = mass_matrix(self.m, self.r_G, self.I_o)
+        self.M_A = np.asarray(self.hydro.M_A, dtype=float)
+        self.M = self.M_RB + self.M_A
+        self.M_inv = np.linalg.inv(self.M)
+        self.W, self.B = weight_and_buoyancy(params)
+        self.thrusters = ThrusterSet(params)
+        self.current = np.asarray(params.environment.current, dtype=float)
+        self.fin_max = np.array([min(a.max_deflection for a in params.appendages
+                                     if a.actuator == name)
+                                 for name in self.actuators[self.n_thrusters:]], dtype=float)
+        self.arrays = pack(self)
+
+    # ---- states and inputs -------------------------------------------------------------
+
+    def initial_state(self, position=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0),
+                      nu=None) -> np.ndarray:
+        """x at the ENU position (m), ZYX roll-pitch-yaw (rad) and body velocity nu (6,)."""
+        x = np.zeros(self.n_state)
+        x[0:3] = position
+        x[3:7] = quat.from_euler(*rpy)
+        if nu is not None:
+            x[7:13] = nu
+        return x
+
+    def _check(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if x.shape != (self.n_state,):
+            raise ValueError(f'state must have shape ({self.n_state},), got {x.shape}')
+        if u.shape != (self.n_u,):
+            raise ValueError(f'input must have shape ({self.n_u},) for {self.actuators}, '
+                             f'got {u.shape}')
+        if not np.all(np.isfinite(u)):
+            raise SimulationError('non-finite input', t, x, u)
+        if not fast.state_ok_nb(x):
+            raise SimulationError('non-finite or diverged state', t, x, u)
+        return x, u
+
+    # ---- reference path (clear numpy) --------------------------------------------------
+
+    def _reference(self, x: np.ndarray, u: np.ndarray):
+        n_thr = self.n_thrusters
+        q = x[3:7]
+        nu = x[7:13]
+        s = x[13:]
+        R = quat.to_rotation_matrix(q / np.linalg.norm(q))
+        v_c = R.T @ self.current                          # current in body axes
+        nu_r = nu - np.concatenate([v_c, np.zeros(3)])
+        duty = u[:n_thr]
+        level = self.thrusters.effective_level(duty, s)
+        T = self.thrusters.thrust(level, nu_r)
+        tau_thr = self.thrusters.wrench(T)
+        delta = np.clip(u[n_thr:], -self.fin_max, self.fin_max)
+        tau_h = self.hydro.wrench(nu_r, delta)
+        C_RB = coriolis_matrix(self.m, self.r_G, self.I_o, nu)
+        g = restoring_force(q / np.linalg.norm(q), self.W, self.B, self.r_G)
+        omega = nu[3:]
+        current_term = self.M_A @ np.concatenate([np.cross(omega, v_c), np.zeros(3)])
+        nu_dot = self.M_inv @ (tau_thr + tau_h - C_RB @ nu - g - current_term)
+        x_dot = np.concatenate([R @ nu[:3], quat.derivative(q, omega), nu_dot,
+                                self.thrusters.level_rate(duty, s)])
+        return x_dot, nu_dot, T, nu_r
+
+    def derivatives(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x_dot (n_state,): the reference implementation of the model, in numpy."""
+        x, u = self._check(t, x, u)
+        return self._reference(x, u)[0]
+
+    # ---- fast path (numba) -------------------------------------------------------------
+
+    def derivatives_fast(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x_dot from the numba kernel (same model as `derivatives`)."""
+        x, u = self._check(t, x, u)
+        out = np.empty(self.n_state)
+        fast.derivatives_nb(x, u, *self.arrays, out, np.empty(self.n_thrusters), np.empty(6),
+                            np.empty(6))
+        return out
+
+    def accelerations(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nu_dot (6,), thrust (n_thr,)) at state x under input u: for sensors and logging."""
+        x, u = self._check(0.0, x, u)
+        out, T, nu_r, nu_dot = (np.empty(self.n_state), np.empty(self.n_thrusters),
+                                np.empty(6), np.empty(6))
+        fast.derivatives_nb(x, u, *self.arrays, out, T, nu_r, nu_dot)
+        return nu_dot, T
+
+    def step(self, x: np.ndarray, u: np.ndarray, dt: float, t: float = 0.0) -> np.ndarray:
+        """One fixed RK4 step of dt (s) with u held; q renormalised. Returns a new state."""
+        x, u = self._check(t, x, u)
+        out = np.empty(self.n_state)
+        fast.rk4_step_nb(x, u, float(dt), *self.arrays, out)
+        if not fast.state_ok_nb(out):
+            raise SimulationError('diverging state after a step', t + dt, out, u)
+        return out
+
+    def simulate(self, x0: np.ndarray, u: np.ndarray | Callable, dt: float,
+                 steps: int | None = None, t_end: float | None = None,
+                 method: str = 'rk4') -> Trajectory:
+        """Simulate from x0 with u (steps, n_u) held per step, or u(t, x) -> (n_u,) sampled
+        every dt; `method` 'rk4' (fixed step, numba) or 'scipy' (adaptive solve_ivp per step).
+        """
+        from lancelet_ros.model.integrators import simulate
+        return simulate(self, x0, u, dt, steps=steps, t_end=t_end, method=method)
+
+
+def pack(vehicle: Vehicle) -> tuple:
+    """The model as the flat arrays the numba kernels take (see lancelet_ros.model.fast)."""
+    p = vehicle.params
+    rb = np.zeros(fast.RB_N)
+    rb[fast.RB_M] = vehicle.m
+    rb[fast.RB_RG:fast.RB_RG + 3] = vehicle.r_G
+    rb[fast.RB_I:fast.RB_I + 9] = vehicle.I_o.ravel()
+    rb[fast.RB_W] = vehicle.W
+    rb[fast.RB_B] = vehicle.B
+    rb[fast.RB_DRAG] = p.hydro.drag_scale
+    rb[fast.RB_CUR:fast.RB_CUR + 3] = vehicle.current
+    ths = p.thrusters
+    thr = np.zeros((len(ths), fast.TH_N))
+    K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
+    cf = np.zeros((len(ths), K, 2))
+    cr = np.zeros((len(ths), K, 2))
+    nf = np.zeros(len(ths), dtype=np.int64)
+    nr = np.zeros(len(ths), dtype=np.int64)
+    V = p.environment.supply_voltage
+    for i, t in enumerate(ths):
+        thr[i, fast.TH_POS:fast.TH_POS + 3] = t.position
+        thr[i, fast.TH_DIR:fast.TH_DIR + 3] = t.direction
+        thr[i, fast.TH_REACT] = t.reaction_torque
+        thr[i, fast.TH_DB] = t.deadband
+        thr[i, fast.TH_TAU] = t.time_constant
+        thr[i, fast.TH_GAIN] = t.gain
+        thr[i, fast.TH_VS] = (V / t.nominal_voltage) ** 2
+        thr[i, fast.TH_AREA] = t.nozzle_area
+        nf[i], nr[i] = len(t.curve_forward), len(t.curve_reverse)
+        cf[i, :nf[i]] = t.curve_forward
+        cr[i, :nr[i]] = t.curve_reverse
+    packed = tuple(np.ascontiguousarray(a, dtype=float) for a in vehicle.hydro.packed)
+    return (np.ascontiguousarray(vehicle.M_inv), np.ascontiguousarray(vehicle.M_A), rb, thr,
+            vehicle.fin_max, cf, nf, cr, nr, float(p.fluid.density), packed)
