@@ -107,10 +107,10 @@ class MotorDriver:
 
         A bad duty raises ValueError and sends nothing, so the watchdog still runs out.
         """
+        self._see(now)  # a refused command still starts the watchdog clock
         duties = self.protocol.check_duties(duties)
         if len(duties) != self.n_jets:
             raise ValueError(f'expected {self.n_jets} duties, got {len(duties)}')
-        self._see(now)
         self._last_command = now
         if self._watchdog_active:
             self._watchdog_active = False
