@@ -1,0 +1,405 @@
+"""Quaternion complementary filter for the Lancelet's attitude (thesis 3.3.2).
+
+Gyro integration corrected toward the tilt seen by the accelerometer and the heading seen by the
+magnetometer, in the explicit complementary filter form of Mahony et al. (2008) on the
+quaternion, body FLU -> ENU, scalar first:
+
+    e_a = a_hat x v_hat,       v_hat = R^T e_z (estimated "up" in body axes), a_hat = a / |a|
+    e_m = psi_err v_hat,       psi_err = angle from the horizontal part of R m to the reference
+    omega = omega_gyro - b + k_a w_a e_a + k_m w_m e_m
+    b_dot = -k_i (w_a e_a + w_m e_m),        q <- q (x) exp(omega dt / 2)
+
+No Euler angle appears inside, so pitching in place to vertical (and through it) is regular.
+The magnetometer corrects only the rotation about the earth vertical, so a magnetic error never
+tilts the estimate. What is better than imu_tools' filter:
+- linear acceleration gate: w_a falls from 1 to 0 as the apparent linear acceleration
+  |a - g v_hat| / g rises from `acc_gate[0]` to `acc_gate[1]` (g units). Unlike a gate on
+  |a| - g alone this sees accelerations at right angles to gravity (a surge when level), which
+  barely change |a|. If the gate keeps rejecting for `recovery_time` s (the estimate itself may
+  be wrong) it is overridden until the two agree again, as in Madgwick's revised AHRS;
+- gyro bias: integral action (`ki`), plus a stationary average during start-up;
+- start-up: initial attitude from one accelerometer + magnetometer sample (TRIAD, valid at any
+  attitude), then `startup_gain` times the gains for `startup_time` s.
+Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate.
+
+`ComplementaryFilter.update` is the per-sample API (nodes); `update_batch` and
+`complementary_batch` run the same step over arrays (benchmarks, offline trials), compiled with
+numba when it is available.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:          # pragma: no cover - numba is pinned in requirements.txt
+    numba = None
+
+# parameter tuple layout (floats, so one compiled kernel serves every setting)
+_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY, \
+    _P_STW = range(13)
+# state tuple: qw qx qy qz bx by bz t_run t_rejected initialised
+_N_STATE = 10
+
+
+def _quat_from_matrix(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    # Shepperd's method: pick the largest of w, x, y, z to divide by
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    if r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        return (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
+    if r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        return (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
+    s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+    return (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
+
+
+def _triad(ax, ay, az, mx, my, mz, hx, hy, use_mag):
+    """Body -> ENU from the measured up (a) and field (m) and the field's horizontal heading."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    t1x, t1y, t1z = ax / n, ay / n, az / n
+    # body second axis: up x m (horizontal, at right angles to the field); without a usable
+    # magnetometer, any horizontal body direction (the heading is then arbitrary)
+    c = 0.0
+    if use_mag:
+        cx, cy, cz = t1y * mz - t1z * my, t1z * mx - t1x * mz, t1x * my - t1y * mx
+        c = math.sqrt(cx * cx + cy * cy + cz * cz)
+    if c < 1e-6 * max(1e-30, math.sqrt(mx * mx + my * my + mz * mz)):
+        # no heading: take the body axis least aligned with up, made horizontal
+        if abs(t1x) < 0.9:
+            cx, cy, cz = 0.0, -t1z, t1y          # up x e_x
+        else:
+            cx, cy, cz = t1z, 0.0, -t1x          # up x e_y
+        c = math.sqrt(cx * cx + cy * cy + cz * cz)
+        hx, hy = 0.0, 1.0
+    t2x, t2y, t2z = cx / c, cy / c, cz / c
+    t3x, t3y, t3z = t1y * t2z - t1z * t2y, t1z * t2x - t1x * t2z, t1x * t2y - t1y * t2x
+    # earth: up, up x h_ref, and their cross product
+    hn = math.sqrt(hx * hx + hy * hy)
+    T2x, T2y = -hy / hn, hx / hn                 # e_z x [hx, hy, 0]
+    T3x, T3y = -T2y, T2x                         # e_z x T2 (horizontal)
+    # R = T1 t1^T + T2 t2^T + T3 t3^T with T1 = e_z
+    r00 = T2x * t2x + T3x * t3x
+    r01 = T2x * t2y + T3x * t3y
+    r02 = T2x * t2z + T3x * t3z
+    r10 = T2y * t2x + T3y * t3x
+    r11 = T2y * t2y + T3y * t3y
+    r12 = T2y * t2z + T3y * t3z
+    r20, r21, r22 = t1x, t1y, t1z
+    return _quat_from_matrix(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+
+
+def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
+    """One filter step: state tuple s, measurements (rad/s, m/s^2, any field unit), dt (s)."""
+    qw, qx, qy, qz, bx, by, bz, t_run, t_rej, init = s
+    acc_ok = (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
+              and ax * ax + ay * ay + az * az > 0.0)
+    mag_ok = (math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz)
+              and mx * mx + my * my + mz * mz > 0.0)
+    if init == 0.0:
+        if not acc_ok:
+            return s
+        qw, qx, qy, qz = _triad(ax, ay, az, mx, my, mz, p[_P_HX], p[_P_HY], mag_ok)
+        return (qw, qx, qy, qz, bx, by, bz, 0.0, 0.0, 1.0)
+    if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
+        gx, gy, gz = bx, by, bz                  # no gyro sample: hold the attitude
+    if not (dt > 0.0):
+        return s
+    startup = t_run < p[_P_ST]
+    boost = p[_P_SG] if startup else 1.0
+    # estimated up in body axes: third row of R
+    vx = 2.0 * (qx * qz - qw * qy)
+    vy = 2.0 * (qy * qz + qw * qx)
+    vz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    eax = eay = eaz = 0.0
+    wa = 0.0
+    if acc_ok:
+        an = math.sqrt(ax * ax + ay * ay + az * az)
+        g = p[_P_G]
+        lx, ly, lz = ax - g * vx, ay - g * vy, az - g * vz
+        lin = math.sqrt(lx * lx + ly * ly + lz * lz) / g      # apparent linear acceleration, g
+        lo, hi = p[_P_LO], p[_P_HI]
+        if lin <= lo:
+            wa = 1.0
+        elif lin < hi:
+            wa = (hi - lin) / (hi - lo)
+        if wa >= 1.0:
+            t_rej = 0.0
+        else:
+            t_rej += dt
+            if startup or t_rej > p[_P_REC]:
+                wa = 1.0                           # recovery: the estimate may be the wrong one
+        ux, uy, uz = ax / an, ay / an, az / an
+        eax, eay, eaz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    emx = emy = emz = 0.0
+    wm = 0.0
+    if mag_ok:
+        # field in earth axes: only its horizontal direction is used
+        hx = ((1.0 - 2.0 * (qy * qy + qz * qz)) * mx + 2.0 * (qx * qy - qw * qz) * my
+              + 2.0 * (qx * qz + qw * qy) * mz)
+        hy = (2.0 * (qx * qy + qw * qz) * mx + (1.0 - 2.0 * (qx * qx + qz * qz)) * my
+              + 2.0 * (qy * qz - qw * qx) * mz)
+        hn = math.sqrt(hx * hx + hy * hy)
+        if hn > 1e-3 * math.sqrt(mx * mx + my * my + mz * mz):
+            rx, ry = p[_P_HX], p[_P_HY]
+            # signed angle from the measured to the reference heading, about earth z
+            psi = math.atan2(hx * ry - hy * rx, hx * rx + hy * ry)
+            emx, emy, emz = psi * vx, psi * vy, psi * vz
+            wm = 1.0
+    # start-up: while still, the gyro reads its bias; average it (time constant 1/stw s)
+    if startup and acc_ok and wa >= 1.0:
+        rate2 = (gx - bx) ** 2 + (gy - by) ** 2 + (gz - bz) ** 2
+        if rate2 < 0.05 * 0.05:
+            k = min(1.0, p[_P_STW] * dt)
+            bx += k * (gx - bx)
+            by += k * (gy - by)
+            bz += k * (gz - bz)
+    ka, km, ki = p[_P_KA] * boost * wa, p[_P_KM] * boost * wm, p[_P_KI]
+    ex = wa * eax + wm * emx
+    ey = wa * eay + wm * emy
+    ez = wa * eaz + wm * emz
+    if not startup:
+        bl = p[_P_BL]
+        bx = min(bl, max(-bl, bx - ki * ex * dt))
+        by = min(bl, max(-bl, by - ki * ey * dt))
+        bz = min(bl, max(-bl, bz - ki * ez * dt))
+    wx = gx - bx + ka * eax + km * emx
+    wy = gy - by + ka * eay + km * emy
+    wz = gz - bz + ka * eaz + km * emz
+    # q <- q (x) exp(omega dt / 2): exact for a rate constant over the step
+    hx_, hy_, hz_ = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+    a = math.sqrt(hx_ * hx_ + hy_ * hy_ + hz_ * hz_)
+    if a > 1e-8:
+        c, k = math.cos(a), math.sin(a) / a
+    else:
+        c, k = 1.0 - 0.5 * a * a, 1.0 - a * a / 6.0
+    dw, dx, dy, dz = c, k * hx_, k * hy_, k * hz_
+    nw = qw * dw - qx * dx - qy * dy - qz * dz
+    nx = qw * dx + qx * dw + qy * dz - qz * dy
+    ny = qw * dy - qx * dz + qy * dw + qz * dx
+    nz = qw * dz + qx * dy - qy * dx + qz * dw
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    return (nw / n, nx / n, ny / n, nz / n, bx, by, bz, t_run + dt, t_rej, 1.0)
+
+
+def _batch_py(s, gyro, accel, mag, dt, p):
+    """Reference loop over arrays (pure Python): the compiled `_batch` must agree with it."""
+    n = gyro.shape[0]
+    q_out = np.empty((n, 4))
+    b_out = np.empty((n, 3))
+    for i in range(n):
+        s = _step(s, gyro[i, 0], gyro[i, 1], gyro[i, 2], accel[i, 0], accel[i, 1], accel[i, 2],
+                  mag[i, 0], mag[i, 1], mag[i, 2], dt[i], p)
+        q_out[i] = s[0:4]
+        b_out[i] = s[4:7]
+    return s, q_out, b_out
+
+
+if numba is not None:
+    _jit = numba.njit(cache=True)
+    # the helpers are compiled in place, so the Python `_step` (reference) and the compiled
+    # one call the same initialisation code
+    _quat_from_matrix = _jit(_quat_from_matrix)
+    _triad = _jit(_triad)
+    _step_jit = _jit(_step)
+
+    @_jit
+    def _batch(s, gyro, accel, mag, dt, p):
+        n = gyro.shape[0]
+        q_out = np.empty((n, 4))
+        b_out = np.empty((n, 3))
+        for i in range(n):
+            s = _step_jit(s, gyro[i, 0], gyro[i, 1], gyro[i, 2], accel[i, 0], accel[i, 1],
+                          accel[i, 2], mag[i, 0], mag[i, 1], mag[i, 2], dt[i], p)
+            q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = s[0], s[1], s[2], s[3]
+            b_out[i, 0], b_out[i, 1], b_out[i, 2] = s[4], s[5], s[6]
+        return s, q_out, b_out
+else:                        # pragma: no cover
+    _step_jit = _step
+    _batch = _batch_py
+
+
+def _check(name: str, value: float, lo: float = 0.0, lo_open: bool = False,
+           hi: float = math.inf) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(v) or v < lo or (lo_open and v == lo) or v > hi:
+        lo_s = f'({lo}' if lo_open else f'[{lo}'
+        raise ValueError(f'{name} must be finite and in {lo_s}, {hi}], got {value!r}')
+    return v
+
+
+class ComplementaryFilter:
+    """Attitude (body FLU -> ENU quaternion, scalar first) from gyro, accelerometer, magnetometer.
+
+    Gains: `kp_acc`, `kp_mag` (1/s), `ki` (1/s^2, bias); `acc_gate` = (lo, hi) in g;
+    `recovery_time`, `startup_time` (s); `startup_gain` (factor); `bias_limit` (rad/s);
+    `gravity` (m/s^2); `mag_reference`: the earth field (ENU), of which only the horizontal
+    direction is used (default north).
+    """
+
+    def __init__(self, kp_acc: float = 0.25, kp_mag: float = 0.25, ki: float = 0.01,
+                 acc_gate: tuple[float, float] = (0.015, 0.04), recovery_time: float = 10.0,
+                 startup_time: float = 3.0, startup_gain: float = 10.0,
+                 bias_limit: float = 0.1, gravity: float = 9.81,
+                 mag_reference: np.ndarray | None = None, q0: np.ndarray | None = None,
+                 jit: bool = True):
+        self._p = [0.0] * 13
+        self.set_gains(kp_acc, kp_mag, ki)
+        self.set_acc_gate(*acc_gate)
+        self.recovery_time = recovery_time
+        self.set_startup(startup_time, startup_gain)
+        self.bias_limit = bias_limit
+        self.gravity = gravity
+        self.set_mag_reference([0.0, 1.0, 0.0] if mag_reference is None else mag_reference)
+        self._p[_P_STW] = 1.0           # 1/s, start-up bias averaging
+        self._use_jit = jit and numba is not None
+        self.reset(q0)
+
+    # -- settings (each rejects a bad value with a message naming it) --
+    def set_gains(self, kp_acc: float, kp_mag: float, ki: float) -> None:
+        self._p[_P_KA] = _check('kp_acc', kp_acc)
+        self._p[_P_KM] = _check('kp_mag', kp_mag)
+        self._p[_P_KI] = _check('ki', ki)
+
+    def set_acc_gate(self, lo: float, hi: float) -> None:
+        lo = _check('acc_gate lower bound', lo)
+        hi = _check('acc_gate upper bound', hi, lo=lo, lo_open=True)
+        self._p[_P_LO], self._p[_P_HI] = lo, hi
+
+    def set_startup(self, startup_time: float, startup_gain: float) -> None:
+        self._p[_P_ST] = _check('startup_time', startup_time)
+        self._p[_P_SG] = _check('startup_gain', startup_gain, lo=1.0)
+
+    def set_mag_reference(self, B_enu: np.ndarray) -> None:
+        B = np.asarray(B_enu, dtype=float)
+        if B.shape != (3,) or not np.all(np.isfinite(B)) or math.hypot(B[0], B[1]) == 0.0:
+            raise ValueError(f'mag_reference must be a finite ENU vector with a horizontal '
+                             f'part, got {B_enu!r}')
+        h = math.hypot(B[0], B[1])
+        self._p[_P_HX], self._p[_P_HY] = B[0] / h, B[1] / h
+
+    @property
+    def kp_acc(self) -> float:
+        return self._p[_P_KA]
+
+    @property
+    def kp_mag(self) -> float:
+        return self._p[_P_KM]
+
+    @property
+    def ki(self) -> float:
+        return self._p[_P_KI]
+
+    @property
+    def acc_gate(self) -> tuple[float, float]:
+        return self._p[_P_LO], self._p[_P_HI]
+
+    @property
+    def recovery_time(self) -> float:
+        return self._p[_P_REC]
+
+    @recovery_time.setter
+    def recovery_time(self, value: float) -> None:
+        self._p[_P_REC] = _check('recovery_time', value)
+
+    @property
+    def bias_limit(self) -> float:
+        return self._p[_P_BL]
+
+    @bias_limit.setter
+    def bias_limit(self, value: float) -> None:
+        self._p[_P_BL] = _check('bias_limit', value, lo_open=True)
+
+    @property
+    def gravity(self) -> float:
+        return self._p[_P_G]
+
+    @gravity.setter
+    def gravity(self, value: float) -> None:
+        self._p[_P_G] = _check('gravity', value, lo_open=True)
+
+    # -- state --
+    def reset(self, q0: np.ndarray | None = None, bias: np.ndarray | None = None) -> None:
+        """Forget the estimate; with q0 (unit, [w, x, y, z]) start from it instead of TRIAD."""
+        b = np.zeros(3) if bias is None else np.asarray(bias, dtype=float)
+        if b.shape != (3,) or not np.all(np.isfinite(b)):
+            raise ValueError(f'bias must be 3 finite rad/s values, got {bias!r}')
+        if q0 is None:
+            self._s = (1.0, 0.0, 0.0, 0.0, *map(float, b), 0.0, 0.0, 0.0)
+            return
+        q = np.asarray(q0, dtype=float)
+        if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1) > 1e-6:
+            raise ValueError(f'q0 must be a unit quaternion [w, x, y, z], got {q0!r}')
+        self._s = (*map(float, q), *map(float, b), 0.0, 0.0, 1.0)
+
+    @property
+    def initialised(self) -> bool:
+        return self._s[9] != 0.0
+
+    @property
+    def q(self) -> np.ndarray:
+        """Current attitude, body -> ENU, [w, x, y, z]."""
+        return np.array(self._s[:4])
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Current gyro bias estimate, rad/s."""
+        return np.array(self._s[4:7])
+
+    @property
+    def accel_rejected(self) -> bool:
+        """True while the linear-acceleration gate is (partly) rejecting the accelerometer."""
+        return self._s[8] > 0.0
+
+    def update(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
+               dt: float) -> np.ndarray:
+        """One sample: gyro (rad/s), accel (m/s^2), mag (any unit or None), dt (s) -> q."""
+        g = np.asarray(gyro, dtype=float)
+        a = np.asarray(accel, dtype=float)
+        m = np.full(3, np.nan) if mag is None else np.asarray(mag, dtype=float)
+        for name, v in (('gyro', g), ('accel', a), ('mag', m)):
+            if v.shape != (3,):
+                raise ValueError(f'{name} must have shape (3,), got {v.shape}')
+        step = _step_jit if self._use_jit else _step
+        self._s = step(self._s, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2],
+                       float(dt), tuple(self._p))
+        return self.q
+
+    def update_batch(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
+                     dt: float | np.ndarray) -> np.ndarray:
+        """N samples at once (NaN rows in mag: no magnetometer sample) -> q (N, 4).
+
+        Same step as `update`, continued from the current state; the bias after each sample
+        is kept in `bias_history` (N, 3).
+        """
+        g = np.ascontiguousarray(gyro, dtype=float)
+        n = g.shape[0] if g.ndim == 2 else -1
+        a = np.ascontiguousarray(accel, dtype=float)
+        m = np.full((max(n, 0), 3), np.nan) if mag is None else np.ascontiguousarray(
+            mag, dtype=float)
+        for name, v in (('gyro', g), ('accel', a), ('mag', m)):
+            if v.shape != (n, 3):
+                raise ValueError(f'{name} must have shape (N, 3) like gyro, got {v.shape}')
+        d = np.broadcast_to(np.asarray(dt, dtype=float), (n,)).copy()
+        run = _batch if self._use_jit else _batch_py
+        self._s, q, b = run(self._s, g, a, m, d, tuple(self._p))
+        self.bias_history = b
+        return q
+
+
+def complementary_batch(gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
+                        dt: float | np.ndarray, q0: np.ndarray | None = None,
+                        **settings) -> tuple[np.ndarray, np.ndarray]:
+    """Run a fresh filter over arrays: -> (q (N, 4) body -> ENU, gyro bias (N, 3) rad/s)."""
+    f = ComplementaryFilter(q0=q0, **settings)
+    q = f.update_batch(gyro, accel, mag, dt)
+    return q, f.bias_history
