@@ -65,6 +65,7 @@ class Hydro:
     K_pp: float                      # roll damping, N m s^2
     drag_scale: float = 1.0
     added_mass_scale: float = 1.0
+    trim_speed: float = 1.0          # m/s: ITTC-57 C_ss and the derivative table's U
 
 
 @dataclass(frozen=True)
@@ -317,6 +318,7 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
         K_pp=ro.number('K_pp', 0.0, hi=0.0),
         drag_scale=sc.number('drag', 1.0, lo=0.0),
         added_mass_scale=sc.number('added_mass', 1.0, lo=0.0),
+        trim_speed=hy.number('trim_speed', 1.0, lo=0.0, lo_open=True),
     )
     apps = top.raw('appendages', [])
     if not isinstance(apps, list):
