@@ -87,7 +87,7 @@ def test_status_reaches_the_driver(buses, proto):
 
 def test_status_is_sent_at_the_dbc_period(buses, proto):
     board = MotorBoardEmulator(buses[1], proto, n_jets=4)
-    sent = sum(board.send_status(t, [0] * 4, [0] * 4, 12.0) for t in _ticks(0.0, 0.995))
+    sent = sum(board.send_status(t, [0] * 4, [0] * 4, 12.0) for t in _ticks(0.0, 0.99))
     # 20 ms period over [0, 1) s: 50 rounds of 4 frames.
     assert sent == 50 * 4
     assert len(_drain(buses[2])) == sent
@@ -319,3 +319,30 @@ def test_bus_error_reopened_after_backoff_driver_never_raises(proto, request):
     finally:
         raw.shutdown()
         board_bus.shutdown()
+
+
+def test_heartbeat_period_holds_over_many_ticks(buses, proto):
+    driver = MotorDriver(buses[0], proto, n_jets=4)
+    beats_at = []
+    for t in _ticks(0.0, 2.0):
+        driver.tick(t)
+        beats_at += [t for m in _drain(buses[2]) if m.arbitration_id == proto.main_heartbeat_id]
+    # 10 Hz on a 100 Hz timer: exactly every 10th tick, no drift from summing 0.1 s.
+    assert beats_at == pytest.approx([k * 0.1 for k in range(21)], abs=1e-9)
+
+
+def test_sim_time_restart_restarts_the_watchdog(buses, proto):
+    driver = MotorDriver(buses[0], proto, n_jets=4)
+    board = MotorBoardEmulator(buses[1], proto, n_jets=4)
+    for t in _ticks(5.0, 5.1):
+        driver.command([0.5] * 4, t)
+        driver.tick(t)
+        board.poll(t)
+    # The clock jumps back to 0 (a new sim run): commands keep flowing, nobody trips.
+    for t in _ticks(0.0, 0.5):
+        driver.command([0.5] * 4, t)
+        assert driver.tick(t) is False
+        board.poll(t)
+        assert not board.watchdog_tripped
+    assert board.duties == pytest.approx([0.5] * 4, abs=1e-12)
+    assert driver.tick(0.75) is True

@@ -13,7 +13,12 @@ from typing import Any
 import can
 
 from lancelet_ros.canbus.bus import ReconnectingBus, as_reconnecting
-from lancelet_ros.canbus.driver import DEFAULT_WATCHDOG_TIMEOUT, check_n_jets, check_timeout
+from lancelet_ros.canbus.driver import (
+    DEFAULT_WATCHDOG_TIMEOUT,
+    TIME_EPS,
+    check_n_jets,
+    check_timeout,
+)
 from lancelet_ros.canbus.protocol import (
     FRAME_ERROR_KINDS,
     MOTOR_BOARD,
@@ -129,9 +134,10 @@ class MotorBoardEmulator:
             per_jet = [Fault(f) for f in faults]
             if len(per_jet) != self.n_jets:
                 raise ValueError(f'faults needs {self.n_jets} values, got {len(per_jet)}')
-        if not force and self._next_status is not None and now < self._next_status:
+        if not force and self._next_status is not None and now < self._next_status - TIME_EPS:
             return 0
-        nxt = (self._next_status or now) + self.protocol.status_period
+        base = now if self._next_status is None else self._next_status
+        nxt = base + self.protocol.status_period
         self._next_status = nxt if nxt > now else now + self.protocol.status_period
         own = self.faults(now)
         self._plant_faults = Fault.NONE
@@ -155,12 +161,13 @@ class MotorBoardEmulator:
         self._see(now)
         self.bus.maintain(now)
         self._run_watchdog(now)
-        if self._next_heartbeat is None or now >= self._next_heartbeat:
-            self._send(self.protocol.encode_heartbeat(
-                MOTOR_BOARD, self.state, self._tx_counter.next(self.protocol.motor_heartbeat_id)),
-                now)
-            self._counts['tx_heartbeats'] += 1
-            nxt = (self._next_heartbeat or now) + self.heartbeat_period
+        if self._next_heartbeat is None or now >= self._next_heartbeat - TIME_EPS:
+            if self._send(self.protocol.encode_heartbeat(
+                    MOTOR_BOARD, self.state, self._tx_counter.next(self.protocol.motor_heartbeat_id)),
+                now):
+                self._counts['tx_heartbeats'] += 1
+            base = now if self._next_heartbeat is None else self._next_heartbeat
+            nxt = base + self.heartbeat_period
             self._next_heartbeat = nxt if nxt > now else now + self.heartbeat_period
 
     @property

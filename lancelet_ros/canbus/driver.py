@@ -27,6 +27,9 @@ from lancelet_ros.canbus.protocol import (
 )
 
 DEFAULT_WATCHDOG_TIMEOUT = 0.2
+# Periodic sends are due this much early, so that periods summed in floating point (0.1 + 0.1 +
+# 0.1 > 0.3) do not slip a whole timer tick.
+TIME_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -145,18 +148,19 @@ class MotorDriver:
                 self._last_zero_sent = None
             self._duties = (0.0,) * self.n_jets
             if self._last_zero_sent is None or \
-                    now - self._last_zero_sent >= self.protocol.command_period:
+                    now - self._last_zero_sent >= self.protocol.command_period - TIME_EPS:
                 if self._send_command(self._duties, now):
                     self._counts['tx_zero_commands'] += 1
                 self._last_zero_sent = now
-        if self._next_heartbeat is None or now >= self._next_heartbeat:
-            self._send(self.protocol.encode_heartbeat(
-                MAIN_BOARD, self.state, self._tx_counter.next(self.protocol.main_heartbeat_id)),
-                now)
-            self._counts['tx_heartbeats'] += 1
+        if self._next_heartbeat is None or now >= self._next_heartbeat - TIME_EPS:
+            if self._send(self.protocol.encode_heartbeat(
+                    MAIN_BOARD, self.state, self._tx_counter.next(self.protocol.main_heartbeat_id)),
+                now):
+                self._counts['tx_heartbeats'] += 1
             # Next beat one period on from the schedule, not from now, so the rate holds when
             # ticks are late; resynchronise after a long gap.
-            nxt = (self._next_heartbeat or now) + self.heartbeat_period
+            base = now if self._next_heartbeat is None else self._next_heartbeat
+            nxt = base + self.heartbeat_period
             self._next_heartbeat = nxt if nxt > now else now + self.heartbeat_period
         return self._watchdog_active
 
