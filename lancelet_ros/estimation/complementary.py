@@ -17,7 +17,7 @@ tilts the estimate. What is better than imu_tools' filter:
   |a| - g alone this sees accelerations at right angles to gravity (a surge when level), which
   barely change |a|. If the gate keeps rejecting for `recovery_time` s (the estimate itself may
   be wrong) it is overridden until the two agree again, as in Madgwick's revised AHRS;
-- gyro bias: integral action (`ki`), plus a stationary average during start-up;
+- gyro bias: integral action (`ki`), boosted with the gains during start-up;
 - start-up: initial attitude from one accelerometer + magnetometer sample (TRIAD, valid at any
   attitude), then `startup_gain` times the gains for `startup_time` s.
 Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate.
@@ -38,8 +38,7 @@ except ImportError:          # pragma: no cover - numba is pinned in requirement
     numba = None
 
 # parameter tuple layout (floats, so one compiled kernel serves every setting)
-_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY, \
-    _P_STW = range(13)
+_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY = range(12)
 # state tuple: qw qx qy qz bx by bz t_run t_rejected initialised
 _N_STATE = 10
 
@@ -152,23 +151,15 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
             psi = math.atan2(hx * ry - hy * rx, hx * rx + hy * ry)
             emx, emy, emz = psi * vx, psi * vy, psi * vz
             wm = 1.0
-    # start-up: while still, the gyro reads its bias; average it (time constant 1/stw s)
-    if startup and acc_ok and wa >= 1.0:
-        rate2 = (gx - bx) ** 2 + (gy - by) ** 2 + (gz - bz) ** 2
-        if rate2 < 0.05 * 0.05:
-            k = min(1.0, p[_P_STW] * dt)
-            bx += k * (gx - bx)
-            by += k * (gy - by)
-            bz += k * (gz - bz)
-    ka, km, ki = p[_P_KA] * boost * wa, p[_P_KM] * boost * wm, p[_P_KI]
+    # boosting ki by the square of the kp boost keeps the loop's damping ratio
+    ka, km, ki = p[_P_KA] * boost * wa, p[_P_KM] * boost * wm, p[_P_KI] * boost * boost
     ex = wa * eax + wm * emx
     ey = wa * eay + wm * emy
     ez = wa * eaz + wm * emz
-    if not startup:
-        bl = p[_P_BL]
-        bx = min(bl, max(-bl, bx - ki * ex * dt))
-        by = min(bl, max(-bl, by - ki * ey * dt))
-        bz = min(bl, max(-bl, bz - ki * ez * dt))
+    bl = p[_P_BL]
+    bx = min(bl, max(-bl, bx - ki * ex * dt))
+    by = min(bl, max(-bl, by - ki * ey * dt))
+    bz = min(bl, max(-bl, bz - ki * ez * dt))
     wx = gx - bx + ka * eax + km * emx
     wy = gy - by + ka * eay + km * emy
     wz = gz - bz + ka * eaz + km * emz
@@ -246,13 +237,13 @@ class ComplementaryFilter:
     direction is used (default north).
     """
 
-    def __init__(self, kp_acc: float = 0.25, kp_mag: float = 0.25, ki: float = 0.01,
-                 acc_gate: tuple[float, float] = (0.015, 0.04), recovery_time: float = 10.0,
+    def __init__(self, kp_acc: float = 0.25, kp_mag: float = 0.1, ki: float = 0.01,
+                 acc_gate: tuple[float, float] = (0.01, 0.03), recovery_time: float = 10.0,
                  startup_time: float = 3.0, startup_gain: float = 10.0,
                  bias_limit: float = 0.1, gravity: float = 9.81,
                  mag_reference: np.ndarray | None = None, q0: np.ndarray | None = None,
                  jit: bool = True):
-        self._p = [0.0] * 13
+        self._p = [0.0] * 12
         self.set_gains(kp_acc, kp_mag, ki)
         self.set_acc_gate(*acc_gate)
         self.recovery_time = recovery_time
@@ -260,7 +251,6 @@ class ComplementaryFilter:
         self.bias_limit = bias_limit
         self.gravity = gravity
         self.set_mag_reference([0.0, 1.0, 0.0] if mag_reference is None else mag_reference)
-        self._p[_P_STW] = 1.0           # 1/s, start-up bias averaging
         self._use_jit = jit and numba is not None
         self.reset(q0)
 
