@@ -1,0 +1,102 @@
+"""Model tools: the hydrodynamic coefficient and derivative table (`lancelet model coefficients`)."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+from lancelet_ros.model.added_mass import added_mass
+from lancelet_ros.model.derivatives import KEYS, PRESTERO_REMUS100, UNITS, derivative_table
+from lancelet_ros.model.hydrodynamics import HydroModel
+from lancelet_ros.model.params import load_vehicle
+
+# sub-subcommand -> (function adding its arguments, function running it); `compose` joins here
+ACTIONS: dict = {}
+
+
+def _add_coefficients(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--vehicle', required=True, metavar='FILE',
+                   help='vehicle file (path, or a name in config/vehicles/)')
+    p.add_argument('--speed', type=float, default=None, metavar='U',
+                   help='trim speed, m/s (default: hydrodynamics.trim_speed of the file)')
+    p.add_argument('--json', metavar='OUT', help='also write the table as JSON to OUT')
+
+
+def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
+    """The JSON document of `lancelet model coefficients`."""
+    params = load_vehicle(vehicle)
+    if speed is not None and not speed > 0:
+        raise ValueError(f'--speed must be > 0 m/s, got {speed}')
+    model = HydroModel(params, trim_speed=speed)
+    table = derivative_table(model, speed)
+    corr = {}
+    for method in ('none', 'lamb'):
+        hydro = dataclasses.replace(params.hydro, elongation_correction=method)
+        M_A = added_mass(params.replace(hydro=hydro), model.geometry).M_A
+        corr[method] = {'Y_vdot': -float(M_A[1, 1]), 'M_qdot': -float(M_A[4, 4]),
+                        'Y_rdot': -float(M_A[1, 5])}
+    co = model.coefficients
+    return {
+        'vehicle': params.name,
+        'speed': table['speed'],
+        'total': table['total'],
+        'damping': table['damping'],
+        'added_mass_correction': {'used': params.hydro.elongation_correction, **corr},
+        'empirical': {'C_ss': co.C_ss, 'Re': co.Re, 'C_d': co.C_d, 'C_dc': co.C_dc,
+                      'C_ydbeta': co.C_ydbeta, 'x_cp': co.x_cp,
+                      'fin_C_Lalpha': list(co.fin_C_Lalpha),
+                      'x_cb_minus_centroid': model.geometry.cb_error()},
+    }
+
+
+def _print_table(doc: dict) -> None:
+    remus = doc['vehicle'].startswith('remus')
+    print(f"{doc['vehicle']}: hydrodynamic derivatives about u = {doc['speed']:g} m/s "
+          f"(body FLU, Prestero's notation, SI; rates per rad)")
+    head = f"{'name':8s} {'total':>11s} {'damping':>11s}  {'unit':8s}"
+    if remus:
+        head += f" {'Prestero':>10s} {'total/P':>8s}"
+    print(head)
+    for k in KEYS:
+        t, d = doc['total'][k], doc['damping'][k]
+        line = f'{k:8s} {t:11.4g} {d:11.4g}  {UNITS[k]:8s}'
+        if remus:
+            ref = PRESTERO_REMUS100[k]
+            line += f' {ref:10.4g} {t / ref:8.3f}'
+        print(line)
+    c = doc['added_mass_correction']
+    print(f"added mass, strip theory uncorrected / Lamb-corrected, hull + fins "
+          f"(the file uses {c['used']}):")
+    for k in ('Y_vdot', 'M_qdot', 'Y_rdot'):
+        print(f"  {k:8s} {c['none'][k]:10.4g} / {c['lamb'][k]:10.4g}  {UNITS[k]}")
+    e = doc['empirical']
+    print(f"empirical: C_ss {e['C_ss']:.4g} (Re {e['Re']:.3g}), C_d {e['C_d']:.4g}, "
+          f"C_dc {e['C_dc']:.3g}, C_ydbeta {e['C_ydbeta']:.4g}/rad at x_cp {e['x_cp']:.4g} m, "
+          f"fin C_Lalpha {', '.join(f'{v:.3g}' for v in e['fin_C_Lalpha']) or '-'}; "
+          f"x_cb - centroid of volume {e['x_cb_minus_centroid'] * 1e3:+.1f} mm")
+
+
+def _run_coefficients(args) -> int:
+    doc = coefficients_table(args.vehicle, args.speed)
+    _print_table(doc)
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(doc, f, indent=2)
+        print(f'wrote {args.json}')
+    return 0
+
+
+ACTIONS['coefficients'] = (_add_coefficients, _run_coefficients,
+                           'hydrodynamic coefficient and derivative table')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest='model_command', required=True)
+    for name, (add, run_, help_) in ACTIONS.items():
+        p = sub.add_parser(name, help=help_)
+        add(p)
+        p.set_defaults(model_run=run_)
+
+
+def run(args) -> int:
+    return args.model_run(args)

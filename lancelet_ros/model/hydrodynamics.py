@@ -1,0 +1,267 @@
+"""Hydrodynamic forces other than the added-mass inertia: C_A, damping, body lift, fins (2.5.3).
+
+Vector-based damping (DESIGN.md 3): each component (hull strip, body-lift point, fin) sees the
+local relative velocity V_i = v_r + omega x r_i and produces its force in its own normal-force
+axes, summed in body FLU with moments r_i x F_i.  No angle is ever computed: every law is
+written in velocity components (|V|^2 sin(alpha) = |V| V_perp and so on), so it holds at any
+angle of attack, backing up, and at zero speed, where it gives zero force.
+
+- hull strips: viscous crossflow, dF = -1/2 rho C_dc 2R dx |V_perp| V_perp (Allen-Perkins);
+- hull axial: X = -1/2 rho A_f C_d u|u|, C_d from Myring's formula (coefficients.py), lumped;
+- body lift (Hoerner's viscous correction to slender-body theory) at the centre of pressure:
+  F = -1/2 rho d^2 C_ydbeta |V_x| V_perp, i.e. |V|^2 sin(alpha)|cos(alpha)|: zero at 90 degrees,
+  where crossflow drag takes over, and resisting sideslip when backing up too;
+- fins, in the plane normal to the span (spanwise flow makes no force): normal force
+  C_N = C_Lalpha sin(a)|cos(a)| + C_D90 sin(a)|sin(a)| (Jorgensen's form: the lift slope at
+  small angles, the flat plate's C_D90 at 90 degrees), chordwise C_A = C_D0 cos(a)|cos(a)|;
+  a deflection input turns the chord and the normal about the span axis;
+- roll: K = K_pp p|p| plus what the fins give through omega x r.
+
+`HydroModel.wrench` is the reference (clear numpy); `hydro_wrench_nb` is the same law as a numba
+kernel for the fast RK4 and batch paths, with M_A and drag_scale as arguments (batch runs vary
+them per vehicle).  They agree to round-off (test/test_model_hydro_kernel.py).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from lancelet_ros.model.added_mass import AddedMass, added_mass, coriolis_added_mass
+from lancelet_ros.model.coefficients import Coefficients, empirical_coefficients, fin_chord_axis
+from lancelet_ros.model.hull import HullGeometry
+from lancelet_ros.model.params import VehicleParams
+
+# layout of packed[2] (scalars) and of the per-fin rows packed[3] (geometry), packed[4] (coefs)
+_S_KX, _S_KBL, _S_XCP, _S_XCPR, _S_KPP = range(5)
+_F_POS, _F_SPAN, _F_NORM, _F_CHORD = 0, 3, 6, 9
+_C_QS, _C_CLA, _C_D90, _C_D0, _C_IDX, _C_SIGN, _C_MAX = range(7)
+
+
+class HydroModel:
+    """The water's forces on one vehicle, built once from its parameters.
+
+    .M_A (6, 6) added mass; .wrench(nu_r, delta) -> (6,) = -C_A(nu_r) nu_r + damping + lift +
+    fins, in body FLU about the CB (N, N m); the -M_A nu_dot term is not included.
+    `delta` holds the fin deflection inputs (rad) in the order of .fin_inputs.
+    """
+
+    def __init__(self, params: VehicleParams, trim_speed: float | None = None):
+        self.params = params
+        self.geometry = HullGeometry(params.hull)
+        self.coefficients: Coefficients = empirical_coefficients(params, self.geometry,
+                                                                 trim_speed)
+        self.added: AddedMass = added_mass(params, self.geometry)
+        self.M_A = self.added.M_A
+        self.drag_scale = params.hydro.drag_scale
+        thr = {t.name for t in params.thrusters}
+        self.fin_inputs = [a for a in params.actuators if a not in thr]
+        rho = params.fluid.density
+        co = self.coefficients
+        g = self.geometry
+        st = g.strips()
+        self.strip_x = st.x
+        self.strip_k = 0.5 * rho * co.C_dc * 2.0 * st.R * st.dx        # kg/m per strip
+        self.k_axial = -co.X_uu_hull                                   # kg/m
+        self.k_lift = 0.5 * rho * params.hull.d**2 * co.C_ydbeta       # kg/m
+        self.K_pp = params.hydro.K_pp
+        fins = [a for a in params.appendages if a.type == 'fin']
+        geo = np.zeros((len(fins), 12))
+        coef = np.zeros((len(fins), 7))
+        for i, (f, cla) in enumerate(zip(fins, co.fin_C_Lalpha)):
+            geo[i] = np.concatenate([f.position, f.span_axis, f.normal, fin_chord_axis(f)])
+            idx = self.fin_inputs.index(f.actuator) if f.actuator else -1
+            coef[i] = [0.5 * rho * f.area, cla, f.C_D90, f.C_D0, idx, f.deflection_sign,
+                       f.max_deflection]
+        self.fin_geometry, self.fin_coefficients = geo, coef
+        scal = np.zeros(5)
+        scal[[_S_KX, _S_KBL, _S_XCP, _S_XCPR, _S_KPP]] = (
+            self.k_axial, self.k_lift, co.x_cp, co.x_cp_reverse, self.K_pp)
+        self.packed = (np.ascontiguousarray(self.strip_x), np.ascontiguousarray(self.strip_k),
+                       scal, np.ascontiguousarray(geo), np.ascontiguousarray(coef))
+
+    # ---- inputs -------------------------------------------------------------------------------
+
+    def _check(self, nu_r, delta) -> tuple[np.ndarray, np.ndarray]:
+        nu_r = np.asarray(nu_r, dtype=float)
+        if nu_r.shape != (6,):
+            raise ValueError(f'nu_r must have shape (6,), got {nu_r.shape}')
+        if delta is None:
+            delta = np.zeros(len(self.fin_inputs))
+        delta = np.asarray(delta, dtype=float)
+        if delta.shape != (len(self.fin_inputs),):
+            raise ValueError(f'delta must hold {len(self.fin_inputs)} fin inputs '
+                             f'{self.fin_inputs}, got shape {delta.shape}')
+        return nu_r, delta
+
+    # ---- components (reference path) ---------------------------------------------------------
+
+    def C_A(self, nu_r: np.ndarray) -> np.ndarray:
+        """Added-mass Coriolis-centripetal matrix C_A(nu_r), (6, 6)."""
+        return coriolis_added_mass(self.M_A, np.asarray(nu_r, dtype=float))
+
+    def crossflow(self, nu_r: np.ndarray) -> np.ndarray:
+        """Hull strips' viscous crossflow wrench, unscaled, (6,)."""
+        _u, v, w, _p, q, r = nu_r
+        x = self.strip_x
+        vy, vz = v + r * x, w - q * x                  # lateral velocity of each strip
+        vp = np.hypot(vy, vz)
+        Fy, Fz = -self.strip_k * vp * vy, -self.strip_k * vp * vz
+        # r_i x F_i with r_i = (x, 0, 0)
+        return np.array([0.0, Fy.sum(), Fz.sum(), 0.0, -(x * Fz).sum(), (x * Fy).sum()])
+
+    def axial(self, nu_r: np.ndarray) -> np.ndarray:
+        """Hull axial drag (skin friction + form), unscaled, (6,)."""
+        return np.array([-self.k_axial * nu_r[0] * abs(nu_r[0]), 0, 0, 0, 0, 0])
+
+    def body_lift(self, nu_r: np.ndarray) -> np.ndarray:
+        """Viscous body lift at the centre of pressure, unscaled, (6,)."""
+        u, v, w, _p, q, r = nu_r
+        co = self.coefficients
+        x = co.x_cp if u >= 0.0 else co.x_cp_reverse   # F = 0 at u = 0: the switch is smooth
+        vy, vz = v + r * x, w - q * x
+        Fy, Fz = -self.k_lift * abs(u) * vy, -self.k_lift * abs(u) * vz
+        return np.array([0.0, Fy, Fz, 0.0, -x * Fz, x * Fy])
+
+    def roll(self, nu_r: np.ndarray) -> np.ndarray:
+        """Hull roll damping K_pp p|p|, unscaled, (6,)."""
+        return np.array([0, 0, 0, self.K_pp * nu_r[3] * abs(nu_r[3]), 0, 0])
+
+    def fin_axes(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Deflected normals and chord axes of every fin, (F, 3) each."""
+        geo, coef = self.fin_geometry, self.fin_coefficients
+        s, n, c = geo[:, 3:6], geo[:, 6:9], geo[:, 9:12]
+        idx = coef[:, _C_IDX].astype(int)
+        d = np.where(idx >= 0, delta[np.maximum(idx, 0)] if len(delta) else 0.0, 0.0)
+        lim = coef[:, _C_MAX]
+        d = np.where(lim > 0.0, np.clip(d, -lim, lim), d) * coef[:, _C_SIGN]
+        cd, sd = np.cos(d)[:, None], np.sin(d)[:, None]
+        # rotation about the span axis s (Rodrigues; n and c are perpendicular to s)
+        return n * cd + np.cross(s, n) * sd, c * cd + np.cross(s, c) * sd
+
+    def fins(self, nu_r: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """All fins' wrench, unscaled, (6,)."""
+        if len(self.fin_geometry) == 0:
+            return np.zeros(6)
+        geo, coef = self.fin_geometry, self.fin_coefficients
+        pos = geo[:, 0:3]
+        n, c = self.fin_axes(delta)
+        V = nu_r[:3] + np.cross(nu_r[3:], pos)         # local velocity at each fin
+        Vn, Vc = np.sum(V * n, axis=1), np.sum(V * c, axis=1)
+        qS, cla, cd90, cd0 = (coef[:, k] for k in (_C_QS, _C_CLA, _C_D90, _C_D0))
+        F = (-qS * (cla * np.abs(Vc) + cd90 * np.abs(Vn)) * Vn)[:, None] * n \
+            - (qS * cd0 * np.abs(Vc) * Vc)[:, None] * c
+        return np.concatenate([F.sum(axis=0), np.cross(pos, F).sum(axis=0)])
+
+    def damping(self, nu_r, delta=None) -> np.ndarray:
+        """Damping and lift (C_A excluded), times drag_scale, (6,) N and N m."""
+        nu_r, delta = self._check(nu_r, delta)
+        tau = (self.crossflow(nu_r) + self.axial(nu_r) + self.body_lift(nu_r)
+               + self.roll(nu_r) + self.fins(nu_r, delta))
+        return self.drag_scale * tau
+
+    def wrench(self, nu_r, delta=None) -> np.ndarray:
+        """-C_A(nu_r) nu_r + damping + lift + fins, (6,): all but -M_A nu_dot."""
+        nu_r, delta = self._check(nu_r, delta)
+        return -self.C_A(nu_r) @ nu_r + self.damping(nu_r, delta)
+
+    def wrench_fast(self, nu_r, delta=None) -> np.ndarray:
+        """`wrench` through the numba kernel."""
+        nu_r, delta = self._check(nu_r, delta)
+        return hydro_wrench_nb(nu_r, delta, self.M_A, self.drag_scale, self.packed)
+
+
+@numba.njit(cache=True)
+def hydro_wrench_nb(nu_r, delta, M_A, drag_scale, packed):
+    """Numba kernel of HydroModel.wrench: -C_A(nu_r) nu_r + drag_scale * damping, (6,).
+
+    nu_r (6,), delta (n_fin_inputs,) rad, M_A (6, 6), drag_scale float,
+    packed = HydroModel.packed (strip x, strip coefficients, scalars, fin geometry, fin coefs).
+    """
+    sx, sk, sc, fg, fc = packed
+    u, v, w, p, q, r = nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4], nu_r[5]
+    out = np.zeros(6)
+    # -C_A nu = [p1 x omega; p1 x v + p2 x omega], p1 = A11 v + A12 w, p2 = A21 v + A22 w
+    a = np.zeros(6)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += M_A[i, j] * nu_r[j]
+        a[i] = s
+    out[0] = a[1] * r - a[2] * q
+    out[1] = a[2] * p - a[0] * r
+    out[2] = a[0] * q - a[1] * p
+    out[3] = a[1] * w - a[2] * v + a[4] * r - a[5] * q
+    out[4] = a[2] * u - a[0] * w + a[5] * p - a[3] * r
+    out[5] = a[0] * v - a[1] * u + a[3] * q - a[4] * p
+    # damping, summed unscaled then scaled once
+    Y = 0.0
+    Z = 0.0
+    M = 0.0
+    N = 0.0
+    for i in range(sx.shape[0]):
+        x = sx[i]
+        vy = v + r * x
+        vz = w - q * x
+        k = sk[i] * math.sqrt(vy * vy + vz * vz)
+        Y -= k * vy
+        Z -= k * vz
+        M += x * k * vz
+        N -= x * k * vy
+    X = -sc[0] * u * abs(u)
+    x = sc[2] if u >= 0.0 else sc[3]
+    vy = v + r * x
+    vz = w - q * x
+    k = sc[1] * abs(u)
+    Y -= k * vy
+    Z -= k * vz
+    M += x * k * vz
+    N -= x * k * vy
+    K = sc[4] * p * abs(p)
+    for i in range(fg.shape[0]):
+        px, py, pz = fg[i, 0], fg[i, 1], fg[i, 2]
+        s0, s1, s2 = fg[i, 3], fg[i, 4], fg[i, 5]
+        n0, n1, n2 = fg[i, 6], fg[i, 7], fg[i, 8]
+        c0, c1, c2 = fg[i, 9], fg[i, 10], fg[i, 11]
+        idx = int(fc[i, 4])
+        if idx >= 0:
+            d = delta[idx]
+            lim = fc[i, 6]
+            if lim > 0.0:
+                d = min(max(d, -lim), lim)
+            d *= fc[i, 5]
+            cd = math.cos(d)
+            sd = math.sin(d)
+            # rotate n and c about s: x cos d + (s x x) sin d
+            m0 = n0 * cd + (s1 * n2 - s2 * n1) * sd
+            m1 = n1 * cd + (s2 * n0 - s0 * n2) * sd
+            m2 = n2 * cd + (s0 * n1 - s1 * n0) * sd
+            e0 = c0 * cd + (s1 * c2 - s2 * c1) * sd
+            e1 = c1 * cd + (s2 * c0 - s0 * c2) * sd
+            e2 = c2 * cd + (s0 * c1 - s1 * c0) * sd
+            n0, n1, n2, c0, c1, c2 = m0, m1, m2, e0, e1, e2
+        V0 = u + q * pz - r * py
+        V1 = v + r * px - p * pz
+        V2 = w + p * py - q * px
+        Vn = V0 * n0 + V1 * n1 + V2 * n2
+        Vc = V0 * c0 + V1 * c1 + V2 * c2
+        qS = fc[i, 0]
+        kn = -qS * (fc[i, 1] * abs(Vc) + fc[i, 2] * abs(Vn)) * Vn
+        kc = -qS * fc[i, 3] * abs(Vc) * Vc
+        F0 = kn * n0 + kc * c0
+        F1 = kn * n1 + kc * c1
+        F2 = kn * n2 + kc * c2
+        X += F0
+        Y += F1
+        Z += F2
+        K += py * F2 - pz * F1
+        M += pz * F0 - px * F2
+        N += px * F1 - py * F0
+    out[0] += drag_scale * X
+    out[1] += drag_scale * Y
+    out[2] += drag_scale * Z
+    out[3] += drag_scale * K
+    out[4] += drag_scale * M
+    out[5] += drag_scale * N
+    return out
