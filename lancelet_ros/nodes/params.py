@@ -1,0 +1,287 @@
+"""Declarative node parameters: a table, defaults from config/nodes/<node>.yaml, validation.
+
+A node lists its parameters once::
+
+    PARAMS = [
+        ParamSpec('rate', 50.0, 'control loop rate (Hz)', range=(1.0, 500.0), read_only=True),
+        ParamSpec('interface', 'virtual', 'python-can interface',
+                  choices=('virtual', 'socketcan')),
+    ]
+    self.p = declare_parameters(self, PARAMS)       # dict name -> value, kept current
+
+Values come, later ones winning, from the table, from `config/nodes/<node_name>.yaml`
+(`<node_name>: ros__parameters: {...}`, the layout `--ros-args --params-file` also reads), and
+from the command line or `parameter_overrides`. Every declared value is checked at start-up
+(type, range, choices, finite): a bad one raises ValueError naming the parameter, the value and
+where it came from. Later `set_parameters` calls get the same check and are refused with the
+reason; read-only parameters (structure: rates, topic layout, bus) cannot change at all.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    ParameterValue,
+    SetParametersResult,
+)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from lancelet_ros.paths import config_path
+
+_SCALAR_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+_ARRAY_TYPES = {bool: ParameterType.PARAMETER_BOOL_ARRAY,
+                int: ParameterType.PARAMETER_INTEGER_ARRAY,
+                float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+                str: ParameterType.PARAMETER_STRING_ARRAY}
+_ARRAY_FIELDS = {ParameterType.PARAMETER_BOOL_ARRAY: 'bool_array_value',
+                 ParameterType.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
+                 ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
+                 ParameterType.PARAMETER_STRING_ARRAY: 'string_array_value'}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default, description (with unit), optional constraints.
+
+    `range` is inclusive (lo, hi), for numbers and element-wise for number lists. `item_type`
+    is needed only for a list whose default is empty. `read_only` marks structure that only
+    a restart may change.
+    """
+
+    name: str
+    default: Any
+    description: str
+    range: tuple[float, float] | None = None
+    read_only: bool = False
+    choices: tuple[Any, ...] | None = None
+    item_type: type | None = None
+
+    def __post_init__(self):
+        _ = self.kind  # raises for an unsupported default
+        if self.range is not None and not self.range[0] <= self.range[1]:
+            raise ValueError(f'parameter {self.name!r}: range must be (lo, hi), got {self.range}')
+        problem = check_value(self, self.default)
+        if problem:
+            raise ValueError(f'parameter {self.name!r}: default {self.default!r} {problem}')
+
+    @property
+    def kind(self) -> tuple[type, bool]:
+        """(element type, is_list)."""
+        d = self.default
+        if isinstance(d, (list, tuple)):
+            types = {type(x) for x in d} or ({self.item_type} if self.item_type else set())
+            if types == {int, float}:
+                types = {float}
+            if len(types) != 1 or next(iter(types)) not in _ARRAY_TYPES:
+                raise ValueError(f'parameter {self.name!r}: a list default needs one element '
+                                 f'type of bool/int/float/str (item_type for []), got {d!r}')
+            return next(iter(types)), True
+        if type(d) not in _SCALAR_TYPES:
+            raise ValueError(f'parameter {self.name!r}: unsupported default {d!r}')
+        return type(d), False
+
+    @property
+    def ros_type(self) -> int:
+        t, is_list = self.kind
+        return _ARRAY_TYPES[t] if is_list else _SCALAR_TYPES[t]
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=self.name, type=self.ros_type,
+                                description=self.description, read_only=self.read_only)
+        t, is_list = self.kind
+        if self.range is not None and not is_list:
+            if t is float:
+                d.floating_point_range = [FloatingPointRange(
+                    from_value=float(self.range[0]), to_value=float(self.range[1]), step=0.0)]
+            elif t is int:
+                d.integer_range = [IntegerRange(
+                    from_value=int(self.range[0]), to_value=int(self.range[1]), step=0)]
+        constraints = []
+        if self.range is not None and is_list:
+            constraints.append(f'each element in [{self.range[0]}, {self.range[1]}]')
+        if self.choices is not None:
+            constraints.append('one of ' + ', '.join(repr(c) for c in self.choices))
+        d.additional_constraints = '; '.join(constraints)
+        return d
+
+
+def check_value(spec: ParamSpec, value: Any) -> str | None:
+    """None if `value` is valid for `spec`, else the reason (e.g. 'is outside [0, 1]')."""
+    t, is_list = spec.kind
+    items = value if is_list else [value]
+    if is_list and not isinstance(value, (list, tuple)):
+        return f'is not a list of {t.__name__}'
+    for x in items:
+        if t is float:
+            ok = isinstance(x, (int, float)) and not isinstance(x, bool)
+        elif t is int:
+            ok = isinstance(x, int) and not isinstance(x, bool)
+        else:
+            ok = isinstance(x, t)
+        if not ok:
+            return f'has type {type(x).__name__}, expected {t.__name__}'
+        if t is float and not math.isfinite(x):
+            return 'is not finite'
+        if spec.range is not None and t in (int, float) and not (
+                spec.range[0] <= x <= spec.range[1]):
+            return f'is outside [{spec.range[0]}, {spec.range[1]}]'
+    if spec.choices is not None and value not in spec.choices:
+        return 'is not one of ' + ', '.join(repr(c) for c in spec.choices)
+    return None
+
+
+def _flatten(d: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested YAML mappings -> ROS dotted names ('bus': {'channel': x} -> 'bus.channel')."""
+    out = {}
+    for k, v in d.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, dict):
+            out.update(_flatten(v, name + '.'))
+        else:
+            out[name] = v
+    return out
+
+
+def node_config_path(node_name: str) -> str:
+    """config/nodes/<node_name>.yaml (source tree or share/lancelet_ros/config)."""
+    return config_path('nodes', f'{node_name}.yaml')
+
+
+def load_node_yaml(node_name: str, path: str | None = None) -> dict[str, Any]:
+    """The `ros__parameters` of `node_name` (or of '/**') in a params file, flattened.
+
+    `path` defaults to `node_config_path(node_name)`; a missing default file means no
+    overrides, a missing explicit file is an error.
+    """
+    explicit = path is not None
+    path = path or node_config_path(node_name)
+    if not os.path.exists(path):
+        if explicit:
+            raise FileNotFoundError(f'parameter file {path} does not exist')
+        return {}
+    with open(path) as f:
+        doc = yaml.safe_load(f) or {}
+    if not isinstance(doc, dict):
+        # a config error, not a caller's type error: ValueError like every other bad file
+        raise ValueError(f'{path}: expected <node_name>: ros__parameters: ...')  # noqa: TRY004
+    values: dict[str, Any] = {}
+    for key in ('/**', node_name, '/' + node_name):
+        if key in doc:
+            section = doc[key]
+            if not isinstance(section, dict) or 'ros__parameters' not in section:
+                raise ValueError(f'{path}: {key!r} must contain ros__parameters')
+            values.update(_flatten(section['ros__parameters'] or {}))
+    return values
+
+
+def _value_msg(spec: ParamSpec, value: Any) -> Any:
+    """What to hand declare_parameter: a typed ParameterValue for lists (an empty list would
+    otherwise be taken for a byte array), the plain value for scalars."""
+    t, is_list = spec.kind
+    if not is_list:
+        return float(value) if t is float else value
+    v = ParameterValue(type=spec.ros_type)
+    setattr(v, _ARRAY_FIELDS[spec.ros_type], [t(x) for x in value])
+    return v
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec],
+                       params_file: str | None = None) -> dict[str, Any]:
+    """Declare `specs` on `node`, validate them, refuse bad later changes.
+
+    Returns a dict name -> value that stays current when parameters are changed at run time.
+    Raises ValueError naming the parameter, the value and its source for an invalid value, and
+    for a key in the params file that is not in the table (a typo must not pass silently).
+    """
+    specs = list(specs)
+    by_name = {s.name: s for s in specs}
+    if len(by_name) != len(specs):
+        raise ValueError(f'node {node.get_name()!r}: duplicate parameter names in the table')
+    path = params_file or node_config_path(node.get_name())
+    file_values = load_node_yaml(node.get_name(), params_file)
+    known = set(by_name) | {'use_sim_time'}
+    unknown = sorted(set(file_values) - known)
+    if unknown:
+        raise ValueError(f'{path}: unknown parameter(s) {", ".join(unknown)} for node '
+                         f'{node.get_name()!r} (known: {", ".join(sorted(by_name))})')
+    values: dict[str, Any] = {}
+    for spec in specs:
+        value, source = spec.default, 'default'
+        if spec.name in file_values:
+            value, source = file_values[spec.name], path
+            # YAML '1' for a float parameter is a float the user meant
+            t, is_list = spec.kind
+            if t is float and not is_list and isinstance(value, int) \
+                    and not isinstance(value, bool):
+                value = float(value)
+            elif t is float and is_list and isinstance(value, list):
+                value = [float(x) if isinstance(x, int) and not isinstance(x, bool) else x
+                         for x in value]
+        problem = check_value(spec, value)
+        if problem:
+            raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
+                             f'{value!r} (from {source}) {problem}')
+        try:
+            p = node.declare_parameter(spec.name, _value_msg(spec, value), spec.descriptor())
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as e:
+            raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
+                             f'invalid override: {e}') from e
+        final = p.value
+        if isinstance(final, tuple) or (spec.kind[1] and not isinstance(final, list)):
+            final = list(final)
+        problem = check_value(spec, final)
+        if problem:
+            raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
+                             f'{final!r} (from the command line / overrides) {problem}')
+        values[spec.name] = final
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        for prm in params:
+            spec = by_name.get(prm.name)
+            if spec is None:
+                continue
+            v = prm.value
+            if spec.kind[1] and v is not None and not isinstance(v, list):
+                v = list(v)
+            problem = check_value(spec, v)
+            if problem:
+                return SetParametersResult(successful=False,
+                                           reason=f'{prm.name}: {v!r} {problem}')
+        return SetParametersResult(successful=True)
+
+    def after_set(params: list[Parameter]) -> None:
+        for prm in params:
+            if prm.name in by_name:
+                v = prm.value
+                values[prm.name] = list(v) if by_name[prm.name].kind[1] else v
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(after_set)
+    return values
+
+
+def params_yaml(node_name: str, specs: Iterable[ParamSpec]) -> str:
+    """A params file with every default and its description as a comment (for config/nodes)."""
+    lines = [f'{node_name}:', '  ros__parameters:']
+    for s in specs:
+        lines.append(f'    # {s.description}')
+        lines.append(f'    {s.name}: {yaml.safe_dump(s.default, default_flow_style=True).strip()}'
+                     .replace('\n...', ''))
+    return '\n'.join(lines) + '\n'

@@ -1,0 +1,82 @@
+"""Sim time: the plant owns the clock and publishes /clock; every other node runs on it.
+
+A node on sim time (`use_sim_time: true`) needs nothing special beyond three rules:
+- create timers with `node.create_timer` (the node's ROS clock), never on a wall clock: they
+  then fire when /clock crosses their period, at the sim rate however fast sim time runs;
+- stamp a measurement with `now_stamp(node)` (sim time), never `time.time()`;
+- a message derived from a measurement keeps the measurement's stamp (`header.stamp =
+  source.header.stamp`), so a run is reproducible and latency shows in the data.
+
+`ClockPublisher` is the master side: it keeps sim time as integer nanoseconds, publishes
+`rosgraph_msgs/Clock` and puts its own node on that time directly (no round trip).
+"""
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import stamp_from_ns
+
+CLOCK_TOPIC = '/clock'
+
+
+def sim_time_overrides(use_sim_time: bool = True) -> list[Parameter]:
+    """`parameter_overrides` that put a node on sim time (or explicitly on the wall clock)."""
+    return [Parameter('use_sim_time', Parameter.Type.BOOL, bool(use_sim_time))]
+
+
+def uses_sim_time(node: Node) -> bool:
+    return bool(node.get_parameter('use_sim_time').value)
+
+
+def now_ns(node: Node) -> int:
+    """The node's current time (sim time when use_sim_time is set), integer ns."""
+    return node.get_clock().now().nanoseconds
+
+
+def now_stamp(node: Node) -> TimeMsg:
+    """The node's current time as a header stamp."""
+    return stamp_from_ns(now_ns(node))
+
+
+class ClockPublisher:
+    """Owns sim time on `node` and publishes it on /clock.
+
+    The owning node is switched to sim time, and its clock is set directly on each `publish`,
+    so its own timers and stamps follow without waiting for its /clock subscription.
+    """
+
+    def __init__(self, node: Node, start_ns: int = 0, topic: str = CLOCK_TOPIC):
+        if start_ns < 0:
+            raise ValueError(f'sim time must start at >= 0 ns, got {start_ns}')
+        self._node = node
+        self._t_ns = int(start_ns)
+        self._pub = node.create_publisher(Clock, topic, qos.CLOCK_PUBLISHER)
+        if not uses_sim_time(node):
+            node.set_parameters(sim_time_overrides(True))
+        self._set_own_clock()
+
+    @property
+    def now_ns(self) -> int:
+        return self._t_ns
+
+    def stamp(self) -> TimeMsg:
+        return stamp_from_ns(self._t_ns)
+
+    def _set_own_clock(self) -> None:
+        self._node.get_clock().set_ros_time_override(Time(nanoseconds=self._t_ns))
+
+    def publish(self, t_ns: int) -> Clock:
+        """Advance sim time to t_ns (never backwards) and publish it."""
+        t_ns = int(t_ns)
+        if t_ns < self._t_ns:
+            raise ValueError(f'sim time must not go backwards: {t_ns} ns < {self._t_ns} ns')
+        self._t_ns = t_ns
+        self._set_own_clock()
+        msg = Clock(clock=stamp_from_ns(t_ns))
+        self._pub.publish(msg)
+        return msg
