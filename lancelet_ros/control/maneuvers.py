@@ -287,7 +287,7 @@ class TurnInPlace(_Scripted):
     """Thesis 3.5 turn in place: differential side-jet thrust (pure yaw moment, no net surge
     force) until the measured yaw has turned 180 degrees, then a PD holds the new heading."""
     name = 'turn_in_place'
-    default_duration = 30.0
+    default_duration = 12.0    # the turn takes about 7 s on lancelet_4jet, then 5 s of hold
     needs = ('N',)
     angle = math.pi
     kp, kd = 2.0, 2.5      # fraction per rad, fraction per rad/s
@@ -523,8 +523,6 @@ class UserManeuver(Maneuver):
             return (1.0 - f) * self._v[k - 1] + f * self._v[k]
         if k == 0:
             self._enter(t, 'before_first_step')
-            if self._ramp[0]:
-                return np.zeros(len(self.actuators))
             return np.zeros(len(self.actuators))
         self._enter(t, f'step_{k - 1}')
         return self._v[k - 1].copy()

@@ -1,0 +1,157 @@
+"""Manoeuvres: jet roles from the layout (4-jet, 3-jet, fins), and user manoeuvre files."""
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from lancelet_ros.control.maneuvers import (
+    BUILTIN,
+    Allocator,
+    ManeuverError,
+    UserManeuver,
+    make_maneuver,
+)
+from lancelet_ros.model.params import load_vehicle, vehicle_from_dict
+from lancelet_ros.paths import config_path, vehicle_path
+
+
+@pytest.fixture(scope='module')
+def p4():
+    return load_vehicle('lancelet_4jet')
+
+
+def _doc4():
+    with open(vehicle_path('lancelet_4jet')) as f:
+        return yaml.safe_load(f)
+
+
+@pytest.fixture(scope='module')
+def p3():
+    """Three jets at 120 degrees (top, lower port, lower starboard), renamed so no role can
+    come from a name."""
+    doc = _doc4()
+    a = 0.03
+    doc['name'] = 'three_jet'
+    doc['thrusters']['units'] = [
+        {'name': f'pump_{k}', 'direction': [1.0, 0.0, 0.0],
+         'position': [-0.2, a * math.sin(phi), a * math.cos(phi)]}
+        for k, phi in zip('abc', (0.0, 2 * math.pi / 3, -2 * math.pi / 3))]
+    return vehicle_from_dict(doc, 'three_jet')
+
+
+def _wrench(alloc, u):
+    """tau = B T for the static thrust of the commanded duties (zero inflow)."""
+    T = alloc.thrusters.thrust(np.asarray(u[:alloc.n_thr]), np.zeros(6))
+    return alloc.B @ T
+
+
+def test_four_jet_roles_from_geometry(p4):
+    al = Allocator(p4)
+    # nose up = negative M (FLU): the bottom jet (jet3, z < 0) pushes, the top one reverses
+    u = al.command(M=-1.0)
+    assert u[2] > 0.5 and u[0] < -0.5 and abs(u[1]) < 1e-12 and abs(u[3]) < 1e-12
+    # nose to port = positive N: the starboard jet (jet4, y < 0) pushes
+    u = al.command(N=1.0)
+    assert u[3] > 0.5 and u[1] < -0.5
+    # balanced: a pure moment makes no surge force (the thesis's turn at zero speed)
+    for cmd in ({'M': -1.0}, {'N': 1.0}, {'N': -0.4}):
+        tau = _wrench(al, al.command(**cmd))
+        assert abs(tau[0]) < 1e-9
+        axis = 4 if 'M' in cmd else 5
+        assert np.sign(tau[axis]) == np.sign(next(iter(cmd.values())))
+    # free_X lets each jet reach its own limit: more moment than the balanced pair
+    assert abs(_wrench(al, al.command(M=-1.0, free_X=True))[4]) > \
+        abs(_wrench(al, al.command(M=-1.0))[4]) * 1.2
+    np.testing.assert_allclose(al.command(X=1.0), 1.0)
+
+
+def test_three_jet_roles_from_geometry(p3):
+    al = Allocator(p3)
+    for axis, k in (('M', 4), ('N', 5)):
+        for sign in (1.0, -1.0):
+            tau = _wrench(al, al.command(**{axis: sign}))
+            assert np.sign(tau[k]) == sign, (axis, sign, tau)
+            assert abs(tau[0]) < 1e-9
+            other = 5 if k == 4 else 4
+            assert abs(tau[other]) < 1e-9 * max(1.0, abs(tau[k]))
+    assert al.can('M') and al.can('N')
+
+
+def test_fins_serve_the_axis_they_act_on(p4):
+    """A REMUS-like tail: one propeller, a rudder (vertical fins) and an elevator."""
+    doc = _doc4()
+    doc['name'] = 'finned'
+    doc['thrusters']['units'] = [{'name': 'prop', 'position': [-0.2, 0.0, 0.0],
+                                  'direction': [1.0, 0.0, 0.0]}]
+    fin = {'area': 1e-3, 'span': 0.03, 'max_deflection': 0.3}
+    doc['appendages'] = [
+        dict(fin, name='fin_top', position=[-0.2, 0.0, 0.05], span_axis=[0, 0, 1],
+             normal=[0, 1, 0], actuator='rudder'),
+        dict(fin, name='fin_port', position=[-0.2, 0.05, 0.0], span_axis=[0, 1, 0],
+             normal=[0, 0, 1], actuator='elevator'),
+    ]
+    p = vehicle_from_dict(doc, 'finned')
+    al = Allocator(p)
+    assert p.actuators == ['prop', 'rudder', 'elevator']
+    assert not al.can('N') and al.has_fins('N') and al.has_fins('M')
+    u = al.command(X=0.5, M=1.0, N=-1.0)
+    # full authority is the max deflection, each fin on its own axis
+    assert abs(u[1]) == pytest.approx(0.3) and abs(u[2]) == pytest.approx(0.3)
+    # turn-in-place needs zero-speed yaw authority, which fins do not give
+    with pytest.raises(ManeuverError, match='turn_in_place.*N axis'):
+        make_maneuver('turn_in_place', p)
+
+
+def test_builtins_run_on_the_three_jet(p3):
+    for name in BUILTIN:
+        m = make_maneuver(name, p3)
+        assert m.actuators == ['pump_a', 'pump_b', 'pump_c']
+
+
+def test_unknown_maneuver_lists_builtins(p4):
+    with pytest.raises(ManeuverError, match='surge, turn_in_place, pitch_in_place'):
+        make_maneuver('barrel_roll', p4)
+
+
+def test_example_file_loads_and_ramps(p4):
+    m = make_maneuver(config_path('maneuvers', 'example_lancelet_4jet.yaml'), p4)
+    assert m.duration == 16.0 and m.initial_depth == 2.0
+    np.testing.assert_allclose(m(0.0), 0.0)
+    np.testing.assert_allclose(m(1.5), 0.1)          # halfway up the 0 -> 0.2 ramp
+    np.testing.assert_allclose(m(6.5), [0.2, 0.1, 0.2, 0.35])   # held, unlisted kept
+
+
+def _user(p, steps, **extra):
+    return UserManeuver(p, dict(steps=steps, **extra), source='m.yaml')
+
+
+@pytest.mark.parametrize('steps, words', [
+    ([{'t': 0, 'cmd': {'jet9': 0.1}}], ['steps[0].cmd.jet9', 'unknown actuator',
+                                        'jet1, jet2, jet3, jet4']),
+    ([{'t': 0, 'cmd': {'jet1': 0.1}}, {'t': 1, 'cmd': {'jet2': 1.5}}],
+     ['steps[1].cmd.jet2', 'exceeds 1']),
+    ([{'t': 0, 'cmd': {'jet1': float('nan')}}], ['steps[0].cmd.jet1', 'finite']),
+    ([{'t': 0, 'cmd': {'jet1': 'fast'}}], ['steps[0].cmd.jet1', 'number']),
+    ([{'t': 2, 'cmd': {}}, {'t': 1, 'cmd': {}}], ['steps[1].t', 'previous']),
+    ([{'t': -1, 'cmd': {}}], ['steps[0].t']),
+    ([{'cmd': {'jet1': 0.1}}], ['steps[0].t', 'number']),
+    ([{'t': 0, 'cmd': {}, 'hold': 3}], ['steps[0]', 'unknown key `hold`']),
+    ([{'t': 0, 'cmd': [0.1, 0.2]}], ['steps[0].cmd', 'mapping']),
+    ([], ['steps', 'non-empty']),
+])
+def test_user_maneuver_errors_name_step_and_key(p4, steps, words):
+    with pytest.raises(ManeuverError) as err:
+        _user(p4, steps)
+    for w in words:
+        assert w in str(err.value), (w, str(err.value))
+    assert 'm.yaml' in str(err.value)
+
+
+def test_user_maneuver_file_errors(p4, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('steps: [ {t: 0, cmd: {jet1: 0.1}\n')
+    with pytest.raises(ManeuverError, match='bad.yaml.*YAML'):
+        make_maneuver(str(bad), p4)
+    with pytest.raises(FileNotFoundError, match='nope.yaml'):
+        make_maneuver(str(tmp_path / 'nope.yaml'), p4)
