@@ -1,0 +1,225 @@
+"""Bounded thrust allocation: desired wrench tau (6,) -> per-jet thrust T (n,) -> duty (n,).
+
+The jets give tau = B T (model/thrusters.py, DESIGN.md 3.1.2). Each jet's thrust is boxed,
+T_i in [-reverse_max_i, forward_max_i], and the layout reaches only some DOFs (the 4-jet Lancelet:
+surge X, pitch M, yaw N; roll K only with pump reaction torque). The allocator solves
+
+    min_T  || W (B_c T - tau_c) ||^2 + eps || T ||^2     s.t.  lo <= T <= hi
+
+over the controllable rows c: W weights the DOFs (moments first: a saturated request gives up
+surge before pitch and yaw), eps picks the smallest thrust among equal wrenches (the 4-jet's
+null space). It is a strictly convex box-constrained QP; `solve_box_qp` is a primal active-set
+method (Nocedal & Wright, Numerical Optimization, algorithm 16.3, for bounds), warm-started from
+the previous active set, which finishes in one or two linear solves at the loop rate.
+`scipy.optimize.lsq_linear` solves the same problem as the reference in the tests.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+DOF_NAMES = ('X', 'Y', 'Z', 'K', 'M', 'N')
+
+
+def solve_box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 x0: np.ndarray | None = None, max_iter: int = 100,
+                 tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray, int]:
+    """min 1/2 x'Hx - g'x subject to lo <= x <= hi, H symmetric positive definite.
+
+    Returns (x, state, iterations): state_i is -1 at the lower bound, +1 at the upper, 0 free.
+    x0 (feasible after clipping) warm-starts the working set.
+    """
+    n = g.shape[0]
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
+    np.clip(x, lo, hi, out=x)
+    state = np.zeros(n, dtype=np.int8)
+    state[x <= lo] = -1
+    state[x >= hi] = 1
+    state[lo >= hi] = 1                  # a pinned variable stays fixed
+    scale = max(float(np.max(np.abs(np.diag(H)))), 1e-300)
+    for it in range(1, max_iter + 1):
+        free = state == 0
+        if free.any():
+            fx = ~free
+            rhs = g[free] - H[np.ix_(free, fx)] @ x[fx] if fx.any() else g[free]
+            target = np.linalg.solve(H[np.ix_(free, free)], rhs)
+            p = target - x[free]
+        else:
+            p = np.zeros(0)
+        if not p.size or np.max(np.abs(p)) <= 1e-13 * (1.0 + np.max(np.abs(x))):
+            # stationary on the working set: check the bound multipliers (the gradient's sign)
+            grad = H @ x - g
+            lam = np.where(state == -1, grad, -grad)
+            lam[state == 0] = np.inf
+            lam[lo >= hi] = np.inf
+            j = int(np.argmin(lam))
+            if lam[j] >= -tol * scale * (1.0 + np.max(np.abs(x))):
+                return x, state, it
+            state[j] = 0                  # release the most violated bound
+            continue
+        # step toward the working-set optimum until the first bound blocks it
+        idx = np.flatnonzero(free)
+        xf = x[idx]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            room = np.where(p > 0, (hi[idx] - xf) / p, np.where(p < 0, (lo[idx] - xf) / p,
+                                                                 np.inf))
+        k = int(np.argmin(room))
+        if room[k] >= 1.0:
+            x[idx] = target
+        else:
+            alpha = max(float(room[k]), 0.0)
+            x[idx] = xf + alpha * p
+            j = idx[k]
+            state[j] = 1 if p[k] > 0 else -1
+            x[j] = hi[j] if p[k] > 0 else lo[j]
+    raise RuntimeError(f'box QP did not converge in {max_iter} iterations')
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """One allocation: thrust (N), the wrench it makes, and which jets sit on a bound."""
+    thrust: np.ndarray          # (n,) N
+    wrench: np.ndarray          # (6,) B T, N and N m, body FLU
+    saturated: np.ndarray       # (n,) bool
+    iterations: int
+
+
+class Allocator:
+    """Weighted, box-bounded least-squares allocation for a fixed B (6, n).
+
+    weights: (6,) per-DOF weight on the wrench error (1/N for forces, 1/(N m) for moments);
+    eps: thrust regularisation relative to the largest squared weighted column norm.
+    """
+
+    def __init__(self, B: np.ndarray, weights: Sequence[float], eps: float = 1e-6,
+                 tol_rows: float = 1e-9):
+        B = np.asarray(B, dtype=float)
+        if B.ndim != 2 or B.shape[0] != 6 or B.shape[1] < 1 or not np.all(np.isfinite(B)):
+            raise ValueError(f'B must be a finite (6, n) matrix, got shape {B.shape}')
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f'weights must be 6 non-negative finite numbers, got {weights!r}')
+        if not (np.isfinite(eps) and eps > 0):
+            raise ValueError(f'eps must be positive, got {eps!r}')
+        self.B = B
+        self.n = B.shape[1]
+        # the DOFs this layout can push at all: rows of B that are not zero
+        self.dofs = np.flatnonzero(np.max(np.abs(B), axis=1) > tol_rows * np.max(np.abs(B)))
+        self.weights = w
+        Bc = B[self.dofs]
+        WB = w[self.dofs, None] * Bc
+        self._WB = WB
+        self._W2B_T = (w[self.dofs, None] * WB).T        # B_c' W^2, (n, k)
+        self.eps = float(eps) * max(float(np.max(np.sum(WB * WB, axis=0))), 1e-300)
+        self.H = WB.T @ WB + self.eps * np.eye(self.n)
+        self._H_inv = np.linalg.inv(self.H)
+        self._x: np.ndarray | None = None
+
+    @property
+    def dof_names(self) -> list[str]:
+        return [DOF_NAMES[i] for i in self.dofs]
+
+    def least_squares_form(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) with the same optimum: min ||A T - b||^2 (for scipy.optimize.lsq_linear)."""
+        tau = np.asarray(tau, dtype=float)
+        A = np.vstack([self._WB, np.sqrt(self.eps) * np.eye(self.n)])
+        b = np.concatenate([self.weights[self.dofs] * tau[self.dofs], np.zeros(self.n)])
+        return A, b
+
+    def allocate(self, tau: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> Allocation:
+        """Thrust (n,) for the desired wrench tau (6,) within lower <= T <= upper (N)."""
+        tau = np.asarray(tau, dtype=float)
+        lo = np.asarray(lower, dtype=float)
+        hi = np.asarray(upper, dtype=float)
+        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f'wrench must be 6 finite numbers, got {tau!r}')
+        if lo.shape != (self.n,) or hi.shape != (self.n,) or not (
+                np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo > hi):
+            raise ValueError(f'thrust bounds must be {self.n} finite pairs with lower <= upper, '
+                             f'got {lower!r}, {upper!r}')
+        g = self._W2B_T @ tau[self.dofs]
+        x = self._H_inv @ g
+        if np.all(x >= lo) and np.all(x <= hi):
+            # inside the box the unconstrained optimum is the answer: one product
+            self._x = None
+            return Allocation(thrust=x, wrench=self.B @ x, saturated=np.zeros(self.n, bool),
+                              iterations=0)
+        # saturated: warm start from the last saturated set, else from the clipped optimum
+        x, state, it = solve_box_qp(self.H, g, lo, hi, x0=x if self._x is None else self._x)
+        x = np.clip(x, lo, hi)              # exact bounds whatever the rounding
+        self._x = x
+        return Allocation(thrust=x, wrench=self.B @ x, saturated=state != 0, iterations=it)
+
+    def reset(self) -> None:
+        """Forget the warm start (after a stop)."""
+        self._x = None
+
+
+def default_weights(B: np.ndarray, moment_priority: float = 30.0) -> np.ndarray:
+    """Per-DOF weights: forces 1/N, moments moment_priority / arm (1/(N m)).
+
+    arm is the largest moment per newton of one jet, so a moment error is weighed as the
+    jet force that would make it, times the priority: pitch and yaw win over surge.
+    """
+    B = np.asarray(B, dtype=float)
+    arm = float(np.max(np.linalg.norm(B[3:], axis=0)))
+    if not arm > 0.0:
+        arm = 1.0
+    return np.array([1.0, 1.0, 1.0] + [moment_priority / arm] * 3)
+
+
+class JetAllocator:
+    """Allocation for a vehicle file's thrusters: wrench -> thrust -> duty, through the
+    thruster law of model/thrusters.py (B, the reach of each curve at the current inflow, and
+    the inverse curve)."""
+
+    def __init__(self, params, weights: Sequence[float] | None = None,
+                 moment_priority: float = 30.0, eps: float = 1e-6):
+        from lancelet_ros.model import thrusters as thr
+        self._thr = thr
+        self.params = params
+        self.thrusters = thr.ThrusterSet(params)
+        self.n = self.thrusters.n
+        B = self.thrusters.B
+        w = default_weights(B, moment_priority) if weights is None else weights
+        self.allocator = Allocator(B, w, eps=eps)
+        self.B = B
+        self.dofs = self.allocator.dofs
+        self.thrust_floor = 1e-6 * float(np.max(self.thrust_bounds()[1]))
+
+    def inflow(self, nu_r: np.ndarray | None) -> np.ndarray:
+        """Axial inflow (n,) m/s at each jet for the body velocity relative to the water."""
+        if nu_r is None:
+            return np.zeros(self.n)
+        nu_r = np.asarray(nu_r, dtype=float)
+        return np.array([self._thr.axial_inflow(t, nu_r) for t in self.thrusters.thrusters])
+
+    def thrust_bounds(self, u_in: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) reachable thrust (n,), N: full reverse and full forward duty."""
+        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
+        V = self.thrusters.supply_voltage
+        rho = self.thrusters.rho
+        lo = np.empty(self.n)
+        hi = np.empty(self.n)
+        for i, t in enumerate(self.thrusters.thrusters):
+            hi[i] = self._thr.inflow_thrust(self._thr.static_thrust(t, 1.0, V), u_in[i], rho,
+                                            t.nozzle_area)
+            lo[i] = self._thr.inflow_thrust(self._thr.static_thrust(t, -1.0, V), u_in[i], rho,
+                                            t.nozzle_area)
+        return lo, hi
+
+    def allocate(self, tau: np.ndarray, nu_r: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, Allocation]:
+        """(duty (n,) in [-1, 1], the allocation) for the desired wrench tau (6,)."""
+        u_in = self.inflow(nu_r)
+        lo, hi = self.thrust_bounds(u_in)
+        a = self.allocator.allocate(tau, lo, hi)
+        # a rounding residue (1e-14 N) is no request: it must not lift the duty to the deadband
+        T = np.where(np.abs(a.thrust) < self.thrust_floor, 0.0, a.thrust)
+        duty = self.thrusters.duty_for_thrust(T, u_in)
+        return np.clip(duty, -1.0, 1.0), a
+
+    def reset(self) -> None:
+        self.allocator.reset()

@@ -1,0 +1,302 @@
+"""Closed-loop depth, pitch, heading and speed control for a finless jet vehicle.
+
+The 4-jet Lancelet's jets all push along +x, so the only way to change depth is to fly: an outer
+depth loop commands pitch, an inner pitch loop commands the pitch moment M; heading is held by the
+yaw moment N (differential side jets), speed by the surge force X (common thrust). The output
+is the desired body wrench tau = [X, Y, Z, K, M, N] (N, N m) for the allocator.
+
+Attitude comes as a quaternion. Pitch and heading are measured from the body x axis (see
+setpoint.heading_pitch), which is well defined through the pole; the heading loop fades out as
+the nose nears vertical (its error is then meaningless and the body z moment no longer turns the
+heading) and keeps only rate damping.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lancelet_ros.control.setpoint import Estimate, Setpoint, heading_pitch, wrap_angle
+
+
+def _check_gain(name: str, v: float) -> float:
+    v = float(v)
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f'{name} must be a finite non-negative number, got {v!r}')
+    return v
+
+
+def _check_dt(dt: float) -> float:
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f'dt must be a positive finite time step in s, got {dt!r}')
+    return float(dt)
+
+
+class PID:
+    """u = kp e + ki int(e) + kd e_dot + feedforward, clipped to [out_min, out_max].
+
+    Anti-windup by conditional integration: the integral does not grow while the output is
+    saturated in the direction the error pushes; it is also kept within +-i_limit (in output
+    units, i.e. ki * int(e)). e_dot is the caller's (e.g. minus a measured rate, which avoids the
+    derivative kick of a setpoint step); without it the error is differenced.
+    """
+
+    def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0,
+                 out_min: float = -math.inf, out_max: float = math.inf,
+                 i_limit: float = math.inf):
+        self.kp = _check_gain('kp', kp)
+        self.ki = _check_gain('ki', ki)
+        self.kd = _check_gain('kd', kd)
+        if not out_min < out_max:
+            raise ValueError(f'out_min must be below out_max, got {out_min!r}, {out_max!r}')
+        self.out_min, self.out_max = float(out_min), float(out_max)
+        if not i_limit >= 0:
+            raise ValueError(f'i_limit must be non-negative, got {i_limit!r}')
+        self.i_limit = float(i_limit)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0            # ki * int(e), output units
+        self._last_error: float | None = None
+
+    def update(self, error: float, dt: float, error_rate: float | None = None,
+               feedforward: float = 0.0, integrate: bool = True) -> float:
+        dt = _check_dt(dt)
+        if error_rate is None:
+            error_rate = 0.0 if self._last_error is None else (error - self._last_error) / dt
+        self._last_error = error
+        u_pd = self.kp * error + self.kd * error_rate + feedforward
+        u = u_pd + self.integral
+        if integrate and self.ki > 0.0:
+            trial = self.integral + self.ki * error * dt
+            trial = min(max(trial, -self.i_limit), self.i_limit)
+            u_trial = u_pd + trial
+            pushing_out = (u_trial > self.out_max and trial > self.integral) or (
+                u_trial < self.out_min and trial < self.integral)
+            if not pushing_out:
+                self.integral = trial
+                u = u_trial
+        return min(max(u, self.out_min), self.out_max)
+
+
+def second_order_gains(J: float, wn: float, zeta: float = 0.9,
+                       integral_ratio: float = 0.2) -> tuple[float, float, float]:
+    """(kp, ki, kd) placing J theta_ddot = M on wn (rad/s), damping zeta; ki = ratio * wn * kp."""
+    for name, v in (('J', J), ('wn', wn), ('zeta', zeta)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f'{name} must be positive, got {v!r}')
+    kp = J * wn * wn
+    return kp, integral_ratio * wn * kp, 2.0 * zeta * wn * J
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and limits; SI units. Defaults suit the 4-jet Lancelet file (see `for_vehicle`)."""
+    # inner pitch loop: moment per rad, per rad s, per rad/s
+    # (second_order_gains(J=0.0486 kg m^2, the 4-jet's M_qq with added mass, wn=3 rad/s): fast
+    # enough to beat the Munk moment at cruise, slow enough for the 0.15 s pump lag)
+    pitch_kp: float = 0.437
+    pitch_ki: float = 0.262
+    pitch_kd: float = 0.262
+    pitch_i_limit: float = 0.03          # N m
+    gravity_feedforward: bool = True     # cancel the CG-below-CB moment of the actual attitude
+    # outer depth loop: pitch per m of depth error
+    depth_kp: float = 1.5                # rad/m
+    depth_ki: float = 0.3                # rad/(m s): the trim pitch of a heavy or light hull
+    depth_kd: float = 2.0                # rad/(m/s)
+    depth_pitch_limit: float = math.radians(30.0)
+    depth_i_limit: float = math.radians(30.0)
+    depth_min_speed: float = 0.05        # m/s: below it the depth integral is frozen
+    # heading loop
+    heading_kp: float = 0.437
+    heading_ki: float = 0.262
+    heading_kd: float = 0.262
+    heading_i_limit: float = 0.02        # N m
+    heading_fade_start: float = math.radians(60.0)   # |pitch| where the heading loop fades out
+    heading_fade_end: float = math.radians(80.0)     # |pitch| beyond which only damping is left
+    # speed loop: force per m/s of speed error
+    speed_kp: float = 4.0
+    speed_ki: float = 1.0
+    speed_i_limit: float = 2.0           # N
+    drag_feedforward: float = 0.0        # N/(m/s)^2: X = c u_ref |u_ref| (0: integral does it)
+    # roll damping (used only where the layout makes a roll moment)
+    roll_kp: float = 0.01
+    roll_kd: float = 0.005
+    # reference rate limits (a step of 180 degrees becomes a ramp the loops can follow)
+    max_pitch_rate: float = math.radians(30.0)       # rad/s
+    max_heading_rate: float = math.radians(30.0)     # rad/s
+    max_depth_rate: float = 0.1                      # m/s (0.3 m/s cruise at 20 degrees)
+    # output limits (N, N m); the allocator saturates anyway, these bound the integrators
+    max_surge_force: float = 4.6
+    min_surge_force: float = -2.76
+    max_pitch_moment: float = 0.055
+    max_yaw_moment: float = 0.055
+
+    @classmethod
+    def for_vehicle(cls, M: np.ndarray, wn: float = 3.0, zeta: float = 0.9,
+                    moment_limit: float | None = None, **changes) -> ControllerConfig:
+        """Pitch and heading gains placed on wn (rad/s) for the mass matrix M (6, 6) of
+        model/vehicle.py (M_RB + M_A); other fields from `changes`."""
+        M = np.asarray(M, dtype=float)
+        kp, ki, kd = second_order_gains(float(M[4, 4]), wn, zeta)
+        kpn, kin, kdn = second_order_gains(float(M[5, 5]), wn, zeta)
+        g = {'pitch_kp': kp, 'pitch_ki': ki, 'pitch_kd': kd,
+             'heading_kp': kpn, 'heading_ki': kin, 'heading_kd': kdn}
+        if moment_limit is not None:
+            g.update(max_pitch_moment=moment_limit, max_yaw_moment=moment_limit)
+        g.update(changes)
+        return cls(**g)
+
+
+class RateLimiter:
+    """Moves a reference toward its target at most `rate` per second (angles: wrap=True)."""
+
+    def __init__(self, rate: float, wrap: bool = False):
+        self.rate = _check_gain('rate', rate)
+        self.wrap = wrap
+        self.value: float | None = None
+
+    def reset(self, value: float | None = None) -> None:
+        self.value = value
+
+    def update(self, target: float, dt: float) -> float:
+        if self.value is None:
+            self.value = target
+            return target
+        diff = wrap_angle(target - self.value) if self.wrap else target - self.value
+        step = min(max(diff, -self.rate * dt), self.rate * dt)
+        self.value = wrap_angle(self.value + step) if self.wrap else self.value + step
+        return self.value
+
+
+@dataclass
+class ControlOutput:
+    """One step of the autopilot: the wrench and the intermediate commands, for logging."""
+    tau: np.ndarray                      # (6,) N, N m, body
+    pitch_command: float | None          # rad, from the depth loop or the setpoint ramp
+    heading_command: float | None        # rad
+    heading_weight: float                # 1: heading loop fully on, 0: damping only
+    errors: dict
+
+
+class Autopilot:
+    """Depth (through pitch), pitch, heading and speed loops -> desired wrench tau (6,).
+
+    restoring: callable q -> g(q) (6,), the model's restoring term (see `restoring_function`),
+    for the gravity feedforward of the pitch and roll moments; None disables it.
+    """
+
+    def __init__(self, config: ControllerConfig = ControllerConfig(), restoring=None):
+        c = config
+        self.config = c
+        self.restoring = restoring if c.gravity_feedforward else None
+        self.pitch_pid = PID(c.pitch_kp, c.pitch_ki, c.pitch_kd, -c.max_pitch_moment,
+                             c.max_pitch_moment, c.pitch_i_limit)
+        self.depth_pid = PID(c.depth_kp, c.depth_ki, c.depth_kd, -c.depth_pitch_limit,
+                             c.depth_pitch_limit, c.depth_i_limit)
+        self.heading_pid = PID(c.heading_kp, c.heading_ki, c.heading_kd, -c.max_yaw_moment,
+                               c.max_yaw_moment, c.heading_i_limit)
+        self.speed_pid = PID(c.speed_kp, c.speed_ki, 0.0, c.min_surge_force, c.max_surge_force,
+                             c.speed_i_limit)
+        self.pitch_ref = RateLimiter(c.max_pitch_rate)
+        self.heading_ref = RateLimiter(c.max_heading_rate, wrap=True)
+        self.depth_ref = RateLimiter(c.max_depth_rate)
+
+    def reset(self) -> None:
+        for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):
+            p.reset()
+        for r in (self.pitch_ref, self.heading_ref, self.depth_ref):
+            r.reset()
+
+    def update(self, setpoint: Setpoint, est: Estimate, dt: float) -> ControlOutput:
+        """Wrench for one control step of dt seconds."""
+        c = self.config
+        dt = _check_dt(dt)
+        R = est.R
+        heading, pitch, horizontal = heading_pitch(R)
+        p_rate, q_rate, r_rate = (float(v) for v in est.omega)
+        tau = np.zeros(6)
+        errors = {}
+        pitch_cmd = None
+        # depth -> pitch (forward flight: depth rate = u sin(pitch), nose down positive)
+        if setpoint.depth is not None:
+            if self.depth_ref.value is None:
+                self.depth_ref.reset(est.depth)
+            d_prev = self.depth_ref.value
+            d_ref = self.depth_ref.update(setpoint.depth, dt)
+            d_ref_rate = (d_ref - d_prev) / dt     # the ramp's rate: damp the tracking error
+            e_d = d_ref - est.depth
+            errors['depth'] = setpoint.depth - est.depth
+            # flying backwards reverses the pitch-to-depth-rate sign
+            sign = -1.0 if est.speed < -c.depth_min_speed else 1.0
+            pitch_cmd = sign * self.depth_pid.update(
+                e_d, dt, error_rate=d_ref_rate - est.depth_rate,
+                integrate=abs(est.speed) >= c.depth_min_speed)
+            self.pitch_ref.reset(pitch_cmd)
+        else:
+            self.depth_pid.reset()
+            self.depth_ref.reset()
+            if setpoint.pitch is not None:
+                if self.pitch_ref.value is None:
+                    self.pitch_ref.reset(pitch)
+                pitch_cmd = self.pitch_ref.update(setpoint.pitch, dt)
+            else:
+                self.pitch_ref.reset()
+        # g(q) sits on the left of M nu_dot + ... + g(q) = tau: adding g's moments cancels the
+        # CG-below-CB pair at the actual attitude
+        g_moment = self.restoring(est.q)[3:] if self.restoring is not None else np.zeros(3)
+        if pitch_cmd is not None:
+            e_p = pitch_cmd - pitch               # pitch lies in [-pi/2, pi/2]: no wrap
+            errors['pitch'] = e_p
+            # pitch rate = q cos(roll) - r sin(roll) (ZYX); near level roll it is q
+            tau[4] = self.pitch_pid.update(e_p, dt, error_rate=-q_rate,
+                                           feedforward=float(g_moment[1]))
+        else:
+            self.pitch_pid.reset()
+        # heading: full loop while the nose is well off vertical, then damping only
+        lo, hi = math.cos(c.heading_fade_end), math.cos(c.heading_fade_start)
+        weight = min(max((horizontal - lo) / (hi - lo), 0.0), 1.0)
+        heading_cmd = None
+        if setpoint.heading is not None:
+            if self.heading_ref.value is None:
+                self.heading_ref.reset(heading if weight > 0 else setpoint.heading)
+            heading_cmd = self.heading_ref.update(setpoint.heading, dt)
+            e_h = wrap_angle(heading_cmd - heading) if weight > 0 else 0.0
+            errors['heading'] = wrap_angle(setpoint.heading - heading) if weight > 0 else 0.0
+            # body z moment turns the heading by cos(pitch): scale up, bounded, while it works
+            gain = weight / max(horizontal, hi)
+            if weight < 1.0:
+                self.heading_pid.integral *= weight
+            N = self.heading_pid.update(gain * e_h, dt, error_rate=-r_rate,
+                                        integrate=weight >= 1.0)
+            tau[5] = N
+        else:
+            self.heading_pid.reset()
+            self.heading_ref.reset()
+        # speed through the water by common thrust
+        if setpoint.speed is not None:
+            e_u = setpoint.speed - est.speed
+            errors['speed'] = e_u
+            ff = c.drag_feedforward * setpoint.speed * abs(setpoint.speed)
+            tau[0] = self.speed_pid.update(e_u, dt, error_rate=0.0, feedforward=ff)
+        else:
+            self.speed_pid.reset()
+        # roll: hold wings level by damping and the roll angle (only layouts with a K row act)
+        if pitch_cmd is not None or heading_cmd is not None:
+            roll = math.atan2(R[2, 1], R[2, 2]) if horizontal > lo else 0.0
+            tau[3] = -c.roll_kp * roll - c.roll_kd * p_rate + float(g_moment[0])
+        return ControlOutput(tau=tau, pitch_command=pitch_cmd, heading_command=heading_cmd,
+                             heading_weight=weight, errors=errors)
+
+
+def restoring_function(params):
+    """q -> g(q) (6,), N and N m: the restoring term of the model (model/restoring.py), which
+    the pitch and roll loops add to cancel the CG-below-CB moment at the actual attitude."""
+    from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
+    W, B = weight_and_buoyancy(params)
+    r_G = np.asarray(params.mass.r_G, dtype=float)
+
+    def g_of_q(q: np.ndarray) -> np.ndarray:
+        return restoring_force(q, W, B, r_G)
+    return g_of_q
