@@ -4,9 +4,9 @@ import os
 import signal
 import time
 
-from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu

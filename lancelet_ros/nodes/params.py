@@ -30,7 +30,6 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
-    ParameterValue,
     SetParametersResult,
 )
 from rclpy.exceptions import (
@@ -49,10 +48,6 @@ _ARRAY_TYPES = {bool: ParameterType.PARAMETER_BOOL_ARRAY,
                 int: ParameterType.PARAMETER_INTEGER_ARRAY,
                 float: ParameterType.PARAMETER_DOUBLE_ARRAY,
                 str: ParameterType.PARAMETER_STRING_ARRAY}
-_ARRAY_FIELDS = {ParameterType.PARAMETER_BOOL_ARRAY: 'bool_array_value',
-                 ParameterType.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
-                 ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
-                 ParameterType.PARAMETER_STRING_ARRAY: 'string_array_value'}
 
 
 @dataclass(frozen=True)
@@ -190,15 +185,18 @@ def load_node_yaml(node_name: str, path: str | None = None) -> dict[str, Any]:
     return values
 
 
-def _value_msg(spec: ParamSpec, value: Any) -> Any:
-    """What to hand declare_parameter: a typed ParameterValue for lists (an empty list would
-    otherwise be taken for a byte array), the plain value for scalars."""
+def _declare_args(spec: ParamSpec, value: Any) -> tuple:
+    """(value, descriptor) for declare_parameter. rclpy takes the type of an empty list for a
+    byte array, so an empty list default is declared dynamically typed; check_value still holds
+    its elements to item_type."""
     t, is_list = spec.kind
+    descriptor = spec.descriptor()
     if not is_list:
-        return float(value) if t is float else value
-    v = ParameterValue(type=spec.ros_type)
-    setattr(v, _ARRAY_FIELDS[spec.ros_type], [t(x) for x in value])
-    return v
+        return (float(value) if t is float else value), descriptor
+    value = [t(x) for x in value]
+    if not value:
+        descriptor.dynamic_typing = True
+    return value, descriptor
 
 
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
@@ -238,7 +236,7 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
             raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
                              f'{value!r} (from {source}) {problem}')
         try:
-            p = node.declare_parameter(spec.name, _value_msg(spec, value), spec.descriptor())
+            p = node.declare_parameter(spec.name, *_declare_args(spec, value))
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterException) as e:
             raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
@@ -285,3 +283,10 @@ def params_yaml(node_name: str, specs: Iterable[ParamSpec]) -> str:
         lines.append(f'    {s.name}: {yaml.safe_dump(s.default, default_flow_style=True).strip()}'
                      .replace('\n...', ''))
     return '\n'.join(lines) + '\n'
+
+
+COMMON_PARAMS = [
+    ParamSpec('diagnostics_period', 1.0, "period of the node's /diagnostics status (s)",
+              range=(0.01, 60.0)),
+]
+"""Parameters every lancelet node declares (after its own table): `PARAMS + COMMON_PARAMS`."""
