@@ -39,6 +39,7 @@ except ImportError:          # pragma: no cover - numba is pinned in requirement
 
 # parameter tuple layout (floats, so one compiled kernel serves every setting)
 _P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY = range(12)
+_BIAS_ERROR_MAX = 0.05      # rad: above this correction error the bias is not integrated
 # state tuple: qw qx qy qz bx by bz t_run t_rejected initialised
 _N_STATE = 10
 
@@ -156,10 +157,13 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     ex = wa * eax + wm * emx
     ey = wa * eay + wm * emy
     ez = wa * eaz + wm * emz
-    bl = p[_P_BL]
-    bx = min(bl, max(-bl, bx - ki * ex * dt))
-    by = min(bl, max(-bl, by - ki * ey * dt))
-    bz = min(bl, max(-bl, bz - ki * ez * dt))
+    # anti-windup: learn the bias only in the small-error (linear) regime, so a large initial
+    # error is removed by the proportional term and not stored as a false bias
+    if ex * ex + ey * ey + ez * ez < _BIAS_ERROR_MAX * _BIAS_ERROR_MAX:
+        bl = p[_P_BL]
+        bx = min(bl, max(-bl, bx - ki * ex * dt))
+        by = min(bl, max(-bl, by - ki * ey * dt))
+        bz = min(bl, max(-bl, bz - ki * ez * dt))
     wx = gx - bx + ka * eax + km * emx
     wy = gy - by + ka * eay + km * emy
     wz = gz - bz + ka * eaz + km * emz
@@ -256,9 +260,9 @@ class ComplementaryFilter:
 
     # -- settings (each rejects a bad value with a message naming it) --
     def set_gains(self, kp_acc: float, kp_mag: float, ki: float) -> None:
-        self._p[_P_KA] = _check('kp_acc', kp_acc)
-        self._p[_P_KM] = _check('kp_mag', kp_mag)
-        self._p[_P_KI] = _check('ki', ki)
+        # all checked before any is set, so a rejected call changes nothing
+        ka, km, ki = _check('kp_acc', kp_acc), _check('kp_mag', kp_mag), _check('ki', ki)
+        self._p[_P_KA], self._p[_P_KM], self._p[_P_KI] = ka, km, ki
 
     def set_acc_gate(self, lo: float, hi: float) -> None:
         lo = _check('acc_gate lower bound', lo)

@@ -1,0 +1,105 @@
+"""Depth Kalman filter (spike rejection, ramp tracking, NaN, port offset) and pitot speed."""
+import numpy as np
+import pytest
+import yaml
+
+from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
+from lancelet_ros.model import quaternion as Q
+from lancelet_ros.paths import vehicle_path
+
+P_ATM, RHO, G = 101325.0, 1000.0, 9.81
+RATE = 50.0
+
+
+@pytest.fixture(scope='module')
+def vehicle():
+    with open(vehicle_path('lancelet_4jet')) as f:
+        return yaml.safe_load(f)
+
+
+def pressures(depth, seed=0, sigma=21.2):
+    """Static pressure of a port at the CB, with the port's datasheet white noise (Pa)."""
+    rng = np.random.default_rng(seed)
+    return P_ATM + RHO * G * depth + rng.normal(0.0, sigma, depth.size)
+
+
+def make(vehicle, **kw):
+    spec = dict(vehicle['sensors']['static_port'], position=[0.0, 0.0, 0.0])
+    return DepthFilter.from_spec(spec, vehicle['environment'], vehicle['fluid'], **kw)
+
+
+def test_tracks_a_ramp_in_depth_and_its_rate(vehicle):
+    t = np.arange(0.0, 40.0, 1.0 / RATE)
+    depth = 0.5 + np.clip(0.2 * (t - 5.0), 0.0, 4.0)     # dive at 0.2 m/s from 5 s to 25 s
+    out = make(vehicle).filter(t, pressures(depth))
+    steady = (t > 10.0) & (t < 25.0)
+    assert np.max(np.abs(out[steady, 0] - depth[steady])) < 0.02     # 2 cm
+    assert np.max(np.abs(out[steady, 1] - 0.2)) < 0.05                # 5 cm/s
+    assert np.max(np.abs(out[t > 32.0, 1])) < 0.05                    # stopped again
+
+
+def test_a_single_spike_is_rejected_and_counted(vehicle):
+    t = np.arange(0.0, 20.0, 1.0 / RATE)
+    depth = np.full(t.size, 1.0)
+    p = pressures(depth, seed=1)
+    p[500] = np.nan
+    missing = make(vehicle).filter(t, p)                # the same run with that sample lost
+    p[500] = P_ATM + RHO * G * 1.5                      # half a metre spike, one sample
+    f = make(vehicle)
+    out = f.filter(t, p)
+    assert f.rejected == 1
+    # a rejected spike leaves exactly what a lost sample leaves: it did not pass through
+    np.testing.assert_allclose(out, missing, atol=1e-12)
+    assert np.max(np.abs(out[:, 0] - 1.0)) < 0.01
+
+
+def test_a_real_step_is_followed_after_the_gate_gives_up(vehicle):
+    t = np.arange(0.0, 20.0, 1.0 / RATE)
+    depth = np.where(t < 10.0, 1.0, 1.5)               # e.g. a sensor re-zeroed
+    f = make(vehicle, max_rejections=10)
+    out = f.filter(t, pressures(depth, seed=2))
+    assert f.rejected >= 10
+    assert abs(out[-1, 0] - 1.5) < 0.02
+
+
+def test_nan_samples_are_skipped(vehicle):
+    t = np.arange(0.0, 10.0, 1.0 / RATE)
+    p = pressures(np.full(t.size, 2.0), seed=3)
+    p[100:110] = np.nan
+    f = make(vehicle)
+    out = f.filter(t, p)
+    assert f.nan_skipped == 10 and np.all(np.isfinite(out))
+    assert abs(out[-1, 0] - 2.0) < 0.01
+
+
+def test_port_offset_is_removed_with_the_attitude():
+    r_port = np.array([0.10, 0.0, 0.035])
+    q = Q.from_euler(0.0, -np.pi / 2, 0.0)              # vertical, nose up: port 10 cm above CB
+    port_depth = 1.0 - Q.rotate(q, r_port)[2]
+    f = DepthFilter(P_ATM, RHO, G, r_port)
+    assert f.measured_depth(P_ATM + RHO * G * port_depth, q) == pytest.approx(1.0, abs=1e-12)
+    assert f.measured_depth(P_ATM + RHO * G * port_depth) == pytest.approx(0.9, abs=1e-9)
+
+
+@pytest.mark.parametrize('kw,match', [({'rho': -1.0}, 'rho'), ({'gate': 0.0}, 'gate'),
+                                      ({'sigma_p': float('nan')}, 'sigma_p'),
+                                      ({'max_rejections': 0}, 'max_rejections')])
+def test_bad_settings_raise_naming_them(kw, match):
+    args = {'p_atm': P_ATM, 'rho': RHO, 'gravity': G, **kw}
+    with pytest.raises(ValueError, match=match):
+        DepthFilter(**args)
+
+
+def test_pitot_speed_with_port_heights_and_smoothing():
+    r_pitot, r_static = np.array([0.25, 0.0, 0.0]), np.array([0.10, 0.0, 0.035])
+    s = PitotSpeed(RHO, G, r_pitot, r_static, tau=0.2)
+    q = Q.IDENTITY
+    # level: the pitot port is 3.5 cm deeper than the static port
+    p_s = P_ATM + RHO * G * (1.0 - 0.035)
+    p_t = P_ATM + RHO * G * 1.0 + 0.5 * RHO * 0.8 ** 2
+    for _ in range(100):
+        u = s.update(p_t, p_s, 0.02, q)
+    assert u == pytest.approx(0.8, rel=1e-6)
+    assert s.update(np.nan, p_s, 0.02, q) == u                 # NaN holds the last value
+    with pytest.raises(ValueError, match='tau'):
+        PitotSpeed(RHO, G, r_pitot, r_static, tau=-1.0)
