@@ -270,7 +270,7 @@ class Surge(_Scripted):
             self._yaw0 = est.yaw
         M, N = self._hold_attitude(est, self._yaw0)
         t_brake = self.accelerate * self.duration
-        if t < 1.0:
+        if t < min(1.0, 0.05 * self.duration):
             self._enter(t, 'rest')
             return self._u(M=M, N=N)
         if t < t_brake:
