@@ -29,7 +29,7 @@ import time
 import numpy as np
 import yaml
 
-from lancelet_ros.estimation.complementary import ComplementaryFilter, _triad
+from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_attitude
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.paths import vehicle_path
 from lancelet_ros.sensors import SensorSuite
@@ -158,10 +158,7 @@ def attitude_errors(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
 
 
 def _initial_q(data: dict) -> np.ndarray:
-    a, m = data['accel'][0], data['mag'][0]
-    B = data['B']
-    return np.array(_triad(a[0], a[1], a[2], m[0], m[1], m[2], B[0] / math.hypot(B[0], B[1]),
-                           B[1] / math.hypot(B[0], B[1]), True))
+    return initial_attitude(data['accel'][0], data['mag'][0], data['B'])
 
 
 def run_lancelet(data: dict) -> tuple[np.ndarray, float]:

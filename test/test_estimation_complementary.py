@@ -180,3 +180,14 @@ def test_nan_samples_are_skipped_not_propagated():
     q = f.update([np.nan, 0, 0], [np.nan, 0, 0], [np.nan] * 3, DT)
     assert np.all(np.isfinite(q))
     assert error_deg(Q.IDENTITY, q) < 0.1
+
+
+def test_initial_attitude_from_one_sample_at_any_attitude():
+    from lancelet_ros.estimation.complementary import initial_attitude
+    for q_true in (Q.from_euler(0.3, -0.2, 2.5), Q.from_euler(0.0, -np.pi / 2, 0.7),
+                   Q.from_euler(np.pi, 0.1, -1.0)):
+        a = Q.rotate_inverse(q_true, [0.0, 0.0, G])
+        m = Q.rotate_inverse(q_true, B_ENU)
+        assert error_deg(q_true, initial_attitude(a, m, B_ENU)) < 1e-6
+    with pytest.raises(ValueError, match='accel'):
+        initial_attitude([0.0, 0.0, 0.0], None)

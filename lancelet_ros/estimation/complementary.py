@@ -17,7 +17,9 @@ tilts the estimate. What is better than imu_tools' filter:
   |a| - g alone this sees accelerations at right angles to gravity (a surge when level), which
   barely change |a|. If the gate keeps rejecting for `recovery_time` s (the estimate itself may
   be wrong) it is overridden until the two agree again, as in Madgwick's revised AHRS;
-- gyro bias: integral action (`ki`), boosted with the gains during start-up;
+- gyro bias: integral action (`ki`, with anti-windup: learnt only while the correction error
+  is under 0.05 rad), boosted with the gains during start-up, which therefore expects the
+  vehicle not to manoeuvre hard in its first `startup_time` seconds (switched on at rest);
 - start-up: initial attitude from one accelerometer + magnetometer sample (TRIAD, valid at any
   attitude), then `startup_gain` times the gains for `startup_time` s.
 Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate.
@@ -388,6 +390,22 @@ class ComplementaryFilter:
         self._s, q, b = run(self._s, g, a, m, d, tuple(self._p))
         self.bias_history = b
         return q
+
+
+def initial_attitude(accel: np.ndarray, mag: np.ndarray | None,
+                     mag_reference: np.ndarray = (0.0, 1.0, 0.0)) -> np.ndarray:
+    """Body -> ENU quaternion from one accelerometer and magnetometer sample (TRIAD), any
+    attitude; without mag the heading is arbitrary."""
+    a = np.asarray(accel, dtype=float)
+    m = np.full(3, np.nan) if mag is None else np.asarray(mag, dtype=float)
+    B = np.asarray(mag_reference, dtype=float)
+    h = math.hypot(B[0], B[1])
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.any(a):
+        raise ValueError(f'accel must be 3 finite values, not all zero, got {accel!r}')
+    if h == 0.0:
+        raise ValueError(f'mag_reference must have a horizontal part, got {mag_reference!r}')
+    use_mag = bool(np.all(np.isfinite(m)) and np.any(m))
+    return np.array(_triad(a[0], a[1], a[2], m[0], m[1], m[2], B[0] / h, B[1] / h, use_mag))
 
 
 def complementary_batch(gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
