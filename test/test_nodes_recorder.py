@@ -1,0 +1,165 @@
+"""MCAP recording: what is published is what mcap_ros2 and rosbags read back, also after a
+SIGINT or SIGTERM of a recorder process."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mcap_ros2.reader import read_ros2_messages
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, Imu
+
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import stamp_from_ns
+from lancelet_ros.nodes.graph import Graph
+from lancelet_ros.nodes.recorder import RecorderNode, message_definition
+
+
+def sample_messages(k):
+    """One message of each type, with values that depend on k."""
+    t = stamp_from_ns(1_000_000_000 + k * 10_000_000)
+    imu = Imu()
+    imu.header.stamp, imu.header.frame_id = t, 'base_link'
+    imu.angular_velocity.z = 0.1 * k
+    imu.linear_acceleration.z = 9.81 + k
+    imu.orientation_covariance[0] = -1.0
+    odom = Odometry()
+    odom.header.stamp, odom.child_frame_id = t, 'base_link'
+    odom.pose.pose.position.z = -0.5 * k
+    odom.pose.pose.orientation.w = 1.0
+    odom.twist.twist.linear.x = 0.25 * k
+    p = FluidPressure(fluid_pressure=101325.0 + 100.0 * k, variance=4.0)
+    p.header.stamp = t
+    diag = DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.WARN, name='plant: status', message=f'tick {k}',
+        values=[KeyValue(key='k', value=str(k))])])
+    diag.header.stamp = t
+    return {'/imu/data_raw': imu, '/odom': odom, '/pressure/static': p,
+            '/diagnostics': diag, '/clock': Clock(clock=t)}
+
+
+def check_decoded(topic, m, k):
+    """m: a decoded message (mcap_ros2 or rosbags object) against sample_messages(k)."""
+    want = sample_messages(k)[topic]
+    if topic == '/imu/data_raw':
+        assert m.linear_acceleration.z == want.linear_acceleration.z
+        assert m.angular_velocity.z == want.angular_velocity.z
+        assert m.header.frame_id == 'base_link' and m.orientation_covariance[0] == -1.0
+        assert m.header.stamp.nanosec == want.header.stamp.nanosec
+    elif topic == '/odom':
+        assert m.pose.pose.position.z == want.pose.pose.position.z
+        assert m.twist.twist.linear.x == want.twist.twist.linear.x
+        assert m.child_frame_id == 'base_link'
+    elif topic == '/pressure/static':
+        assert m.fluid_pressure == want.fluid_pressure and m.variance == 4.0
+    elif topic == '/diagnostics':
+        s = m.status[0]
+        assert s.message == f'tick {k}' and s.values[0].value == str(k)
+        assert s.level in (DiagnosticStatus.WARN, 1)  # bytes in rclpy, int in readers
+    elif topic == '/clock':
+        assert m.clock.sec == want.clock.sec and m.clock.nanosec == want.clock.nanosec
+
+
+class Talker(Node):
+    def __init__(self, **kwargs):
+        super().__init__('talker', **kwargs)
+        profile = {'/imu/data_raw': qos.SENSOR, '/odom': qos.SENSOR,
+                   '/pressure/static': qos.SENSOR, '/diagnostics': qos.DIAGNOSTICS,
+                   '/clock': qos.CLOCK_PUBLISHER}
+        self.pubs = {t: self.create_publisher(type(m), t, profile[t])
+                     for t, m in sample_messages(0).items()}
+
+    def publish_all(self, k):
+        for t, m in sample_messages(k).items():
+            self.pubs[t].publish(m)
+
+
+N = 5
+
+
+def read_back(path):
+    got = {}
+    for m in read_ros2_messages(str(path)):
+        got.setdefault(m.channel.topic, []).append(m.ros_msg)
+    return got
+
+
+def test_recorded_messages_read_back_with_mcap_ros2_and_rosbags(tmp_path):
+    path = tmp_path / 'trial.mcap'
+    with Graph() as g:
+        talker = g.add(Talker)
+        rec = g.add(RecorderNode, parameter_overrides=[
+            Parameter('path', value=str(path)), Parameter('discovery_period', value=0.0)])
+        rec.discover()
+        g.wait_for_discovery()
+        for k in range(N):
+            talker.publish_all(k)
+            g.spin_until_idle()
+        assert rec.writer.message_count == 5 * N
+        rec.close()
+    got = read_back(path)
+    assert sorted(got) == sorted(sample_messages(0))
+    for topic, msgs in got.items():
+        assert len(msgs) == N, topic
+        for k, m in enumerate(msgs):
+            check_decoded(topic, m, k)
+    with AnyReader([path]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types['/odom'] == 'nav_msgs/msg/Odometry'
+        assert types['/diagnostics'] == 'diagnostic_msgs/msg/DiagnosticArray'
+        counts = {}
+        for conn, _, raw in reader.messages():
+            k = counts.get(conn.topic, 0)
+            check_decoded(conn.topic, reader.deserialize(raw, conn.msgtype), k)
+            counts[conn.topic] = k + 1
+        assert counts == {t: N for t in sample_messages(0)}
+
+
+def test_schema_carries_every_dependency():
+    text = message_definition('nav_msgs/msg/Odometry')
+    for dep in ['std_msgs/Header', 'builtin_interfaces/Time', 'geometry_msgs/PoseWithCovariance',
+                'geometry_msgs/Point', 'geometry_msgs/Quaternion', 'geometry_msgs/Vector3']:
+        assert text.count(f'MSG: {dep}\n') == 1, dep
+    with pytest.raises(FileNotFoundError, match='nav_msgs/msg/Nope'):
+        message_definition('nav_msgs/msg/Nope')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_recorder_process_leaves_a_valid_file(tmp_path, sig):
+    path = tmp_path / 'interrupted.mcap'
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'lancelet_ros.nodes.recorder', '--ros-args',
+         '-p', f'path:={path}', '-p', 'discovery_period:=0.1'], env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        with Graph() as g:
+            talker = g.add(Talker)
+            # the recorder subscribes once it has seen our publishers: wait for all five
+            assert g.spin_until(lambda: all(p.get_subscription_count() >= 1
+                                            for p in talker.pubs.values()), timeout=20.0), \
+                'recorder process did not subscribe'
+            time.sleep(0.3)  # reliable and best-effort readers also need the writer matched
+            for k in range(N):
+                talker.publish_all(k)
+                g.spin_until(lambda: False, timeout=0.05)
+            time.sleep(0.5)  # let the other process take them
+            proc.send_signal(sig)
+            out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode in (0, -sig), out.decode(errors='replace')
+    got = read_back(path)  # raises if the file was not finished
+    for topic in sample_messages(0):
+        msgs = got.get(topic, [])
+        assert len(msgs) == N, f'{topic}: {len(msgs)} of {N} messages before the signal'
+        for k, m in enumerate(msgs):
+            check_decoded(topic, m, k)
