@@ -93,7 +93,7 @@ class Allocator:
     eps: thrust regularisation relative to the largest squared weighted column norm.
     """
 
-    def __init__(self, B: np.ndarray, weights: Sequence[float], eps: float = 1e-6,
+    def __init__(self, B: np.ndarray, weights: Sequence[float], eps: float = 1e-9,
                  tol_rows: float = 1e-9):
         B = np.asarray(B, dtype=float)
         if B.ndim != 2 or B.shape[0] != 6 or B.shape[1] < 1 or not np.all(np.isfinite(B)):
@@ -114,7 +114,10 @@ class Allocator:
         self._W2B_T = (w[self.dofs, None] * WB).T        # B_c' W^2, (n, k)
         self.eps = float(eps) * max(float(np.max(np.sum(WB * WB, axis=0))), 1e-300)
         self.H = WB.T @ WB + self.eps * np.eye(self.n)
-        self._H_inv = np.linalg.inv(self.H)
+        # unconstrained optimum through the pseudo-inverse of the stacked least-squares matrix
+        # [W B_c; sqrt(eps) I]: better conditioned than inverting H (its square)
+        A = np.vstack([WB, np.sqrt(self.eps) * np.eye(self.n)])
+        self._P = np.linalg.pinv(A)[:, :len(self.dofs)] * w[self.dofs]   # T = P tau_c
         self._x: np.ndarray | None = None
 
     @property
@@ -139,14 +142,14 @@ class Allocator:
                 np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo > hi):
             raise ValueError(f'thrust bounds must be {self.n} finite pairs with lower <= upper, '
                              f'got {lower!r}, {upper!r}')
-        g = self._W2B_T @ tau[self.dofs]
-        x = self._H_inv @ g
+        x = self._P @ tau[self.dofs]
         if np.all(x >= lo) and np.all(x <= hi):
             # inside the box the unconstrained optimum is the answer: one product
             self._x = None
             return Allocation(thrust=x, wrench=self.B @ x, saturated=np.zeros(self.n, bool),
                               iterations=0)
         # saturated: warm start from the last saturated set, else from the clipped optimum
+        g = self._W2B_T @ tau[self.dofs]
         x, state, it = solve_box_qp(self.H, g, lo, hi, x0=x if self._x is None else self._x)
         x = np.clip(x, lo, hi)              # exact bounds whatever the rounding
         self._x = x
@@ -176,7 +179,7 @@ class JetAllocator:
     the inverse curve)."""
 
     def __init__(self, params, weights: Sequence[float] | None = None,
-                 moment_priority: float = 30.0, eps: float = 1e-6):
+                 moment_priority: float = 30.0, eps: float = 1e-9):
         from lancelet_ros.model import thrusters as thr
         self._thr = thr
         self.params = params

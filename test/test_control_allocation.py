@@ -1,0 +1,171 @@
+"""Bounded allocation: the active-set solver against scipy's lsq_linear, bounds, and what the
+jet layouts can do (4-jet and 3-jet Lancelet)."""
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from lancelet_ros.control.allocation import Allocator, JetAllocator, default_weights
+from lancelet_ros.model import thrusters as thr
+from lancelet_ros.model.params import load_vehicle
+
+X, K, M, N = 0, 3, 4, 5
+
+
+@pytest.fixture(scope='module')
+def p4():
+    return load_vehicle('lancelet_4jet')
+
+
+def _layout_B(positions, directions, reaction=0.0):
+    """B (6, n) written out here (columns [d; r x d + k d]), independent of model/thrusters."""
+    cols = []
+    for r, d in zip(positions, directions):
+        r, d = np.asarray(r, float), np.asarray(d, float)
+        cols.append(np.concatenate([d, np.cross(r, d) + reaction * d]))
+    return np.array(cols).T
+
+
+def _three_jet_B(l=0.22, a=0.03):
+    """Three aft jets at 120 degrees, one at the top, all pushing along +x."""
+    ang = np.radians([90.0, 210.0, 330.0])             # angle in the y-z plane from +y
+    pos = [(-l, a * np.cos(t), a * np.sin(t)) for t in ang]
+    return _layout_B(pos, [(1, 0, 0)] * 3)
+
+
+def _reference(al: Allocator, tau, lo, hi):
+    """lsq_linear's optimum: the better of its two methods (on the random 6-thruster layout
+    'bvls' sometimes stops short of the optimum that 'trf' and the active set agree on)."""
+    A, b = al.least_squares_form(tau)
+    best = None
+    for method in ('trf', 'bvls'):
+        r = lsq_linear(A, b, bounds=(lo, hi), method=method, tol=1e-15)
+        c = 0.5 * float(np.sum((A @ r.x - b) ** 2))
+        if best is None or c < best[1]:
+            best = (r.x, c)
+    return best
+
+
+def _cost(al: Allocator, tau, T):
+    A, b = al.least_squares_form(tau)
+    return 0.5 * float(np.sum((A @ T - b) ** 2))
+
+
+@pytest.mark.parametrize('layout', ['4jet', '3jet', 'reaction', 'random'])
+def test_matches_lsq_linear_and_stays_in_bounds(layout, p4):
+    rng = np.random.default_rng(7)
+    if layout == '4jet':
+        B = thr.allocation_matrix(p4.thrusters)
+    elif layout == '3jet':
+        B = _three_jet_B()
+    elif layout == 'reaction':                      # pump torque makes a roll moment too
+        B = _layout_B([(-0.2, 0, 0.03), (-0.2, 0.03, 0), (-0.2, 0, -0.03), (-0.2, -0.03, 0)],
+                      [(1, 0, 0)] * 4, reaction=0.01)
+    else:                                           # 6 thrusters pointing anywhere
+        d = rng.normal(size=(6, 3))
+        B = _layout_B(rng.normal(size=(6, 3)) * 0.1, d / np.linalg.norm(d, axis=1)[:, None])
+    n = B.shape[1]
+    al = Allocator(B, default_weights(B))
+    lo, hi = -0.69 * np.ones(n), 1.15 * np.ones(n)
+    reach = np.abs(B) @ np.full(n, 1.15)           # about what the layout can push per DOF
+    n_sat = 0
+    for k in range(300):
+        # small (feasible) and large (infeasible) requests, in sequence so warm starts are used
+        scale = 0.3 if k % 2 else 3.0
+        tau = rng.normal(size=6) * reach * scale
+        a = al.allocate(tau, lo, hi)
+        assert np.all(a.thrust >= lo) and np.all(a.thrust <= hi)
+        T_ref, c_ref = _reference(al, tau, lo, hi)
+        b = al.least_squares_form(tau)[1]
+        assert _cost(al, tau, a.thrust) <= c_ref + 1e-12 * (1.0 + float(b @ b))
+        np.testing.assert_allclose(a.thrust, T_ref, atol=1e-6)    # N: well under a jet's LSB
+        n_sat += bool(a.saturated.any())
+    assert 50 < n_sat < 300       # both cases were exercised
+
+
+def test_feasible_request_is_met_exactly(p4):
+    al = JetAllocator(p4)
+    tau = np.zeros(6)
+    tau[[X, M, N]] = [0.8, 0.01, -0.008]
+    _duty, a = al.allocate(tau)
+    np.testing.assert_allclose(a.wrench[[X, M, N]], tau[[X, M, N]], rtol=1e-5, atol=1e-9)
+    assert not a.saturated.any()
+
+
+def test_pure_yaw_moment_uses_side_jets_only(p4):
+    al = JetAllocator(p4)
+    names = [t.name for t in p4.thrusters]
+    port, stbd = names.index('jet2'), names.index('jet4')
+    top, bottom = names.index('jet1'), names.index('jet3')
+    tau = np.zeros(6)
+    tau[N] = 0.01
+    duty, a = al.allocate(tau)
+    assert a.thrust[stbd] > 0.1 and a.thrust[port] == pytest.approx(-a.thrust[stbd], abs=1e-9)
+    assert abs(a.thrust[top]) < 1e-9 and abs(a.thrust[bottom]) < 1e-9
+    assert abs(a.wrench[X]) < 1e-9 and a.wrench[N] == pytest.approx(0.01, rel=1e-5)
+    # the top and bottom pumps stay off (no duty lifted to the deadband by a rounding residue)
+    assert duty[top] == 0.0 and duty[bottom] == 0.0
+    assert duty[stbd] > 0 > duty[port]
+
+
+def test_saturated_request_keeps_moments_before_surge(p4):
+    al = JetAllocator(p4)
+    _lo, hi = al.thrust_bounds()
+    tau = np.zeros(6)
+    tau[[X, M, N]] = [10.0, 0.02, 0.02]             # 10 N is more than four jets give (4.6 N)
+    duty, a = al.allocate(tau)
+    assert a.wrench[M] == pytest.approx(0.02, rel=0.02)
+    assert a.wrench[N] == pytest.approx(0.02, rel=0.02)
+    assert 3.0 < a.wrench[X] < np.sum(hi)
+    assert np.all(np.abs(duty) <= 1.0)
+
+
+def test_duty_reproduces_the_allocated_thrust(p4):
+    """Inverse curve then forward law: duty -> static thrust gives back the allocated thrust."""
+    al = JetAllocator(p4)
+    rng = np.random.default_rng(3)
+    V = p4.environment.supply_voltage
+    for _ in range(50):
+        tau = np.zeros(6)
+        tau[[X, M, N]] = rng.normal(size=3) * [1.0, 0.02, 0.02]
+        duty, a = al.allocate(tau)
+        T = np.array([thr.static_thrust(t, d, V) for t, d in zip(p4.thrusters, duty)])
+        np.testing.assert_allclose(T, np.where(np.abs(a.thrust) < al.thrust_floor, 0, a.thrust),
+                                   atol=1e-9)
+
+
+def test_inflow_shrinks_the_reach(p4):
+    al = JetAllocator(p4)
+    _lo0, hi0 = al.thrust_bounds(0.0)
+    _lo1, hi1 = al.thrust_bounds(1.0)               # 1 m/s of water into the nozzles
+    assert np.all(hi1 < hi0) and np.all(hi1 > 0)
+
+
+def test_three_jet_layout_pitches_and_yaws():
+    try:
+        B = thr.allocation_matrix(load_vehicle('lancelet_3jet').thrusters)
+    except FileNotFoundError:
+        B = _three_jet_B()
+    al = Allocator(B, default_weights(B))
+    assert set(al.dof_names) == {'X', 'M', 'N'}
+    lo, hi = -0.69 * np.ones(3), 1.15 * np.ones(3)
+    for dof in (M, N):
+        tau = np.zeros(6)
+        tau[dof] = 0.005
+        a = al.allocate(tau, lo, hi)
+        np.testing.assert_allclose(a.wrench[[X, M, N]], tau[[X, M, N]], atol=1e-8)
+        assert np.ptp(a.thrust) > 0.05               # differential thrust, not common
+
+
+def test_bad_inputs_refused(p4):
+    al = Allocator(thr.allocation_matrix(p4.thrusters), np.ones(6))
+    lo, hi = -np.ones(4), np.ones(4)
+    with pytest.raises(ValueError, match='wrench'):
+        al.allocate(np.array([np.nan, 0, 0, 0, 0, 0]), lo, hi)
+    with pytest.raises(ValueError, match='wrench'):
+        al.allocate(np.zeros(3), lo, hi)
+    with pytest.raises(ValueError, match='bounds'):
+        al.allocate(np.zeros(6), hi, lo)
+    with pytest.raises(ValueError, match='B must'):
+        Allocator(np.zeros((3, 4)), np.ones(6))
+    with pytest.raises(ValueError, match='weights'):
+        Allocator(np.eye(6), [1, 1, 1, -1, 1, 1])
