@@ -8,10 +8,11 @@ vehicle and, per vehicle, the batch path (lancelet_ros.model.batch):
   M_A (6, 6)       added mass (for C_A, inside the hydrodynamic kernel, and the current term)
   rb (RB_N,)       m, r_G, I_o (row major), W, B, drag_scale, current (ENU), see RB_* below
   thr (n, TH_N)    per thruster: position, direction, reaction torque, deadband, time constant,
-                   gain, (V/V_nom)^2, nozzle area
+                   gain, (V/V_nom)^2, rho * nozzle area, and per curve the duty remap factor
+                   (1 - d0) / (1 - deadband)
   fin_max (n_fin,) saturation of the fin deflection inputs, rad
-  cf, cr (n, K, 2) forward / reverse curves, padded; nf, nr (n,) their lengths
-  rho              fluid density
+  curves (n, 2, K, 3) forward [0] and reverse [1] curves: duty, thrust, slope to the next
+                   point; padded to K; n_curve (n, 2) their lengths
   packed           the hydrodynamic model's arrays (HydroModel.packed)
 """
 from __future__ import annotations
@@ -19,15 +20,11 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-try:
-    from lancelet_ros.model.hydrodynamics import hydro_wrench_nb
-except ModuleNotFoundError as e:      # TEMPORARY: until hydrodynamics.py lands
-    if e.name != 'lancelet_ros.model.hydrodynamics':
-        raise
-    from lancelet_ros.model._hydro_standin import hydro_wrench_nb
+from lancelet_ros.model.hydrodynamics import hydro_wrench_nb
 
 RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR, RB_N = 0, 1, 4, 13, 14, 15, 16, 19
-TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_AREA, TH_N = 0, 3, 6, 7, 8, 9, 10, 11, 12
+TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA, TH_KF = 0, 3, 6, 7, 8, 9, 10, 11, 12
+TH_N = 14                         # TH_KF + 1 is the reverse curve's factor
 N_BASE = 13                       # position 3, quaternion 4, nu 6
 
 # beyond these the state is not a vehicle any more: the integration has diverged
@@ -37,47 +34,12 @@ MAX_DISTANCE = 1.0e6              # m
 
 
 @nb.njit(cache=True)
-def _interp(xq, curve, n):
-    """np.interp(xq, curve[:n, 0], curve[:n, 1]) for a rising duty axis."""
-    if xq <= curve[0, 0]:
-        return curve[0, 1]
-    if xq >= curve[n - 1, 0]:
-        return curve[n - 1, 1]
-    j = 1
-    while curve[j, 0] < xq:
-        j += 1
-    x0, y0, x1, y1 = curve[j - 1, 0], curve[j - 1, 1], curve[j, 0], curve[j, 1]
-    return (y1 - y0) / (x1 - x0) * (xq - x0) + y0
+def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   xdot, thrust, nu_r, nu_dot, delta):
+    """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,), delta (n_fin,).
 
-
-@nb.njit(cache=True)
-def thrust_nb(level, u_in, th, cf, nf, cr, nr, rho):
-    """One thruster's thrust (N) for its effective level and axial inflow (thrusters.py law)."""
-    db = th[TH_DB]
-    s = min(max(level, -1.0), 1.0)
-    if abs(s) <= db:
-        return 0.0
-    if s > 0.0:
-        c = cf[0, 0] + (s - db) * (1.0 - cf[0, 0]) / (1.0 - db)
-        F = _interp(c, cf, nf)
-        sign = 1.0
-    else:
-        c = cr[0, 0] + (-s - db) * (1.0 - cr[0, 0]) / (1.0 - db)
-        F = _interp(c, cr, nr)
-        sign = -1.0
-    F *= th[TH_GAIN] * th[TH_VS]
-    if F == 0.0:
-        return 0.0
-    rA = rho * th[TH_AREA]
-    Vj = np.sqrt(F / rA)
-    u = max(sign * u_in, 0.0)
-    return sign * rA * Vj * max(Vj - u, 0.0)
-
-
-@nb.njit(cache=True)
-def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                   xdot, thrust, nu_r, nu_dot):
-    """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,). Returns nothing."""
+    Allocates nothing itself (the batch path runs it millions of times a second).
+    """
     n_thr = thr.shape[0]
     n_fin = fin_max.shape[0]
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
@@ -116,34 +78,56 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packe
     nu_r[5] = r
 
     # thrusters: lagged level, thrust with inflow, wrench B T
-    tau = np.zeros(6)
+    t0 = t1 = t2 = t3 = t4 = t5 = 0.0
     for i in range(n_thr):
-        th = thr[i]
         duty = min(max(u[i], -1.0), 1.0)
-        if th[TH_TAU] > 0.0:
+        tau_i = thr[i, TH_TAU]
+        if tau_i > 0.0:
             level = x[N_BASE + i]
-            xdot[N_BASE + i] = (duty - level) / th[TH_TAU]
+            xdot[N_BASE + i] = (duty - level) / tau_i
         else:
             level = duty
             xdot[N_BASE + i] = 0.0
-        px, py, pz = th[TH_POS], th[TH_POS + 1], th[TH_POS + 2]
-        dx, dy, dz = th[TH_DIR], th[TH_DIR + 1], th[TH_DIR + 2]
+        px, py, pz = thr[i, TH_POS], thr[i, TH_POS + 1], thr[i, TH_POS + 2]
+        dx, dy, dz = thr[i, TH_DIR], thr[i, TH_DIR + 1], thr[i, TH_DIR + 2]
         # local relative velocity v_r + omega x r_i along the thrust direction
         lx = nu_r[0] + q * pz - r * py
         ly = nu_r[1] + r * px - p * pz
         lz = nu_r[2] + p * py - q * px
-        T = thrust_nb(level, dx * lx + dy * ly + dz * lz, th, cf[i], nf[i], cr[i], nr[i], rho)
+        # static thrust from the curve (duty axis [d0, 1] remapped onto [deadband, 1]), then
+        # momentum inflow: T = rho A V_j (V_j - u_in) with F0 = rho A V_j^2 (written out here:
+        # a call per thruster costs more than its arithmetic)
+        u_in = dx * lx + dy * ly + dz * lz
+        db = thr[i, TH_DB]
+        T = 0.0
+        if abs(level) > db:
+            side, sign = (0, 1.0) if level > 0.0 else (1, -1.0)
+            n_pts = n_curve[i, side]
+            d0 = curves[i, side, 0, 0]
+            c_duty = d0 + (min(abs(level), 1.0) - db) * thr[i, TH_KF + side]
+            if c_duty >= curves[i, side, n_pts - 1, 0]:
+                F = curves[i, side, n_pts - 1, 1]
+            else:
+                j = 1
+                while curves[i, side, j, 0] < c_duty:
+                    j += 1
+                F = (curves[i, side, j - 1, 1]
+                     + curves[i, side, j - 1, 2] * (c_duty - curves[i, side, j - 1, 0]))
+            F *= thr[i, TH_GAIN] * thr[i, TH_VS]
+            if F > 0.0:
+                rA = thr[i, TH_RA]
+                Vj = np.sqrt(F / rA)
+                T = sign * rA * Vj * max(Vj - max(sign * u_in, 0.0), 0.0)
         thrust[i] = T
-        k = th[TH_REACT]
-        tau[0] += T * dx
-        tau[1] += T * dy
-        tau[2] += T * dz
-        tau[3] += T * (py * dz - pz * dy + k * dx)
-        tau[4] += T * (pz * dx - px * dz + k * dy)
-        tau[5] += T * (px * dy - py * dx + k * dz)
+        k = thr[i, TH_REACT]
+        t0 += T * dx
+        t1 += T * dy
+        t2 += T * dz
+        t3 += T * (py * dz - pz * dy + k * dx)
+        t4 += T * (pz * dx - px * dz + k * dy)
+        t5 += T * (px * dy - py * dx + k * dz)
 
     # hydrodynamics (added-mass Coriolis, damping, lift, fins) at the saturated deflections
-    delta = np.empty(n_fin)
     for j in range(n_fin):
         delta[j] = min(max(u[n_thr + j], -fin_max[j]), fin_max[j])
     tau_h = hydro_wrench_nb(nu_r, delta, M_A, rb[RB_DRAG], packed)
@@ -151,10 +135,10 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packe
     # rigid-body Coriolis C_RB(nu) nu (Fossen eq. 3.57 times nu)
     m = rb[RB_M]
     gx, gy, gz = rb[RB_RG], rb[RB_RG + 1], rb[RB_RG + 2]
-    I = rb[RB_I:RB_I + 9]
-    Iw0 = I[0] * p + I[1] * q + I[2] * r
-    Iw1 = I[3] * p + I[4] * q + I[5] * r
-    Iw2 = I[6] * p + I[7] * q + I[8] * r
+    o = RB_I
+    Iw0 = rb[o] * p + rb[o + 1] * q + rb[o + 2] * r
+    Iw1 = rb[o + 3] * p + rb[o + 4] * q + rb[o + 5] * r
+    Iw2 = rb[o + 6] * p + rb[o + 7] * q + rb[o + 8] * r
     wv0 = q * ww - r * vv                      # omega x v
     wv1 = r * uu - p * ww
     wv2 = p * vv - q * uu
@@ -183,51 +167,51 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packe
     oc1 = r * vcx - p * vcz
     oc2 = p * vcy - q * vcx
 
-    rhs = np.empty(6)
-    rhs[0] = tau[0] + tau_h[0] - C0 - g0
-    rhs[1] = tau[1] + tau_h[1] - C1 - g1
-    rhs[2] = tau[2] + tau_h[2] - C2 - g2
-    rhs[3] = tau[3] + tau_h[3] - C3 - g3
-    rhs[4] = tau[4] + tau_h[4] - C4 - g4
-    rhs[5] = tau[5] + tau_h[5] - C5 - g5
+    r0 = t0 + tau_h[0] - C0 - g0 - (M_A[0, 0] * oc0 + M_A[0, 1] * oc1 + M_A[0, 2] * oc2)
+    r1 = t1 + tau_h[1] - C1 - g1 - (M_A[1, 0] * oc0 + M_A[1, 1] * oc1 + M_A[1, 2] * oc2)
+    r2 = t2 + tau_h[2] - C2 - g2 - (M_A[2, 0] * oc0 + M_A[2, 1] * oc1 + M_A[2, 2] * oc2)
+    r3 = t3 + tau_h[3] - C3 - g3 - (M_A[3, 0] * oc0 + M_A[3, 1] * oc1 + M_A[3, 2] * oc2)
+    r4 = t4 + tau_h[4] - C4 - g4 - (M_A[4, 0] * oc0 + M_A[4, 1] * oc1 + M_A[4, 2] * oc2)
+    r5 = t5 + tau_h[5] - C5 - g5 - (M_A[5, 0] * oc0 + M_A[5, 1] * oc1 + M_A[5, 2] * oc2)
     for i in range(6):
-        rhs[i] -= M_A[i, 0] * oc0 + M_A[i, 1] * oc1 + M_A[i, 2] * oc2
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += Minv[i, j] * rhs[j]
+        acc = (Minv[i, 0] * r0 + Minv[i, 1] * r1 + Minv[i, 2] * r2 + Minv[i, 3] * r3
+               + Minv[i, 4] * r4 + Minv[i, 5] * r5)
         nu_dot[i] = acc
         xdot[7 + i] = acc
 
 
 @nb.njit(cache=True)
-def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed, x_new):
-    """One RK4 step (zero-order-hold u) into x_new; q renormalised, lag-free levels = duty."""
+def workspace(n_state, n_thr, n_fin):
+    """Scratch arrays for rk4_step_nb: (K (5, n_state), thrust, nu_r, nu_dot, delta)."""
+    return (np.empty((5, n_state)), np.empty(n_thr), np.empty(6), np.empty(6),
+            np.empty(n_fin))
+
+
+@nb.njit(cache=True)
+def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
+                K, thrust, nu_r, nu_dot, delta):
+    """One RK4 step (zero-order-hold u) into x_new; q renormalised, lag-free levels = duty.
+
+    K (5, n), thrust, nu_r, nu_dot, delta: scratch from `workspace` (overwritten).
+    """
     n = x.shape[0]
     n_thr = thr.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xt = np.empty(n)
-    thrust = np.empty(n_thr)
-    nu_r = np.empty(6)
-    nu_dot = np.empty(6)
-    derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                   k1, thrust, nu_r, nu_dot)
+    k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
+    derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   k1, thrust, nu_r, nu_dot, delta)
     h2 = 0.5 * dt
     for i in range(n):
         xt[i] = x[i] + h2 * k1[i]
-    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                   k2, thrust, nu_r, nu_dot)
+    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   k2, thrust, nu_r, nu_dot, delta)
     for i in range(n):
         xt[i] = x[i] + h2 * k2[i]
-    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                   k3, thrust, nu_r, nu_dot)
+    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   k3, thrust, nu_r, nu_dot, delta)
     for i in range(n):
         xt[i] = x[i] + dt * k3[i]
-    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                   k4, thrust, nu_r, nu_dot)
+    derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   k4, thrust, nu_r, nu_dot, delta)
     h6 = dt / 6.0
     for i in range(n):
         x_new[i] = x[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -253,7 +237,7 @@ def state_ok_nb(x):
 
 
 @nb.njit(cache=True)
-def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
+def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                 X, NU_DOT, THRUST, NU_R):
     """RK4 over the rows of U (steps, n_u) into X (steps + 1, n) and the per-sample outputs.
 
@@ -261,7 +245,7 @@ def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, pac
     (X holds the trajectory up to and including it).
     """
     steps = U.shape[0]
-    xdot = np.empty(x0.shape[0])
+    K, thrust, nu_r, nu_dot, delta = workspace(x0.shape[0], thr.shape[0], fin_max.shape[0])
     X[0] = x0
     for k in range(steps + 1):
         uk = U[min(k, steps - 1)]
@@ -270,11 +254,11 @@ def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, pac
                 return k
         if not state_ok_nb(X[k]):
             return k
-        derivatives_nb(X[k], uk, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                       xdot, THRUST[k], NU_R[k], NU_DOT[k])
+        derivatives_nb(X[k], uk, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                       K[0], THRUST[k], NU_R[k], NU_DOT[k], delta)
         if k < steps:
-            rk4_step_nb(X[k], uk, dt, Minv, M_A, rb, thr, fin_max, cf, nf, cr, nr, rho, packed,
-                        X[k + 1])
+            rk4_step_nb(X[k], uk, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                        X[k + 1], K, thrust, nu_r, nu_dot, delta)
         else:
             break
     return -1

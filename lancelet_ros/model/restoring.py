@@ -12,19 +12,12 @@ from lancelet_ros.model.params import VehicleParams
 
 
 def displaced_volume(params: VehicleParams) -> float | None:
-    """The hull's displaced volume (m^3) from lancelet_ros.model.hull, or None if not available."""
+    """The hull's displaced volume (m^3) from lancelet_ros.model.hull, None if not available."""
     try:
-        from lancelet_ros.model import hull
+        from lancelet_ros.model.hull import HullGeometry
     except ImportError:
         return None
-    for name in ('displaced_volume', 'volume', 'hull_volume'):
-        f = getattr(hull, name, None)
-        if callable(f):
-            try:
-                return float(f(params))
-            except TypeError:
-                return float(f(params.hull))
-    return None
+    return float(HullGeometry(params.hull).volume)
 
 
 def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:

@@ -19,17 +19,11 @@ import numpy as np
 
 from lancelet_ros.model import fast
 from lancelet_ros.model import quaternion as quat
+from lancelet_ros.model.hydrodynamics import HydroModel
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
 from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
 from lancelet_ros.model.thrusters import ThrusterSet
-
-try:
-    from lancelet_ros.model.hydrodynamics import HydroModel
-except ModuleNotFoundError as e:      # TEMPORARY: until hydrodynamics.py lands
-    if e.name != 'lancelet_ros.model.hydrodynamics':
-        raise
-    from lancelet_ros.model._hydro_standin import HydroModel
 
 
 class SimulationError(ValueError):
@@ -80,10 +74,13 @@ class Vehicle:
         self.W, self.B = weight_and_buoyancy(params)
         self.thrusters = ThrusterSet(params)
         self.current = np.asarray(params.environment.current, dtype=float)
-        self.fin_max = np.array([min(a.max_deflection for a in params.appendages
-                                     if a.actuator == name)
+        # saturation of each fin input: the tightest of its fins (0 in the file: no limit)
+        self.fin_max = np.array([min((a.max_deflection for a in params.appendages
+                                      if a.actuator == name and a.max_deflection > 0.0),
+                                     default=np.inf)
                                  for name in self.actuators[self.n_thrusters:]], dtype=float)
         self.arrays = pack(self)
+        self._work = fast.workspace(self.n_state, self.n_thrusters, self.n_fins)
 
     # ---- states and inputs -------------------------------------------------------------
 
@@ -148,7 +145,7 @@ class Vehicle:
         x, u = self._check(t, x, u)
         out = np.empty(self.n_state)
         fast.derivatives_nb(x, u, *self.arrays, out, np.empty(self.n_thrusters), np.empty(6),
-                            np.empty(6))
+                            np.empty(6), np.empty(self.n_fins))
         return out
 
     def accelerations(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -156,14 +153,14 @@ class Vehicle:
         x, u = self._check(0.0, x, u)
         out, T, nu_r, nu_dot = (np.empty(self.n_state), np.empty(self.n_thrusters),
                                 np.empty(6), np.empty(6))
-        fast.derivatives_nb(x, u, *self.arrays, out, T, nu_r, nu_dot)
+        fast.derivatives_nb(x, u, *self.arrays, out, T, nu_r, nu_dot, np.empty(self.n_fins))
         return nu_dot, T
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float, t: float = 0.0) -> np.ndarray:
         """One fixed RK4 step of dt (s) with u held; q renormalised. Returns a new state."""
         x, u = self._check(t, x, u)
         out = np.empty(self.n_state)
-        fast.rk4_step_nb(x, u, float(dt), *self.arrays, out)
+        fast.rk4_step_nb(x, u, float(dt), *self.arrays, out, *self._work)
         if not fast.state_ok_nb(out):
             raise SimulationError('diverging state after a step', t + dt, out, u)
         return out
@@ -192,10 +189,8 @@ def pack(vehicle: Vehicle) -> tuple:
     ths = p.thrusters
     thr = np.zeros((len(ths), fast.TH_N))
     K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
-    cf = np.zeros((len(ths), K, 2))
-    cr = np.zeros((len(ths), K, 2))
-    nf = np.zeros(len(ths), dtype=np.int64)
-    nr = np.zeros(len(ths), dtype=np.int64)
+    curves = np.zeros((len(ths), 2, K, 3))
+    n_curve = np.zeros((len(ths), 2), dtype=np.int64)
     V = p.environment.supply_voltage
     for i, t in enumerate(ths):
         thr[i, fast.TH_POS:fast.TH_POS + 3] = t.position
@@ -205,10 +200,13 @@ def pack(vehicle: Vehicle) -> tuple:
         thr[i, fast.TH_TAU] = t.time_constant
         thr[i, fast.TH_GAIN] = t.gain
         thr[i, fast.TH_VS] = (V / t.nominal_voltage) ** 2
-        thr[i, fast.TH_AREA] = t.nozzle_area
-        nf[i], nr[i] = len(t.curve_forward), len(t.curve_reverse)
-        cf[i, :nf[i]] = t.curve_forward
-        cr[i, :nr[i]] = t.curve_reverse
+        thr[i, fast.TH_RA] = p.fluid.density * t.nozzle_area
+        for side, c in enumerate((t.curve_forward, t.curve_reverse)):
+            n = len(c)
+            n_curve[i, side] = n
+            curves[i, side, :n, :2] = c
+            curves[i, side, :n - 1, 2] = np.diff(c[:, 1]) / np.diff(c[:, 0])
+            thr[i, fast.TH_KF + side] = (1.0 - c[0, 0]) / (1.0 - t.deadband)
     packed = tuple(np.ascontiguousarray(a, dtype=float) for a in vehicle.hydro.packed)
     return (np.ascontiguousarray(vehicle.M_inv), np.ascontiguousarray(vehicle.M_A), rb, thr,
-            vehicle.fin_max, cf, nf, cr, nr, float(p.fluid.density), packed)
+            vehicle.fin_max, curves, n_curve, packed)
