@@ -231,7 +231,13 @@ class _Scripted(Maneuver):
                     f'{self.name} needs differential thrust on the {axis} axis at zero speed; '
                     f'{params.name} has no thruster layout for it (thrusters: '
                     f'{", ".join(t.name for t in params.thrusters)})')
+        # finless: pitch and yaw authority from the jets alone, which the Munk moment (growing
+        # with u^2) beats above about 0.7 m/s on lancelet_4jet; finned hulls are stable
+        self.finless = not (self.alloc.has_fins('M') and self.alloc.has_fins('N'))
         super().__init__(params, duration)
+
+    def _level(self, finless: float, finned: float) -> float:
+        return finless if self.finless else finned
 
     def _u(self, X=0.0, M=0.0, N=0.0, free_X=False) -> np.ndarray:
         return self.alloc.command(X, M, N, free_X=free_X)
@@ -254,10 +260,10 @@ class Surge(_Scripted):
     speed is gone, coast; pitch and heading held by PDs throughout."""
     name = 'surge'
     default_duration = 20.0
-    # fraction of the forward (and of the reverse) thrust. Kept low on purpose: a finless hull's
-    # Munk moment grows with u^2 and the jets' pitch/yaw authority is fixed (0.03 m arms on
-    # lancelet_4jet), so above about 0.7 m/s the attitude hold loses and the vehicle tumbles.
-    level = 0.1
+    # fraction of the forward (and of the reverse) thrust, (finless, finned). Low for a finless
+    # hull on purpose: its Munk moment grows with u^2 and the jets' pitch/yaw authority is
+    # fixed (0.03 m arms on lancelet_4jet), so above about 0.7 m/s the attitude hold loses.
+    levels = (0.1, 0.8)
     accelerate = 0.45  # fraction of the duration spent accelerating
     needs = ('X',)
 
@@ -275,10 +281,10 @@ class Surge(_Scripted):
             return self._u(M=M, N=N)
         if t < t_brake:
             self._enter(t, 'accelerate')
-            return self._u(X=self.level, M=M, N=N)
+            return self._u(X=self._level(*self.levels), M=M, N=N)
         if self.phase in ('accelerate', 'decelerate') and est.nu[0] > 0.03:
             self._enter(t, 'decelerate')
-            return self._u(X=-self.level, M=M, N=N)
+            return self._u(X=-self._level(*self.levels), M=M, N=N)
         self._enter(t, 'coast')
         return self._u(M=M, N=N)
 
@@ -364,7 +370,7 @@ class Dive(_Scripted):
     default_duration = 30.0
     needs = ('X',)
     depth_change = 1.5     # m below the start
-    level = 0.1            # X fraction (see Surge.level for why it is low)
+    levels = (0.03, 0.6)   # X fraction, (finless, finned): see Surge.levels
     max_pitch = math.radians(25.0)
 
     def reset(self) -> None:
@@ -380,7 +386,7 @@ class Dive(_Scripted):
         err = self._target - est.depth
         self._enter(t, 'descend' if err > 0.1 and self.phase != 'hold' else 'hold')
         pitch_ref = float(np.clip(0.8 * err, -self.max_pitch, self.max_pitch))
-        return self._u(X=self.level, M=self._pitch_to(est, pitch_ref))
+        return self._u(X=self._level(*self.levels), M=self._pitch_to(est, pitch_ref))
 
 
 class Zigzag(_Scripted):
@@ -390,7 +396,8 @@ class Zigzag(_Scripted):
     name = 'zigzag'
     default_duration = 60.0
     needs = ('X',)
-    levels = (0.06, 0.12, 0.04, 0.09)   # X fractions, each for a quarter (see Surge.level)
+    levels = ((0.06, 0.12, 0.04, 0.09),     # X fractions, a quarter of the run each,
+              (0.4, 0.8, 0.25, 0.6))        # (finless, finned): see Surge.levels
     yaw_level = 0.5
     switch = math.radians(20.0)
 
@@ -420,7 +427,8 @@ class Zigzag(_Scripted):
                                                 + 0.5 * math.sin(w * 0.13 * t + 1.0)
                                                 + 0.3 * math.sin(w * 0.31 * t + 2.0))
         dither = 0.1 * math.sin(w * 0.7 * t) + 0.1 * math.sin(w * 1.3 * t + 0.5)
-        return self._u(X=self.levels[k], M=self._pitch_to(est, pitch_ref) + dither,
+        return self._u(X=self._level(*self.levels)[k],
+                       M=self._pitch_to(est, pitch_ref) + dither,
                        N=self._sign * self.yaw_level)
 
 
