@@ -155,3 +155,31 @@ def test_user_maneuver_file_errors(p4, tmp_path):
         make_maneuver(str(bad), p4)
     with pytest.raises(FileNotFoundError, match='nope.yaml'):
         make_maneuver(str(tmp_path / 'nope.yaml'), p4)
+
+
+# ---- in the loop with the real plant --------------------------------------------------------
+
+def test_remus_fin_roles_turn_and_pitch_the_right_way():
+    """Fin roles come from geometry; the plant must agree on the sign: +N turns the nose to
+    port (yaw grows), +M pitches the nose down (pitch grows, FLU)."""
+    from lancelet_ros.trials.runner import run_trial
+    p = load_vehicle('remus100')
+    al = Allocator(p)
+    for kw, col in (({'N': 0.5}, 'yaw'), ({'N': -0.5}, 'yaw'), ({'M': 0.5}, 'pitch'),
+                    ({'M': -0.5}, 'pitch')):
+        u = al.command(X=0.8, **kw)
+        m = UserManeuver(p, {'steps': [{'t': 0, 'cmd': dict(zip(p.actuators, map(float, u)))}],
+                             'duration': 8.0}, 'fixed')
+        r = run_trial(p, m, seed=0)
+        rate = r.truth['r' if col == 'yaw' else 'q']
+        sign = np.sign(next(iter(kw.values())))
+        # FLU: yaw rate is r; pitch angle grows with q at zero roll
+        assert np.sign(np.mean(rate[len(rate) // 2:])) == sign, (kw, np.mean(rate))
+
+
+def test_turn_in_place_on_three_jets(p3):
+    from lancelet_ros.trials.runner import run_trial
+    r = run_trial(p3, 'turn_in_place', seed=0)
+    turn = np.degrees(np.unwrap(r.truth['yaw']))
+    assert abs(abs(turn[-1] - turn[0]) - 180.0) < 15.0
+    assert math.hypot(r.truth['x'][-1], r.truth['y'][-1]) < p3.hull.length
