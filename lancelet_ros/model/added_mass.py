@@ -169,7 +169,11 @@ class AddedMass:
 
 
 def added_mass(params: VehicleParams, geom: HullGeometry | None = None) -> AddedMass:
-    """M_A of the vehicle (hull + fins), times hydro.added_mass_scale."""
+    """M_A of the vehicle (hull + fins), times hydro.added_mass_scale.
+
+    Symmetric; positive definite with fins. A bare body of revolution has no roll added mass
+    in ideal flow, so without appendages M_A is semi-definite (M_RB + M_A stays definite).
+    """
     geom = HullGeometry(params.hull) if geom is None else geom
     rho = params.fluid.density
     hull = hull_added_mass(geom, rho, params.hydro.elongation_correction)
