@@ -53,8 +53,13 @@ class Estimate:
     def from_state(cls, t: float, x: np.ndarray) -> Estimate:
         """From a plant state x (model API layout); used as the stand-in measured state."""
         x = np.asarray(x, dtype=float)
-        q = x[3:7] / np.linalg.norm(x[3:7])
-        return cls(t=float(t), depth=float(-x[2]), q=q, rpy=Q.to_euler(q), nu=x[7:13].copy())
+        q = x[3:7] / math.sqrt(float(x[3:7] @ x[3:7]))
+        w, qx, qy, qz = (float(c) for c in q)
+        # ZYX Euler as in model.quaternion.to_euler, in scalar maths (called every tick)
+        rpy = np.array([math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
+                        math.asin(max(-1.0, min(1.0, 2 * (w * qy - qx * qz)))),
+                        math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))])
+        return cls(t=float(t), depth=float(-x[2]), q=q, rpy=rpy, nu=x[7:13].copy())
 
     @property
     def yaw(self) -> float:
@@ -67,7 +72,8 @@ class Estimate:
     @property
     def elevation(self) -> float:
         """Angle of the nose above the horizontal, rad (+pi/2: pointing straight up)."""
-        return float(math.asin(max(-1.0, min(1.0, Q.rotate(self.q, [1.0, 0.0, 0.0])[2]))))
+        w, x, y, z = (float(c) for c in self.q)
+        return math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))   # (R e_x)_z
 
 
 # ---- allocation from the layout -------------------------------------------------------------
@@ -153,7 +159,7 @@ class Allocator:
         pattern may run to its own limit (forward thrust is stronger than reverse); used where
         the largest moment matters more than standing still (pitching up against the CG).
         """
-        X, M, N = (float(np.clip(v, -1.0, 1.0)) for v in (X, M, N))
+        X, M, N = (max(-1.0, min(1.0, float(v))) for v in (X, M, N))
         u = np.zeros(len(self.actuators))
         if self.n_thr:
             T = np.zeros(self.n_thr)

@@ -88,6 +88,9 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     truth_params = apply_to_params(nominal, effects)
     man = maneuver if isinstance(maneuver, Maneuver) else make_maneuver(maneuver, nominal,
                                                                         duration)
+    if man.actuators != list(nominal.actuators):
+        raise ValueError(f'{man.name}: built for actuators {man.actuators}, but '
+                         f'{nominal.name} has {list(nominal.actuators)}')
     if duration is not None and isinstance(maneuver, Maneuver):
         man.duration = float(duration)
     man.reset()
