@@ -165,6 +165,8 @@ class MainControl:
         # failsafe checks, in order of what they make unknowable
         est_ok = fs.check_estimate(now, None if est is None else est.stamp, self._started,
                                    est.bad_fields() if est is not None else ())
+        # within the start-up grace there may be no estimate yet: nothing to steer by
+        est_ok = est_ok and est is not None
         if est_ok:
             fs.check_depth(now, est.depth)
         fs.check_motor_faults(now, self._faults)
@@ -175,7 +177,9 @@ class MainControl:
         status = ControlStatus(now=now, mode=self.mode, level=Level.OK, message='ok',
                                failsafe=fs.state, recovery='none', setpoint=None,
                                refused=self._refused)
-        if not fs.tripped:
+        if not fs.tripped and not est_ok:
+            status.message = 'waiting for the first estimate'
+        elif not fs.tripped:
             setpoint, m_duty = self._source(now, est, status)
             if m_duty is not None:
                 duty = self._check_duty(m_duty)

@@ -105,11 +105,13 @@ def _mapping(v, where: str, keys: tuple[str, ...]) -> dict:
 
 
 def _segment(doc, where: str, limits: SetpointLimits, params) -> Segment:
-    doc = _mapping(doc, where, SEGMENT_KEYS)
+    if not isinstance(doc, dict):
+        raise MissionError(f'{where} must be a mapping, got {doc!r}')
     name = doc.get('name')
     if not isinstance(name, str) or not name:
         raise MissionError(f'{where}.name must be a non-empty string, got {name!r}')
     where = f'{where} ({name})'
+    doc = _mapping(doc, where, SEGMENT_KEYS)
     kinds = [k for k in ('setpoint', 'maneuver', 'hold') if k in doc]
     if len(kinds) != 1:
         raise MissionError(f'{where}: give exactly one of setpoint, maneuver, hold '

@@ -1,0 +1,123 @@
+"""MainControl on the 4-jet Lancelet plant (model/vehicle.py) with true-state feedback, and its
+setpoint gate: a NaN or out-of-range setpoint is refused with a reason, the last valid one stays.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from lancelet_ros.control.failsafe import Level
+from lancelet_ros.control.main_control import MainControl
+from lancelet_ros.control.mission import load_mission
+from lancelet_ros.control.setpoint import Estimate, Setpoint, heading_pitch, wrap_angle
+from lancelet_ros.model import quaternion as quat
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.model.vehicle import Vehicle
+
+DT = 0.02        # 50 Hz, the main loop's rate
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_vehicle('lancelet_4jet')
+
+
+@pytest.fixture(scope='module')
+def vehicle(params):
+    return Vehicle(params)
+
+
+def _level(t, depth=1.0):
+    return Estimate(stamp=t, depth=depth, depth_rate=0.0, q=quat.IDENTITY, omega=np.zeros(3),
+                    speed=0.0)
+
+
+@pytest.mark.parametrize('bad, field', [
+    (Setpoint(depth=math.nan), 'depth'), (Setpoint(depth=-0.5), 'depth'),
+    (Setpoint(depth=50.0), 'depth'), (Setpoint(speed=math.inf), 'speed'),
+    (Setpoint(speed=5.0), 'speed'), (Setpoint(pitch=2.0), 'pitch'),
+    (Setpoint(heading=math.nan), 'heading'), (Setpoint(depth=1.0, pitch=0.1), 'depth'),
+])
+def test_bad_setpoint_refused_last_valid_kept(params, bad, field):
+    mc = MainControl(params)
+    good = Setpoint(depth=1.0, heading=0.3, speed=0.3)
+    mc.update(0.0, _level(0.0), good)
+    duty, _tau, st = mc.update(DT, _level(DT), bad)
+    assert field in st.refused and st.level == Level.WARN
+    assert st.setpoint == good and not st.failsafe.tripped
+    assert np.max(np.abs(duty)) > 0.0
+    assert mc.set_setpoint(2 * DT, bad) == st.refused
+
+
+def test_time_must_not_go_backwards(params):
+    mc = MainControl(params)
+    mc.update(1.0, _level(1.0))
+    with pytest.raises(ValueError, match='backwards'):
+        mc.update(0.5, _level(0.5))
+    with pytest.raises(ValueError, match='now'):
+        mc.update(math.nan, _level(1.0))
+
+
+def _closed_loop(vehicle, mc, x, t_end, override=None):
+    log = []
+    for k in range(round(t_end / DT)):
+        t = k * DT
+        est = Estimate.from_state(x, t)
+        duty, _tau, st = mc.update(t, est, override)
+        assert np.all(np.abs(duty) <= 1.0)
+        heading, pitch, _ = heading_pitch(est.R)
+        log.append((t, est.depth, heading, pitch, st))
+        x = vehicle.step(x, duty, DT)
+    return log
+
+
+def test_dive_to_1m_and_hold_depth_and_heading(params, vehicle):
+    """The plant that matters: dive from 0.2 m to 1 m at 0.3 m/s and hold, heading 30 degrees.
+
+    This hull is 0.33 N heavy in water, so holding depth means flying nose up (about 20
+    degrees at 0.3 m/s) on the depth integral. Tolerances: the dive overshoots by the sinking
+    it takes the integral to learn (under 0.25 m); from 45 s on the depth stays within 3 cm,
+    under half the hull's 7 cm diameter, and the heading within 1 degree."""
+    mc = MainControl(params)
+    x = vehicle.initial_state(position=(0.0, 0.0, -0.2))
+    target = math.radians(30.0)
+    log = _closed_loop(vehicle, mc, x, 70.0, Setpoint(depth=1.0, heading=target, speed=0.3))
+    t = np.array([r[0] for r in log])
+    depth = np.array([r[1] for r in log])
+    heading = np.array([r[2] for r in log])
+    assert all(not r[4].failsafe.tripped for r in log)
+    assert depth.max() < 1.25
+    assert np.all(np.abs(depth[t >= 45.0] - 1.0) < 0.03)
+    assert np.all(np.abs(wrap_angle(heading[t >= 45.0] - target)) < math.radians(1.0))
+    assert depth[t >= 45.0].mean() == pytest.approx(1.0, abs=0.01)     # no steady error
+
+
+def test_default_mission_runs_to_the_end(params, vehicle):
+    """dive, hold heading, turn 180 degrees in place, surge, pitch up and surface."""
+    mc = MainControl(params, load_mission('default', params=params))
+    x = vehicle.initial_state(position=(0.0, 0.0, -0.1))
+    segments, notes = [], []
+    log = []
+    for k in range(round(240.0 / DT)):
+        t = k * DT
+        est = Estimate.from_state(x, t)
+        duty, _tau, st = mc.update(t, est)
+        assert not st.failsafe.tripped, st.message
+        if st.segment and (not segments or segments[-1] != st.segment):
+            segments.append(st.segment)
+            notes.append(mc.runner.note)
+        heading, pitch, _ = heading_pitch(est.R)
+        log.append((st.segment, est.depth, heading, pitch))
+        if st.mode == 'done':
+            break
+        x = vehicle.step(x, duty, DT)
+    assert st.mode == 'done'
+    assert segments == [s.name for s in mc.mission.segments]
+    assert not [n for n in notes if 'timeout' in n], notes      # every condition was met
+    # the turn ended 180 degrees from where it began
+    turn = [r for r in log if r[0] == 'turn_in_place']
+    assert abs(wrap_angle(turn[-1][2] - turn[0][2] - math.pi)) < math.radians(5.0)
+    # the pitch-in-place manoeuvre pointed the nose steeply up and reached the surface
+    climb = [r for r in log if r[0] == 'pitch_in_place_and_surface']
+    assert min(r[3] for r in climb) < math.radians(-60.0)
+    assert climb[-1][1] <= 0.1
