@@ -402,7 +402,7 @@ class Zigzag(_Scripted):
     name = 'zigzag'
     default_duration = 60.0
     needs = ('X',)
-    levels = ((0.06, 0.12, 0.04, 0.09),     # X fractions, a quarter of the run each,
+    levels = ((0.03, 0.06, 0.02, 0.05),     # X fractions, a quarter of the run each,
               (0.4, 0.8, 0.25, 0.6))        # (finless, finned): see Surge.levels
     yaw_level = 0.5
     switch = math.radians(20.0)
