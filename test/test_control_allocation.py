@@ -133,6 +133,15 @@ def test_duty_reproduces_the_allocated_thrust(p4):
                                    atol=1e-9)
 
 
+def test_inflow_matches_the_thruster_law(p4):
+    al = JetAllocator(p4)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        nu_r = rng.normal(size=6)
+        ref = [thr.axial_inflow(t, nu_r) for t in p4.thrusters]
+        np.testing.assert_allclose(al.inflow(nu_r), ref, rtol=1e-12, atol=1e-12)
+
+
 def test_inflow_shrinks_the_reach(p4):
     al = JetAllocator(p4)
     _lo0, hi0 = al.thrust_bounds(0.0)

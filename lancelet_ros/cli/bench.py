@@ -9,6 +9,7 @@ BENCHMARKS = {
     'plant': 'plant',
     'estimator': 'estimator',
     'stack': 'stack',
+    'control': 'control',
 }
 
 

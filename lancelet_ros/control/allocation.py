@@ -190,26 +190,35 @@ class JetAllocator:
         self.allocator = Allocator(B, w, eps=eps)
         self.B = B
         self.dofs = self.allocator.dofs
+        ts = self.thrusters.thrusters
+        V = self.thrusters.supply_voltage
+        # static thrust at full forward and full reverse duty: the reach at zero inflow
+        self._F0_fwd = np.array([thr.static_thrust(t, 1.0, V) for t in ts])
+        self._F0_rev = np.array([thr.static_thrust(t, -1.0, V) for t in ts])
+        self._G = np.array([np.concatenate([t.direction, np.cross(t.position, t.direction)])
+                            for t in ts]).reshape(self.n, 6)
         self.thrust_floor = 1e-6 * float(np.max(self.thrust_bounds()[1]))
 
     def inflow(self, nu_r: np.ndarray | None) -> np.ndarray:
-        """Axial inflow (n,) m/s at each jet for the body velocity relative to the water."""
+        """Axial inflow (n,) m/s at each jet for the body velocity relative to the water.
+
+        d_i . (v + omega x r_i) = d_i . v + omega . (r_i x d_i): one (n, 6) product, the same
+        as thrusters.axial_inflow jet by jet (the tests hold them to 1e-12).
+        """
         if nu_r is None:
             return np.zeros(self.n)
-        nu_r = np.asarray(nu_r, dtype=float)
-        return np.array([self._thr.axial_inflow(t, nu_r) for t in self.thrusters.thrusters])
+        return self._G @ np.asarray(nu_r, dtype=float)
 
     def thrust_bounds(self, u_in: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) reachable thrust (n,), N: full reverse and full forward duty."""
+        """(lower, upper) reachable thrust (n,), N: full reverse and full forward duty at the
+        axial inflow u_in (m/s), by the thruster law's momentum correction."""
         u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
-        V = self.thrusters.supply_voltage
-        rho = self.thrusters.rho
         lo = np.empty(self.n)
         hi = np.empty(self.n)
         for i, t in enumerate(self.thrusters.thrusters):
-            hi[i] = self._thr.inflow_thrust(self._thr.static_thrust(t, 1.0, V), u_in[i], rho,
+            hi[i] = self._thr.inflow_thrust(self._F0_fwd[i], u_in[i], self.thrusters.rho,
                                             t.nozzle_area)
-            lo[i] = self._thr.inflow_thrust(self._thr.static_thrust(t, -1.0, V), u_in[i], rho,
+            lo[i] = self._thr.inflow_thrust(self._F0_rev[i], u_in[i], self.thrusters.rho,
                                             t.nozzle_area)
         return lo, hi
 
