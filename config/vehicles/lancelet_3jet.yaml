@@ -25,8 +25,8 @@ hull:                         # Myring profile (DESIGN.md appendix A), metres, r
   strips: 40                  # hull strips for added mass and damping
 
 mass:
-  m: 1.60                     # kg (B - W comes from the hull volume)           # assumed
-  r_G: [0.0, 0.0, -0.004]     # CG from CB, body FLU, m: CG below CB             # assumed
+  m: 1.55                     # kg; B = rho V g = 15.37 N, so B - W = +0.16 N   # assumed
+  r_G: [0.0, 0.0, -0.002]     # CG 2 mm below CB: jets can out-pitch W BG at 90 deg # assumed
   inertia: [1.0e-3, 3.0e-2, 3.0e-2]   # Ixx, Iyy, Izz about the CB, kg m^2      # assumed
   # buoyancy: optional, N; default rho * V_hull * g (+ appendage volumes)
 

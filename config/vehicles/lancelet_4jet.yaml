@@ -19,12 +19,12 @@ hull:                         # Myring profile (DESIGN.md appendix A), metres, r
   n: 2.0                      # nose exponent                                   # assumed
   theta: 0.30                 # tail half-angle, rad                            # assumed
   d: 0.07                     # diameter                                        # assumed
-  x_cb: 0.25                  # CB aft of the nose tip (body origin), m          # assumed
+  x_cb: 0.2306                # CB aft of the nose tip = centroid of the profile, m
   strips: 40                  # hull strips for added mass and damping
 
 mass:
-  m: 1.60                     # kg (B - W comes from the hull volume)           # assumed
-  r_G: [0.0, 0.0, -0.004]     # CG from CB, body FLU, m: CG below CB             # assumed
+  m: 1.55                     # kg; B = rho V g = 15.37 N, so B - W = +0.16 N   # assumed
+  r_G: [0.0, 0.0, -0.002]     # CG 2 mm below CB: jets can out-pitch W BG at 90 deg # assumed
   inertia: [1.0e-3, 3.0e-2, 3.0e-2]   # Ixx, Iyy, Izz about the CB, kg m^2      # assumed
   # buoyancy: optional, N; default rho * V_hull * g (+ appendage volumes)
 
@@ -59,10 +59,10 @@ thrusters:                    # jets: nozzle outlet position, unit thrust direct
       forward: [[0.08, 0.0], [0.2, 0.05], [0.4, 0.22], [0.6, 0.48], [0.8, 0.80], [1.0, 1.15]]  # assumed
       reverse: [[0.08, 0.0], [0.2, 0.03], [0.4, 0.13], [0.6, 0.29], [0.8, 0.48], [1.0, 0.69]]  # assumed
   units:
-    - {name: jet1, position: [-0.20, 0.0, 0.03], direction: [1.0, 0.0, 0.0]}    # top       # assumed
-    - {name: jet2, position: [-0.20, 0.03, 0.0], direction: [1.0, 0.0, 0.0]}    # port      # assumed
-    - {name: jet3, position: [-0.20, 0.0, -0.03], direction: [1.0, 0.0, 0.0]}   # bottom    # assumed
-    - {name: jet4, position: [-0.20, -0.03, 0.0], direction: [1.0, 0.0, 0.0]}   # starboard # assumed
+    - {name: jet1, position: [-0.2194, 0.0, 0.03], direction: [1.0, 0.0, 0.0]}    # top       # assumed
+    - {name: jet2, position: [-0.2194, 0.03, 0.0], direction: [1.0, 0.0, 0.0]}    # port      # assumed
+    - {name: jet3, position: [-0.2194, 0.0, -0.03], direction: [1.0, 0.0, 0.0]}   # bottom    # assumed
+    - {name: jet4, position: [-0.2194, -0.03, 0.0], direction: [1.0, 0.0, 0.0]}   # starboard # assumed
 
 environment:
   current: [0.0, 0.0, 0.0]    # m/s, ENU
@@ -73,7 +73,7 @@ environment:
 sensors:                      # datasheet-style models (sensors/); noise densities per sqrt(Hz)
   link_latency: 0.002         # s, sensor board -> main board                   # assumed
   static_port:                # absolute pressure, Pa
-    position: [0.10, 0.0, 0.035]
+    position: [0.0806, 0.0, 0.035]   # on top of the hull, 0.15 m from the nose
     rate: 50.0
     noise_density: 3.0        # Pa/sqrt(Hz)                                     # assumed
     bias: 0.0                 # Pa
@@ -81,7 +81,7 @@ sensors:                      # datasheet-style models (sensors/); noise densiti
     scale_error: 0.0
     resolution: 1.0           # Pa
   pitot_port:                 # total pressure at the nose, Pa
-    position: [0.25, 0.0, 0.0]
+    position: [0.2306, 0.0, 0.0]     # the nose tip
     rate: 50.0
     noise_density: 3.0
     bias: 0.0
