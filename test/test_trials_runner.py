@@ -129,3 +129,14 @@ def test_surge_accelerates_then_decelerates(p4):
     assert np.all(np.diff(u[(t > 1.5) & (t < t[k] - 0.5)]) > -1e-3)   # accelerating
     assert abs(u[-1]) < 0.2 * u[k]                                      # then stopped
     assert np.degrees(np.max(np.abs(tr['pitch']))) < 60.0, 'it must not tumble'
+
+
+@pytest.mark.parametrize('vehicle', ['lancelet_4jet', 'lancelet_3jet', 'remus100'])
+def test_dive_goes_down_and_stays_down(vehicle):
+    r = run_trial(vehicle, 'dive', seed=1)
+    tr, t = r.truth, r.truth['t']
+    start = tr['depth'][0]
+    assert tr['depth'].max() > start + 1.5 - 0.25, 'reaches the target 1.5 m below the start'
+    hold = (t > 12.0) & (t < 0.8 * r.meta['duration'])
+    assert tr['depth'][hold].min() > start + 0.5, 'and stays down while thrusting'
+    assert np.degrees(np.abs(tr['pitch'])).max() < 80.0, 'without tumbling'

@@ -70,6 +70,11 @@ class Estimate:
         return float(self.rpy[1])
 
     @property
+    def depth_rate(self) -> float:
+        """d(depth)/dt, m/s, positive going down: -(R v_body)_z."""
+        return -float(Q.rotate(self.q, self.nu[:3])[2])
+
+    @property
     def elevation(self) -> float:
         """Angle of the nose above the horizontal, rad (+pi/2: pointing straight up)."""
         w, x, y, z = (float(c) for c in self.q)
@@ -370,14 +375,17 @@ class PitchInPlace(_Scripted):
 
 
 class Dive(_Scripted):
-    """Dive under thrust: pitch nose down (<= 25 degrees) on a depth error, reach the target
-    depth and hold it (depth PD -> pitch reference -> pitch PD); thrust off for the last 20%."""
+    """Dive under thrust: pitch nose down (reference <= 25 degrees) on a depth error, reach the
+    target depth and hold it (depth PD -> pitch reference -> pitch PD); thrust off for the last
+    20%. On the finless Lancelet the Munk moment carries the pitch past the reference (40-60
+    degrees) before the jets catch it: the hold is a slow oscillation about the target."""
     name = 'dive'
     default_duration = 30.0
     needs = ('X',)
     depth_change = 1.5     # m below the start
-    levels = (0.03, 0.6)   # X fraction, (finless, finned): see Surge.levels
+    levels = (0.06, 0.9)   # X fraction, (finless, finned): see Surge.levels
     max_pitch = math.radians(25.0)
+    kz, kw = 0.8, 1.5      # rad per m of depth error, rad per m/s of depth rate
 
     def reset(self) -> None:
         super().reset()
@@ -391,7 +399,9 @@ class Dive(_Scripted):
             return self._u()
         err = self._target - est.depth
         self._enter(t, 'descend' if err > 0.1 and self.phase != 'hold' else 'hold')
-        pitch_ref = float(np.clip(0.8 * err, -self.max_pitch, self.max_pitch))
+        # depth PD -> pitch reference (nose down, positive, to go deeper)
+        pitch_ref = float(np.clip(self.kz * err - self.kw * est.depth_rate, -self.max_pitch,
+                                  self.max_pitch))
         return self._u(X=self._level(*self.levels), M=self._pitch_to(est, pitch_ref))
 
 
