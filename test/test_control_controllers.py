@@ -182,3 +182,28 @@ def test_second_order_gains():
     assert kp == pytest.approx(0.45) and kd == pytest.approx(0.27)
     with pytest.raises(ValueError, match='J'):
         second_order_gains(0.0, 3.0)
+
+
+def test_pitch_error_keeps_its_sign_past_vertical():
+    """Nose 10 degrees past vertical (over the back): the ZYX pitch folds back to -80 degrees
+    and the heading flips, but the loop must pitch the nose back toward vertical (M > 0)
+    and settle there, not push it further over."""
+    J, d = 0.0486, 0.02
+    ap = Autopilot(ControllerConfig())
+    # remember a heading first (level flight, heading 0), then the over-the-top start
+    ap.update(Setpoint(pitch=0.0), _est(0.0), DT)
+    theta, q = math.radians(-100.0), 0.0
+    first = None
+    for i in range(1, int(20 / DT)):
+        att = quat.from_axis_angle([0.0, 1.0, 0.0], theta)
+        est = Estimate(stamp=i * DT, depth=1.0, depth_rate=0.0, q=att,
+                       omega=np.array([0.0, q, 0.0]), speed=0.0)
+        out = ap.update(Setpoint(pitch=-math.pi / 2, heading=0.0), est, DT)
+        assert np.all(np.isfinite(out.tau))
+        if first is None:
+            first = out.tau[4]
+        q += DT * (out.tau[4] - d * q) / J
+        theta += DT * q
+        assert theta > math.radians(-120.0)          # never goes on over the back
+    assert first > 0.0
+    assert abs(theta + math.pi / 2) < math.radians(0.5)

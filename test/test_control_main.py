@@ -121,3 +121,17 @@ def test_default_mission_runs_to_the_end(params, vehicle):
     climb = [r for r in log if r[0] == 'pitch_in_place_and_surface']
     assert min(r[3] for r in climb) < math.radians(-60.0)
     assert climb[-1][1] <= 0.1
+
+
+def test_pitch_in_place_to_vertical_and_hold(params, vehicle):
+    """Closed loop pitch to nose-up vertical at zero speed, with a heading setpoint that
+    loses its meaning on the way: the nose gets there and stays within 3 degrees."""
+    mc = MainControl(params)
+    x = vehicle.initial_state(position=(0.0, 0.0, -3.0))
+    log = _closed_loop(vehicle, mc, x, 20.0, Setpoint(pitch=-math.pi / 2, heading=0.0,
+                                                      speed=0.0))
+    t = np.array([r[0] for r in log])
+    # elevation of the nose (from the body x axis): 90 degrees is straight up
+    pitch = np.array([r[3] for r in log])
+    assert all(not r[4].failsafe.tripped for r in log)
+    assert np.all(np.abs(pitch[t >= 10.0] + math.pi / 2) < math.radians(3.0))

@@ -202,8 +202,24 @@ class Autopilot:
         self.pitch_ref = RateLimiter(c.max_pitch_rate)
         self.heading_ref = RateLimiter(c.max_heading_rate, wrap=True)
         self.depth_ref = RateLimiter(c.max_depth_rate)
+        self._heading_memory: float | None = None
+
+    def _pitch_error(self, R: np.ndarray, pitch_cmd: float) -> float:
+        """Angle (rad) about body y from the nose to the commanded nose direction.
+
+        The commanded direction lies in the vertical plane of the remembered heading at
+        pitch_cmd; expressed in body axes as n, the error is atan2(-n_z, n_x). Near level it is
+        pitch_cmd - pitch; unlike that difference it keeps its sign when the nose swings past
+        vertical (where the ZYX pitch folds back and the heading flips by 180 degrees).
+        """
+        psi = self._heading_memory
+        cp = math.cos(pitch_cmd)
+        n_earth = np.array([cp * math.cos(psi), cp * math.sin(psi), -math.sin(pitch_cmd)])
+        n = R.T @ n_earth
+        return math.atan2(-n[2], n[0])
 
     def reset(self) -> None:
+        self._heading_memory = None
         for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):
             p.reset()
         for r in (self.pitch_ref, self.heading_ref, self.depth_ref):
@@ -218,6 +234,10 @@ class Autopilot:
         p_rate, q_rate, r_rate = (float(v) for v in est.omega)
         tau = np.zeros(6)
         errors = {}
+        lo, hi = math.cos(c.heading_fade_end), math.cos(c.heading_fade_start)
+        if horizontal >= hi or self._heading_memory is None:
+            # the last heading that meant something: the vertical plane the nose pitches in
+            self._heading_memory = heading
         pitch_cmd = None
         # depth -> pitch (forward flight: depth rate = u sin(pitch), nose down positive)
         if setpoint.depth is not None:
@@ -247,7 +267,7 @@ class Autopilot:
         # CG-below-CB pair at the actual attitude
         g_moment = self.restoring(est.q)[3:] if self.restoring is not None else np.zeros(3)
         if pitch_cmd is not None:
-            e_p = pitch_cmd - pitch               # pitch lies in [-pi/2, pi/2]: no wrap
+            e_p = self._pitch_error(R, pitch_cmd)
             errors['pitch'] = e_p
             # pitch rate = q cos(roll) - r sin(roll) (ZYX); near level roll it is q
             tau[4] = self.pitch_pid.update(e_p, dt, error_rate=-q_rate,
@@ -255,7 +275,6 @@ class Autopilot:
         else:
             self.pitch_pid.reset()
         # heading: full loop while the nose is well off vertical, then damping only
-        lo, hi = math.cos(c.heading_fade_end), math.cos(c.heading_fade_start)
         weight = min(max((horizontal - lo) / (hi - lo), 0.0), 1.0)
         heading_cmd = None
         if setpoint.heading is not None:
