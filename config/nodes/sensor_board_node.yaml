@@ -2,5 +2,17 @@
 # Same layout as `--ros-args --params-file`; a key the node does not declare is an error.
 sensor_board_node:
   ros__parameters:
+    # vehicle file (name in config/vehicles or a path): sensor specs, rates, link latency, current
+    vehicle: lancelet_4jet
+    # seed of the sensor noise streams (same seed, same readings)
+    seed: 0
+    # frame_id of imu/data_raw and imu/mag (axes = body FLU)
+    imu_frame_id: imu_link
+    # frame_id of the pressure messages
+    pressure_frame_id: base_link
+    # period of the timer that delivers readings after the link latency (s)
+    delivery_period: 0.001
+    # truth older than this on the node clock is reported stale (s)
+    truth_timeout: 0.5
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0

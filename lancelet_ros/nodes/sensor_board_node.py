@@ -1,0 +1,293 @@
+"""sensor_board_node: the sensor board (thesis 3.2.2) on the true state from the plant.
+
+Subscribes (sensor QoS) to the plant's truth, paired by stamp:
+- `truth/odom` (`nav_msgs/Odometry`): pose ENU (position, body -> ENU orientation), twist in
+  the body frame FLU (`nu` = [u, v, w, p, q, r], inertial velocity);
+- `truth/accel` (`geometry_msgs/AccelStamped`, body frame): `nu_dot`, the time derivative of
+  the body-frame velocity components (linear: v_dot, angular: the angular acceleration).
+The velocity relative to the water is nu_r = nu - [R^T v_current; 0], the current from the
+vehicle file. At each truth sample the `SensorSuite` returns the readings due at that time,
+each sensor at its own rate from the vehicle file, and each is published (sensor QoS) on
+
+    imu/data_raw      sensor_msgs/Imu            gyro rad/s, accelerometer m/s^2 (specific force;
+                                                 level at rest +g on z), orientation_covariance[0]
+                                                 = -1 (no orientation)
+    imu/mag           sensor_msgs/MagneticField  T
+    pressure/static   sensor_msgs/FluidPressure  Pa, absolute, at the static port
+    pressure/pitot    sensor_msgs/FluidPressure  Pa, absolute total pressure at the nose port
+
+stamped with the measurement time (the truth stamp) and delivered `link_latency` (vehicle file,
+board -> main board) later on the node's clock, by a delivery timer of period
+`delivery_period`: on sim time in lock step the delay is rounded up to the graph's tick.
+Covariances are the datasheet white noise per sample, sigma^2 = noise_density^2 rate, plus
+resolution^2 / 12 of the quantisation. /diagnostics: each output's rate against its sensor's
+rate, the truth input's age, and counters (non-finite truth, truth unpaired or out of order).
+
+    ros2 run lancelet_ros sensor_board_node --ros-args -p use_sim_time:=true -p seed:=3
+"""
+from __future__ import annotations
+
+import collections
+import os
+import sys
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+
+from lancelet_ros.model import quaternion as Q
+from lancelet_ros.model.params import VehicleParams, load_vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import (
+    ns_from_stamp,
+    quaternion_from_msg,
+    stamp_from_ns,
+    vector3_from_msg,
+    vector3_to_msg,
+)
+from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
+from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.sensors import SensorSuite
+
+NODE_NAME = 'sensor_board_node'
+
+PARAMS = [
+    ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path): '
+              'sensor specs, rates, link latency, current', read_only=True),
+    ParamSpec('seed', 0, 'seed of the sensor noise streams (same seed, same readings)',
+              range=(0, 2**31 - 1), read_only=True),
+    ParamSpec('imu_frame_id', 'imu_link', 'frame_id of imu/data_raw and imu/mag (axes = body '
+              'FLU)', read_only=True),
+    ParamSpec('pressure_frame_id', 'base_link', 'frame_id of the pressure messages',
+              read_only=True),
+    ParamSpec('delivery_period', 0.001, 'period of the timer that delivers readings after the '
+              'link latency (s)', range=(1e-4, 0.1), read_only=True),
+    ParamSpec('truth_timeout', 0.5, 'truth older than this on the node clock is reported '
+              'stale (s)', range=(0.01, 60.0)),
+]
+
+# sensor -> (topic, message type) of the readings that go out on their own topic
+_PRESSURE_TOPICS = {'static_port': 'pressure/static', 'pitot_port': 'pressure/pitot'}
+
+
+def reading_variance(sensor) -> float:
+    """Per-sample variance of a datasheet sensor (unit^2): white noise plus quantisation."""
+    n = sensor.noise
+    return n.sigma ** 2 + n.resolution ** 2 / 12.0
+
+
+def _diag3(var: float) -> list[float]:
+    return [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
+
+
+def water_relative(eta: np.ndarray, nu: np.ndarray, current_enu: np.ndarray) -> np.ndarray:
+    """nu_r = nu - [R^T v_c; 0] (body), the velocity relative to the water."""
+    nu_r = np.array(nu, dtype=float)
+    if np.any(current_enu):
+        nu_r[:3] -= Q.rotate_inverse(eta[3:7], current_enu)
+    return nu_r
+
+
+def truth_from_msgs(odom: Odometry, accel: AccelStamped) -> tuple[np.ndarray, ...]:
+    """(eta (7,), nu (6,), nu_dot (6,)) from the plant's truth messages (see module doc)."""
+    p = odom.pose.pose
+    eta = np.concatenate([vector3_from_msg(p.position), quaternion_from_msg(p.orientation)])
+    tw = odom.twist.twist
+    nu = np.concatenate([vector3_from_msg(tw.linear), vector3_from_msg(tw.angular)])
+    a = accel.accel
+    nu_dot = np.concatenate([vector3_from_msg(a.linear), vector3_from_msg(a.angular)])
+    return eta, nu, nu_dot
+
+
+def load_vehicle_param(value: str) -> VehicleParams:
+    """The `vehicle` parameter -> VehicleParams; ValueError naming the parameter."""
+    try:
+        return load_vehicle(value)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"parameter 'vehicle': {value!r}: {e}") from e
+
+
+class SensorBoardNode(Node):
+    """The step 1 sensor models on the plant's true state; see the module docstring.
+
+    `vehicle` (optional) injects already loaded vehicle parameters (e.g. with effects applied
+    by `lancelet sim`) instead of reading the `vehicle` parameter's file.
+    """
+
+    def __init__(self, vehicle: VehicleParams | None = None, node_name: str = NODE_NAME,
+                 **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.p = declare_parameters(self, PARAMS + COMMON_PARAMS)
+        self.vehicle = vehicle if vehicle is not None else load_vehicle_param(self.p['vehicle'])
+        try:
+            self.suite = SensorSuite.from_vehicle(self.vehicle, self.p['seed'])
+        except ValueError as e:
+            raise ValueError(f"parameter 'vehicle': {self.vehicle.source}: {e}") from e
+        # the attitude stand-in is not on the board: its stream is spawned but never read
+        self.suite.sensors.pop('attitude', None)
+        if not self.suite.sensors:
+            raise ValueError(f"parameter 'vehicle': {self.vehicle.source} has no sensors")
+        s = self.suite.sensors
+        if 'gyro' in s and 'accelerometer' in s and s['gyro'].rate != s['accelerometer'].rate:
+            raise ValueError(f"parameter 'vehicle': {self.vehicle.source}: "
+                             f"sensors.accelerometer.rate ({s['accelerometer'].rate} Hz) must "
+                             f"equal sensors.gyro.rate ({s['gyro'].rate} Hz): one imu/data_raw")
+        self.current = np.asarray(self.vehicle.environment.current, dtype=float)
+        self.latency_ns = round(self.suite.link_latency * 1e9)
+
+        self.diag = Diagnostics(self, self.p['diagnostics_period'], hardware_id='sensor_board')
+        self.rates = {}
+        self.pub_imu = self.pub_mag = None
+        self.pub_pressure = {}
+        if 'gyro' in s or 'accelerometer' in s:
+            self.pub_imu = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+            imu_rate = (s.get('gyro') or s['accelerometer']).rate
+            self.rates['imu'] = self.diag.add_frequency('imu/data_raw', imu_rate)
+        if 'magnetometer' in s:
+            self.pub_mag = self.create_publisher(MagneticField, 'imu/mag', qos.SENSOR)
+            self.rates['magnetometer'] = self.diag.add_frequency('imu/mag', s['magnetometer'].rate)
+        for name, topic in _PRESSURE_TOPICS.items():
+            if name in s:
+                self.pub_pressure[name] = self.create_publisher(FluidPressure, topic, qos.SENSOR)
+                self.rates[name] = self.diag.add_frequency(topic, s[name].rate)
+        self.var = {name: reading_variance(m) for name, m in s.items()}
+        self.imu_frame = self.p['imu_frame_id']
+        self.pressure_frame = self.p['pressure_frame_id']
+
+        self._odom: dict[int, Odometry] = {}
+        self._accel: dict[int, AccelStamped] = {}
+        self._last_truth_ns: int | None = None
+        self._last_truth_rx_ns: int | None = None
+        self._queue: collections.deque = collections.deque()
+        self.create_subscription(Odometry, 'truth/odom', self.odom_callback, qos.SENSOR)
+        self.create_subscription(AccelStamped, 'truth/accel', self.accel_callback, qos.SENSOR)
+        if self.latency_ns > 0:
+            self.create_timer(self.p['delivery_period'], self.delivery_callback)
+        self.diag.add_task('truth input', self._truth_status)
+        self.diag.set_status(OK, 'running', link_latency_s=self.suite.link_latency,
+                             seed=self.p['seed'], vehicle=self.vehicle.name)
+
+    # -- truth in ---------------------------------------------------------------------------
+    def odom_callback(self, msg: Odometry) -> None:
+        t_ns = ns_from_stamp(msg.header.stamp)
+        self._odom[t_ns] = msg
+        self._pair(t_ns)
+
+    def accel_callback(self, msg: AccelStamped) -> None:
+        t_ns = ns_from_stamp(msg.header.stamp)
+        self._accel[t_ns] = msg
+        self._pair(t_ns)
+
+    def _pair(self, t_ns: int) -> None:
+        """Sample once both halves of the truth at t_ns are here (either may come first)."""
+        if t_ns in self._odom and t_ns in self._accel:
+            odom, accel = self._odom.pop(t_ns), self._accel.pop(t_ns)
+            # anything older can no longer be paired: the plant moved on
+            for d in (self._odom, self._accel):
+                for k in [k for k in d if k < t_ns]:
+                    del d[k]
+                    self.diag.count('truth_unpaired')
+            self.sample(t_ns, odom, accel)
+        else:
+            # one half lost (best effort): keep the buffers small
+            for d in (self._odom, self._accel):
+                while len(d) > 8:
+                    del d[min(d)]
+                    self.diag.count('truth_unpaired')
+
+    def sample(self, t_ns: int, odom: Odometry, accel: AccelStamped) -> None:
+        """Readings due at t_ns from one truth sample; queued for delivery."""
+        if self._last_truth_ns is not None and t_ns <= self._last_truth_ns:
+            self.diag.count('truth_out_of_order')
+            return
+        eta, nu, nu_dot = truth_from_msgs(odom, accel)
+        if not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))
+                and np.all(np.isfinite(nu_dot))):
+            self.diag.count('truth_nonfinite')
+            return
+        self._last_truth_ns = t_ns
+        self._last_truth_rx_ns = self.get_clock().now().nanoseconds
+        readings = self.suite.sample(t_ns * 1e-9, eta, water_relative(eta, nu, self.current),
+                                     nu, nu_dot)
+        if readings:
+            for pub, msg, rate in self._messages(t_ns, readings):
+                if self.latency_ns == 0:
+                    pub.publish(msg)
+                    rate.tick()
+                else:
+                    self._queue.append((t_ns + self.latency_ns, pub, msg, rate))
+
+    def _messages(self, t_ns: int, readings: dict):
+        stamp = stamp_from_ns(t_ns)
+        if 'gyro' in readings or 'accelerometer' in readings:
+            m = Imu()
+            m.header.stamp, m.header.frame_id = stamp, self.imu_frame
+            m.orientation_covariance[0] = -1.0      # REP-145: no orientation estimate
+            if 'gyro' in readings:
+                m.angular_velocity = vector3_to_msg(readings['gyro'])
+                m.angular_velocity_covariance = _diag3(self.var['gyro'])
+            else:
+                m.angular_velocity_covariance[0] = -1.0
+            if 'accelerometer' in readings:
+                m.linear_acceleration = vector3_to_msg(readings['accelerometer'])
+                m.linear_acceleration_covariance = _diag3(self.var['accelerometer'])
+            else:
+                m.linear_acceleration_covariance[0] = -1.0
+            yield self.pub_imu, m, self.rates['imu']
+        if 'magnetometer' in readings:
+            m = MagneticField(magnetic_field=vector3_to_msg(readings['magnetometer']),
+                              magnetic_field_covariance=_diag3(self.var['magnetometer']))
+            m.header.stamp, m.header.frame_id = stamp, self.imu_frame
+            yield self.pub_mag, m, self.rates['magnetometer']
+        for name in _PRESSURE_TOPICS:
+            if name in readings:
+                m = FluidPressure(fluid_pressure=float(readings[name]), variance=self.var[name])
+                m.header.stamp, m.header.frame_id = stamp, self.pressure_frame
+                yield self.pub_pressure[name], m, self.rates[name]
+
+    # -- delivery after the link latency ----------------------------------------------------
+    def delivery_callback(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        q = self._queue
+        while q and q[0][0] <= now:
+            _, pub, msg, rate = q.popleft()
+            pub.publish(msg)
+            rate.tick()
+
+    def _truth_status(self):
+        if self._last_truth_rx_ns is None:
+            return ERROR, 'no truth received (truth/odom + truth/accel)', {}
+        age = (self.get_clock().now().nanoseconds - self._last_truth_rx_ns) * 1e-9
+        values = {'age of last truth (s)': age, 'queued readings': len(self._queue)}
+        if age > self.p['truth_timeout']:
+            return ERROR, f'truth stale for {age:.3g} s', values
+        if self.diag.counters.get('truth_nonfinite') or self.diag.counters.get('truth_unpaired'):
+            return WARN, 'some truth samples were unusable', values
+        return OK, 'truth current', values
+
+
+def main(args=None) -> int:
+    """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(args=args)
+    try:
+        node = SensorBoardNode()
+    except ValueError as e:
+        rclpy.logging.get_logger(NODE_NAME).fatal(str(e))
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+if __name__ == '__main__':
+    sys.exit(main())

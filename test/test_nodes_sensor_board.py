@@ -1,0 +1,193 @@
+"""sensor_board_node on sim time: each topic at its vehicle-file rate, stamped with the
+measurement time and delivered after the link latency; physical readings at rest (+g on z,
+hydrostatic pressure at the ports' depths, dynamic pressure of the surge); seeded; refused
+parameters named. The probe node plays the plant: it drives /clock and publishes the truth."""
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+
+from lancelet_ros.model import quaternion as Q
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import (
+    ns_from_stamp,
+    point_to_msg,
+    quaternion_to_msg,
+    stamp_from_ns,
+    vector3_to_msg,
+)
+from lancelet_ros.nodes.graph import Graph
+from lancelet_ros.nodes.sensor_board_node import SensorBoardNode, main
+
+RAW_TOPICS = {'imu/data_raw': Imu, 'imu/mag': MagneticField,
+              'pressure/static': FluidPressure, 'pressure/pitot': FluidPressure}
+VEHICLE = load_vehicle('lancelet_4jet')
+S = VEHICLE.sensors
+RHO, G, P_ATM = VEHICLE.fluid.density, VEHICLE.fluid.gravity, 101325.0
+
+
+def at_rest(depth=1.0, q=Q.IDENTITY, u=0.0):
+    """A truth function: fixed pose at `depth`, surging at constant u (no acceleration)."""
+    eta = np.concatenate([[0.0, 0.0, -depth], q])
+    nu = np.array([u, 0, 0, 0, 0, 0], dtype=float)
+    return lambda t: (eta, nu, np.zeros(6))
+
+
+class TruthProbe(Node):
+    """The plant's stand-in: publishes truth/odom and truth/accel at each driver step, and
+    records what arrives on `topics` with the probe's clock at reception."""
+
+    def __init__(self, truth, topics=RAW_TOPICS, **kwargs):
+        super().__init__('probe', **kwargs)
+        self.truth = truth
+        self.pub_odom = self.create_publisher(Odometry, 'truth/odom', qos.SENSOR)
+        self.pub_accel = self.create_publisher(AccelStamped, 'truth/accel', qos.SENSOR)
+        self.got = {t: [] for t in topics}
+        for topic, mtype in topics.items():
+            self.create_subscription(mtype, topic, lambda m, t=topic: self.got[t].append(
+                (self.get_clock().now().nanoseconds, m)), qos.SENSOR)
+
+    def step(self, t_ns):
+        eta, nu, nu_dot = self.truth(t_ns * 1e-9)
+        o = Odometry()
+        o.header.stamp, o.header.frame_id, o.child_frame_id = stamp_from_ns(t_ns), 'odom', \
+            'base_link'
+        o.pose.pose.position = point_to_msg(eta[:3])
+        o.pose.pose.orientation = quaternion_to_msg(eta[3:7])
+        o.twist.twist.linear, o.twist.twist.angular = vector3_to_msg(nu[:3]), \
+            vector3_to_msg(nu[3:])
+        a = AccelStamped()
+        a.header.stamp, a.header.frame_id = o.header.stamp, 'base_link'
+        a.accel.linear, a.accel.angular = vector3_to_msg(nu_dot[:3]), vector3_to_msg(nu_dot[3:])
+        # accel first: the board must pair the two halves whatever their order
+        self.pub_accel.publish(a)
+        self.pub_odom.publish(o)
+
+
+def run_board(truth, duration=2.0, period=0.005, seed=0, **board_kwargs):
+    with Graph() as g:
+        probe = g.add(TruthProbe, truth)
+        board = g.add(SensorBoardNode, parameter_overrides=[
+            Parameter('seed', Parameter.Type.INTEGER, seed)], **board_kwargs)
+        g.set_driver(probe, probe.step, period=period)
+        g.run(duration)
+        return probe.got, board
+
+
+def values(got, topic, field):
+    return np.array([[getattr(getattr(m, field), c) for c in 'xyz'] for _, m in got[topic]])
+
+
+def test_each_topic_at_its_rate_stamped_at_measurement_delivered_after_latency():
+    got, _ = run_board(at_rest(), duration=2.0, period=0.005)
+    latency_ns = round(S['link_latency'] * 1e9)
+    rates = {'imu/data_raw': S['gyro']['rate'], 'imu/mag': S['magnetometer']['rate'],
+             'pressure/static': S['static_port']['rate'],
+             'pressure/pitot': S['pitot_port']['rate']}
+    for topic, rate in rates.items():
+        stamps = np.array([ns_from_stamp(m.header.stamp) for _, m in got[topic]])
+        rx = np.array([t for t, _ in got[topic]])
+        # 2 s of sim time; the last reading may still be in the link at the end
+        assert 2.0 * rate - 1 <= len(stamps) <= 2.0 * rate, topic
+        assert np.all(np.diff(stamps) == round(1e9 / rate)), topic
+        # delivered no earlier than the link latency, and within one 5 ms tick of it
+        assert np.all(rx - stamps >= latency_ns), topic
+        assert np.all(rx - stamps <= latency_ns + 5_000_000), topic
+    frames = {m.header.frame_id for _, m in got['imu/data_raw'] + got['imu/mag']}
+    assert frames == {'imu_link'}
+
+
+def test_level_at_rest_reads_plus_g_and_hydrostatic_pressure():
+    got, _ = run_board(at_rest(depth=1.0), duration=2.0)
+    f = values(got, 'imu/data_raw', 'linear_acceleration')
+    w = values(got, 'imu/data_raw', 'angular_velocity')
+    # specific force of a body at rest, level: +g up; turn-on bias (<= 0.03 m/s^2) and scale
+    # error (0.3 %, 0.03 m/s^2) are the datasheet's, far below the 0.1 m/s^2 asserted
+    assert np.mean(f[:, 2]) == pytest.approx(G, abs=0.1)
+    assert np.all(np.abs(np.mean(f[:, :2], axis=0)) < 0.05)
+    assert np.all(np.abs(np.mean(w, axis=0)) < 0.005)       # rad/s: only the gyro bias
+    imu = got['imu/data_raw'][0][1]
+    assert imu.orientation_covariance[0] == -1.0
+    # covariance: white noise per sample (density^2 rate) + quantisation (LSB^2 / 12)
+    acc = S['accelerometer']
+    var = acc['noise_density'] ** 2 * acc['rate'] + acc['resolution'] ** 2 / 12
+    assert imu.linear_acceleration_covariance[0] == pytest.approx(var)
+    assert imu.linear_acceleration_covariance[4] == pytest.approx(var)
+    # the field of the vehicle file in body axes (level, yaw 0: body = ENU), tesla
+    B = np.mean(values(got, 'imu/mag', 'magnetic_field'), axis=0)
+    np.testing.assert_allclose(B, VEHICLE.environment.magnetic_field, atol=1e-6)
+    # static port 3.5 cm above the CB: 0.965 m deep (343 Pa less than the CB); pitot on the
+    # axis: 1 m. 10 Pa is 5 standard deviations of a 100-sample mean (21 Pa per sample)
+    p_s = np.mean([m.fluid_pressure for _, m in got['pressure/static']])
+    p_t = np.mean([m.fluid_pressure for _, m in got['pressure/pitot']])
+    assert p_s == pytest.approx(P_ATM + RHO * G * (1.0 - 0.035), abs=10.0)
+    assert p_t == pytest.approx(P_ATM + RHO * G * 1.0, abs=10.0)
+
+
+def test_surge_adds_dynamic_pressure_and_pitch_up_turns_g_to_x():
+    nose_up = Q.from_euler(0.0, -math.pi / 2, 0.0)     # FLU: negative pitch raises the nose
+    got, _ = run_board(at_rest(depth=1.0, u=1.0, q=Q.IDENTITY), duration=1.0)
+    p_t = np.mean([m.fluid_pressure for _, m in got['pressure/pitot']])
+    # 1/2 rho V^2 = 500 Pa at 1 m/s; 15 Pa is 5 standard deviations of the 50-sample mean
+    assert p_t == pytest.approx(P_ATM + RHO * G + 0.5 * RHO * 1.0 ** 2, abs=15.0)
+    got, _ = run_board(at_rest(depth=1.0, q=nose_up), duration=1.0)
+    f = np.mean(values(got, 'imu/data_raw', 'linear_acceleration'), axis=0)
+    assert f[0] == pytest.approx(G, abs=0.1) and abs(f[2]) < 0.1
+
+
+def test_same_seed_same_readings_other_seed_other_noise():
+    a, _ = run_board(at_rest(), duration=0.5, seed=3)
+    b, _ = run_board(at_rest(), duration=0.5, seed=3)
+    c, _ = run_board(at_rest(), duration=0.5, seed=4)
+    fa, fb, fc = (values(x, 'imu/data_raw', 'linear_acceleration') for x in (a, b, c))
+    np.testing.assert_array_equal(fa, fb)
+    assert not np.array_equal(fa, fc)
+
+
+def test_nonfinite_truth_is_skipped_and_counted():
+    rest = at_rest()
+
+    def truth(t):
+        eta, nu, nu_dot = rest(t)
+        if 0.5 <= t < 0.6:
+            nu = nu.copy()
+            nu[0] = math.nan
+        return eta, nu, nu_dot
+
+    got, board = run_board(truth, duration=1.0)
+    assert board.diag.counters['truth_nonfinite'] == 20       # 0.5 .. 0.595 s at 200 Hz
+    for topic in RAW_TOPICS:
+        for _, m in got[topic]:
+            if topic.startswith('imu'):
+                field = 'angular_velocity' if topic == 'imu/data_raw' else 'magnetic_field'
+                assert all(math.isfinite(getattr(getattr(m, field), c)) for c in 'xyz')
+            else:
+                assert math.isfinite(m.fluid_pressure)
+    stamps = [ns_from_stamp(m.header.stamp) for _, m in got['imu/data_raw']]
+    assert not any(500_000_000 <= s < 600_000_000 for s in stamps)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('seed', -1, ['seed', '-1']),
+    ('vehicle', 'no_such_vehicle', ['vehicle', 'no_such_vehicle']),
+    ('delivery_period', 0.0, ['delivery_period', 'range']),
+    ('truth_timeout', math.nan, ['truth_timeout', 'nan']),
+])
+def test_bad_parameter_refuses_start_up_naming_it(name, value, words):
+    kind = {int: Parameter.Type.INTEGER, str: Parameter.Type.STRING,
+            float: Parameter.Type.DOUBLE}[type(value)]
+    with Graph() as g, pytest.raises(ValueError) as e:
+        g.add(SensorBoardNode, parameter_overrides=[Parameter(name, kind, value)])
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_console_main_exits_2_naming_the_parameter(capfd):
+    assert main(['--ros-args', '-p', 'seed:=-5']) == 2
+    assert 'seed' in capfd.readouterr().err
