@@ -165,6 +165,23 @@ def test_three_jet_layout_pitches_and_yaws():
         assert np.ptp(a.thrust) > 0.05               # differential thrust, not common
 
 
+def test_pure_capacity_from_the_geometry(p4):
+    """Moments each layout makes with surge held at zero, by hand: 4-jet, a pair 0.06 m
+    apart, one jet full forward (1.15 N) and one full reverse (0.69 N); 3-jet, the top jet
+    (z = +0.03 m) against the two lower ones (z = -0.015 m), each at the end of its curve,
+    the lower pair splitting the top jet's force so that X stays zero where the reverse
+    limit binds: nose up -(0.03 + 0.015) 0.69 N, nose down (0.03 + 0.015) 1.15 N."""
+    cap4 = JetAllocator(p4).pure_capacity()
+    assert cap4[M] == pytest.approx((-0.03 * 1.84, 0.03 * 1.84), rel=1e-3)
+    assert cap4[N] == pytest.approx((-0.03 * 1.84, 0.03 * 1.84), rel=1e-3)
+    assert cap4[X] == pytest.approx((-4 * 0.69, 4 * 1.15), rel=1e-3)
+    p3 = load_vehicle('lancelet_3jet')
+    if abs(p3.thrusters[1].position[2] + 0.015) > 1e-9:
+        pytest.skip('3-jet layout changed: the hand numbers below assume z = -0.015 m')
+    cap3 = JetAllocator(p3).pure_capacity()
+    assert cap3[M] == pytest.approx((-0.045 * 0.69, 0.045 * 1.15), rel=1e-3)
+
+
 def test_bad_inputs_refused(p4):
     al = Allocator(thr.allocation_matrix(p4.thrusters), np.ones(6))
     lo, hi = -np.ones(4), np.ones(4)

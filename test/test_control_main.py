@@ -71,13 +71,17 @@ def _closed_loop(vehicle, mc, x, t_end, override=None):
     return log
 
 
-def test_dive_to_1m_and_hold_depth_and_heading(params, vehicle):
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet'])
+def test_dive_to_1m_and_hold_depth_and_heading(name):
     """The plant that matters: dive from 0.2 m to 1 m at 0.3 m/s and hold, heading 30 degrees.
 
-    This hull is 0.33 N heavy in water, so holding depth means flying nose up (about 20
-    degrees at 0.3 m/s) on the depth integral. Tolerances: the dive overshoots by the sinking
-    it takes the integral to learn (under 0.25 m); from 45 s on the depth stays within 3 cm,
-    under half the hull's 7 cm diameter, and the heading within 1 degree."""
+    The hull is not neutral in water (B - W is 0.16 N in the current files; it was -0.33 N
+    before), so holding depth means flying at a trim pitch, nose down for a light hull, which
+    the depth integral learns. Tolerances: the dive may overshoot by what the integral takes
+    to learn (under 0.25 m); from 45 s on the depth stays within 3 cm, under half the hull's
+    7 cm diameter, the mean within 1 cm (no steady error), the heading within 1 degree."""
+    params = load_vehicle(name)
+    vehicle = Vehicle(params)
     mc = MainControl(params)
     x = vehicle.initial_state(position=(0.0, 0.0, -0.2))
     target = math.radians(30.0)

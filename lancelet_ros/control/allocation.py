@@ -199,6 +199,28 @@ class JetAllocator:
                             for t in ts]).reshape(self.n, 6)
         self.thrust_floor = 1e-6 * float(np.max(self.thrust_bounds()[1]))
 
+    def pure_capacity(self, u_in: float = 0.0) -> dict[int, tuple[float, float]]:
+        """Per controllable DOF, the (most negative, most positive) value it reaches on its own
+        with the other DOFs held at zero (N or N m), within the thrust bounds at inflow u_in.
+
+        Controllers use these as output limits: beyond them a request can only be met by
+        giving up another DOF (the 3-jet pitches nose up with a surge it was not asked for).
+        """
+        lo, hi = self.thrust_bounds(u_in)
+        reach = np.abs(self.B) @ np.maximum(np.abs(lo), hi)
+        out = {}
+        for dof in self.dofs:
+            # the other DOFs weigh 1e4 times more: they stay at zero to about 1e-4 relative
+            w = np.where(np.arange(6) == dof, 1.0, 1e4) * self.allocator.weights
+            al = Allocator(self.B, w, eps=1e-12)
+            vals = []
+            for sign in (-1.0, 1.0):
+                tau = np.zeros(6)
+                tau[dof] = sign * 10.0 * reach[dof]
+                vals.append(float(al.allocate(tau, lo, hi).wrench[dof]))
+            out[int(dof)] = (min(vals[0], 0.0), max(vals[1], 0.0))
+        return out
+
     def inflow(self, nu_r: np.ndarray | None) -> np.ndarray:
         """Axial inflow (n,) m/s at each jet for the body velocity relative to the water.
 

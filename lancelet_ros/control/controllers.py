@@ -218,6 +218,20 @@ class Autopilot:
         n = R.T @ n_earth
         return math.atan2(-n[2], n[0])
 
+    def limit_outputs(self, surge: tuple[float, float] | None = None,
+                      pitch: tuple[float, float] | None = None,
+                      yaw: tuple[float, float] | None = None) -> None:
+        """Narrow the loops' output ranges (N, N m) to what the layout reaches on each DOF
+        alone (JetAllocator.pure_capacity), so a saturated loop does not borrow another DOF."""
+        for pid, lim in ((self.speed_pid, surge), (self.pitch_pid, pitch),
+                         (self.heading_pid, yaw)):
+            if lim is None:
+                continue
+            lo, hi = float(lim[0]), float(lim[1])
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= 0.0 <= hi and lo < hi):
+                raise ValueError(f'output limits must be finite with lo <= 0 <= hi, got {lim!r}')
+            pid.out_min, pid.out_max = max(pid.out_min, lo), min(pid.out_max, hi)
+
     def reset(self) -> None:
         self._heading_memory = None
         for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):

@@ -79,6 +79,10 @@ class MainControl:
         self.n_u = len(params.actuators)
         self.n_thr = self.allocator.n
         self.autopilot = Autopilot(controller or ControllerConfig(), restoring_function(params))
+        cap = self.allocator.pure_capacity()
+        self.autopilot.limit_outputs(surge=cap.get(0, (0.0, 0.0)) if 0 in cap else None,
+                                     pitch=cap.get(4), yaw=cap.get(5))
+        self.capacity = cap
         self.failsafe = Failsafe(failsafe or FailsafeConfig())
         self.limits = limits or SetpointLimits()
         self.mission = mission
