@@ -140,12 +140,15 @@ def test_surfaced_means_stop(params):
     fs = Failsafe(FailsafeConfig(stop_time=0.0))
     fs.trip(0.0, 'depth_limit', 'test')
     assert fs.recovery(1.0, True, 0.05, True) == 'surfaced'
+    assert fs.recovery(1.0, True, 0.3, True) == 'surfaced'       # within the hysteresis
     assert fs.recovery(1.0, True, 2.0, True) == 'surface'
+    assert fs.recovery(1.0, True, 0.3, True) == 'surface'
     assert fs.recovery(1.0, True, 2.0, False) == 'stop'       # a layout that cannot pitch
 
 
 @pytest.mark.parametrize('bad', [{'estimate_timeout': 0.0}, {'max_depth': math.nan},
-                                 {'surface_pitch': 0.3}, {'stop_time': -1.0}])
+                                 {'surface_pitch': 0.3}, {'stop_time': -1.0},
+                                 {'resurface_depth': 0.05}])
 def test_bad_failsafe_config(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         FailsafeConfig(**bad)

@@ -139,3 +139,33 @@ def test_pitch_in_place_to_vertical_and_hold(params, vehicle):
     pitch = np.array([r[3] for r in log])
     assert all(not r[4].failsafe.tripped for r in log)
     assert np.all(np.abs(pitch[t >= 10.0] + math.pi / 2) < math.radians(3.0))
+
+
+def test_failsafe_powered_surfacing_brings_a_heavy_hull_up(params):
+    """A hull made 0.5 N heavy in water sinks when stopped; the failsafe's nose-up powered
+    surfacing (estimate still valid) brings it from 2 m to the surface, then stops."""
+    import dataclasses
+    heavy = params.replace(mass=dataclasses.replace(params.mass, buoyancy_offset=-0.5))
+    vehicle = Vehicle(heavy)
+    mc = MainControl(heavy)
+    x = vehicle.initial_state(position=(0.0, 0.0, -2.0))
+    assert mc.set_setpoint(0.0, Setpoint(depth=2.0, heading=0.0, speed=0.3)) == ''
+    log = _closed_loop(vehicle, mc, x, 60.0)       # the setpoint goes stale after 2 s
+    recov = [r[4].recovery for r in log]
+    assert log[-1][4].failsafe.code == 'stale_setpoint'
+    assert 'surface' in recov
+    first_up = next(i for i, r in enumerate(recov) if r == 'surfaced')
+    assert log[first_up][1] <= 0.1 and log[first_up][0] < 50.0
+    # then it stays near the surface: powered up again past resurface_depth (0.5 m); the
+    # pumps' lag and the pitch-up take a second or two more while it sinks at ~0.15 m/s
+    assert max(r[1] for r in log[first_up:]) < 1.0
+
+
+def test_external_setpoint_takes_over_a_mission(params):
+    mc = MainControl(params, load_mission('default', params=params))
+    _d, _t, st = mc.update(0.0, _level(0.0))
+    assert st.mode == 'mission' and st.segment == 'dive'
+    _d, _t, st = mc.update(DT, _level(DT), Setpoint(depth=0.5))
+    assert st.mode == 'external' and st.setpoint == Setpoint(depth=0.5)
+    kv = st.key_values()
+    assert kv['mode'] == 'external' and kv['setpoint_depth'] == '0.5'

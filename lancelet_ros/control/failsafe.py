@@ -9,7 +9,8 @@ diagnostic_msgs/DiagnosticStatus, so a node publishes them on /diagnostics as th
      trip was not the estimate's) and the layout can pitch, nose up and thrust to the surface
      (a jet vehicle cannot push straight up; a hull that is heavy in water would not rise on
      its own); otherwise stay stopped and let buoyancy act;
-  3. 'surfaced': zero duty once the depth is at or above `surface_depth`.
+  3. 'surfaced': zero duty once the depth is at or above `surface_depth`, until a hull that
+     is heavy in water sinks below `resurface_depth` again (hysteresis, no chatter).
 """
 from __future__ import annotations
 
@@ -37,16 +38,20 @@ class FailsafeConfig:
     surface_pitch: float = math.radians(-40.0)   # rad (nose up is negative) while surfacing
     surface_speed: float = 0.3           # m/s while surfacing
     surface_depth: float = 0.1           # m: surfaced at or above this depth
+    resurface_depth: float = 0.5         # m: once surfaced, power up again only below this
 
     def __post_init__(self):
         for name in ('estimate_timeout', 'setpoint_timeout', 'max_depth', 'surface_speed'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f'failsafe {name} must be a positive number, got {v!r}')
-        for name in ('stop_time', 'surface_depth'):
+        for name in ('stop_time', 'surface_depth', 'resurface_depth'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f'failsafe {name} must be a non-negative number, got {v!r}')
+        if self.resurface_depth < self.surface_depth:
+            raise ValueError('failsafe resurface_depth must not be above surface_depth, got '
+                             f'{self.resurface_depth!r} < {self.surface_depth!r}')
         if not (math.isfinite(self.surface_pitch) and -math.pi / 2 <= self.surface_pitch < 0):
             raise ValueError('failsafe surface_pitch must be nose up, in [-pi/2, 0) rad, got '
                              f'{self.surface_pitch!r}')
@@ -93,6 +98,7 @@ class Failsafe:
     def reset(self) -> None:
         """Clear the latch; a condition that still holds trips it again at the next check."""
         self._state = FailsafeState(False, '', 'ok', Level.OK, None)
+        self._surfaced = False
 
     @property
     def state(self) -> FailsafeState:
@@ -165,8 +171,13 @@ class Failsafe:
         s = self._state
         if not s.tripped:
             return 'none'
-        if depth is not None and estimate_ok and depth <= self.config.surface_depth:
-            return 'surfaced'
+        if depth is not None and estimate_ok:
+            if depth <= self.config.surface_depth:
+                self._surfaced = True
+            elif depth > self.config.resurface_depth:
+                self._surfaced = False
+            if self._surfaced:
+                return 'surfaced'
         if now - s.since < self.config.stop_time:
             return 'stop'
         if (self.config.powered_surface and can_pitch and estimate_ok
