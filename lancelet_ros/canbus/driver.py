@@ -98,7 +98,8 @@ class MotorDriver:
         self._watchdog_active = False
         self._duties = (0.0,) * self.n_jets
         self._counts: dict[str, int] = {
-            'tx_frames': 0, 'tx_commands': 0, 'tx_zero_commands': 0, 'tx_heartbeats': 0,
+            'tx_frames': 0, 'tx_commands': 0, 'tx_repeats': 0, 'tx_zero_commands': 0,
+            'tx_heartbeats': 0,
             'tx_failed': 0, 'rx_frames': 0, 'rx_status': 0, 'rx_heartbeats': 0,
             **{f'rx_{kind}': 0 for kind in FRAME_ERROR_KINDS},
             'rx_unexpected': 0, 'watchdog_trips': 0}
@@ -121,6 +122,22 @@ class MotorDriver:
         sent = self._send_command(duties, now)
         if sent:
             self._counts['tx_commands'] += 1
+        return sent
+
+    def repeat(self, now: float) -> bool:
+        """Send the last commanded duties again (cyclic transmission between two slower
+        control updates) without feeding the watchdog; True if a frame went out.
+
+        Sends nothing before the first command, once the command is older than the watchdog
+        timeout, or while the watchdog holds zero duty (then `tick` sends the zeros).
+        """
+        self._see(now)
+        if self._last_command is None or self._watchdog_active or \
+                now - self._last_command > self.watchdog_timeout:
+            return False
+        sent = self._send_command(self._duties, now)
+        if sent:
+            self._counts['tx_repeats'] += 1
         return sent
 
     def poll(self, now: float) -> int:

@@ -1,0 +1,379 @@
+"""motor_driver_node: duty cycles from main_control_node to the motor driver board over CAN.
+
+A thin wrapper over `lancelet_ros.canbus.MotorDriver` (protocol, watchdog, back-off: docs/can.md).
+
+Topics (relative names, so a namespace or remapping moves them):
+  in   motor/duty    std_msgs/Float64MultiArray, reliable: one duty fraction per jet, each
+                     finite in [-1, 1], in the vehicle file's thruster order. A message of the
+                     wrong length, with a NaN/inf or a value outside [-1, 1], is refused: it
+                     never reaches the bus, is counted (`duty_refused`) and named on /diagnostics.
+  out  motor/state   sensor_msgs/JointState, sensor QoS: name = jet names, velocity = pump speed
+                     [rad/s], effort = motor current [A] (not a torque), position empty; stamped
+                     with the node time of the poll that received the status frames.
+  out  motor/faults  std_msgs/UInt8MultiArray, reliable, every bus tick: per jet in thruster
+                     order the fault bits that must stop the vehicle: the board's hard faults
+                     (canbus.Fault OVERCURRENT 1, UNDERVOLTAGE 2, OVERTEMPERATURE 4, STALL 8)
+                     plus STATUS_LOST (128, this node's: the jet reported once, then nothing for
+                     `status_timeout`). The board's WATCHDOG_TIMEOUT and COMMAND_ERROR bits are
+                     consequences of missing or refused commands, not motor faults: they are on
+                     /diagnostics only. 0 everywhere = healthy (main_control's failsafe trips on
+                     any set bit).
+  out  /diagnostics  `<node>: status` (watchdog, refusals, bus), `CAN link` (frame counts, each
+                     malformed-frame kind), `motors` (per-jet readings and every fault bit by
+                     name), rates of CAN command frames and motor/state.
+
+Transmission: an accepted duty is sent at once (lowest latency from the control loop to the
+bus); a bus timer at `command_rate` polls the status frames, runs the watchdog and the
+heartbeat, sends a duty that arrived too soon after the previous frame (at most one frame per
+half command period) and repeats the last duty when the control loop is slower than the
+command rate. Repeats do not feed the watchdog: `watchdog_timeout` after the last accepted
+duty message the driver sends zero duty. All times are the node clock (sim time aware).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from typing import Any
+
+import can
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt8MultiArray
+
+from lancelet_ros.canbus import Fault, MotorDriver, Protocol, ReconnectingBus
+from lancelet_ros.canbus.protocol import FRAME_ERROR_KINDS
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
+from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.simtime import now_stamp
+from lancelet_ros.paths import vehicle_path
+
+NODE_NAME = 'motor_driver_node'
+DUTY_TOPIC = 'motor/duty'
+STATE_TOPIC = 'motor/state'
+FAULTS_TOPIC = 'motor/faults'
+
+HARD_FAULTS = Fault.OVERCURRENT | Fault.UNDERVOLTAGE | Fault.OVERTEMPERATURE | Fault.STALL
+STATUS_LOST = 128
+"""motor/faults bit set by this node (not a DBC bit): a jet's status frames stopped."""
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+
+# python-can interface names a node may open (never udp_multicast: it leaves the machine).
+INTERFACES = ('socketcan', 'virtual', 'slcan', 'pcan', 'kvaser', 'vector', 'ixxat', 'gs_usb',
+              'socketcand', 'serial', 'neovi', 'cantact', 'usb2can', 'canalystii')
+
+CAN_PARAMS = [
+    ParamSpec('interface', 'socketcan', 'python-can interface: socketcan for vcan0/can0 '
+              '(hardware in the loop), virtual for in-process runs and tests',
+              choices=INTERFACES, read_only=True),
+    ParamSpec('channel', 'vcan0', 'CAN channel (vcan0, can0; any name for virtual)',
+              read_only=True),
+    ParamSpec('bitrate', 0, 'bit rate (bit/s); 0: leave it to the interface (SocketCAN: set '
+              'it with ip link, docs/can.md)', range=(0, 8_000_000), read_only=True),
+    ParamSpec('reopen_backoff', 1.0, 'first wait before reopening a failed bus (s), doubled '
+              'after each failed reopen', range=(0.01, 60.0)),
+    ParamSpec('reopen_backoff_max', 16.0, 'longest wait between reopen attempts (s)',
+              range=(0.01, 600.0)),
+    ParamSpec('dbc', '', "CAN database; '' = config/lancelet_motor.dbc", read_only=True),
+]
+"""Bus parameters shared by motor_driver_node and plant_node (the emulated board)."""
+
+PARAMS = [
+    ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path): '
+              'jet names and count', read_only=True),
+    ParamSpec('jet_names', [], "jet names in thruster order; [] = the vehicle file's",
+              item_type=str, read_only=True),
+    ParamSpec('n_jets', 0, 'number of jets (3 or 4); 0 = as many as jet_names / the vehicle',
+              range=(0, 4), read_only=True),
+    ParamSpec('watchdog_timeout', 0.2, 'zero duty when no valid motor/duty arrived for this '
+              'long (s)', range=(0.01, 10.0)),
+    ParamSpec('command_rate', 50.0, 'MOTOR_COMMAND frame rate and bus timer rate (Hz); the '
+              'DBC cycle time is 20 ms', range=(1.0, 1000.0), read_only=True),
+    ParamSpec('status_timeout', 0.1, 'a jet whose status frames stop for this long is '
+              'reported STATUS_LOST (s)', range=(0.01, 10.0)),
+    *CAN_PARAMS,
+]
+
+
+def _param_error(node: Node, name: str, value: Any, why: str) -> ValueError:
+    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
+
+
+def open_can_bus(node: Node, p: dict[str, Any]) -> ReconnectingBus:
+    """The node's bus from CAN_PARAMS, opened now: a bus that cannot be opened refuses start-up
+    with the parameters named; later failures are retried with back-off (never raised)."""
+    if p['reopen_backoff_max'] < p['reopen_backoff']:
+        raise _param_error(node, 'reopen_backoff_max', p['reopen_backoff_max'],
+                           f'is less than reopen_backoff ({p["reopen_backoff"]})')
+    try:
+        return ReconnectingBus.from_params(
+            p['interface'], p['channel'], p['bitrate'] or None,
+            initial_backoff=p['reopen_backoff'], max_backoff=p['reopen_backoff_max'],
+            description=f'{p["interface"]}:{p["channel"]}')
+    except can.CanInterfaceNotImplementedError as e:
+        raise _param_error(node, 'interface', p['interface'], f'cannot be used here: {e}') \
+            from e
+    except (can.CanError, OSError, ValueError) as e:
+        raise ValueError(f'parameters interface={p["interface"]!r} channel={p["channel"]!r} '
+                         f'bitrate={p["bitrate"]} of node {node.get_name()!r}: cannot open the '
+                         f'CAN bus: {e} (docs/can.md: vcan0/can0 set-up)') from e
+
+
+def load_protocol(node: Node, p: dict[str, Any]) -> Protocol:
+    try:
+        return Protocol(p['dbc'] or None)
+    except ValueError as e:
+        raise _param_error(node, 'dbc', p['dbc'], f'is not a usable CAN database: {e}') from e
+
+
+def jet_names(node: Node, p: dict[str, Any]) -> list[str]:
+    """Jet names from `jet_names`, else the vehicle file; checked against `n_jets`."""
+    names = list(p['jet_names'])
+    if not names:
+        try:
+            params = load_vehicle(vehicle_path(p['vehicle']))
+        except (OSError, ValueError) as e:
+            raise _param_error(node, 'vehicle', p['vehicle'], f'cannot be loaded: {e}') from e
+        names = [t.name for t in params.thrusters]
+    if len(set(names)) != len(names) or not all(names):
+        raise _param_error(node, 'jet_names', names, 'must be distinct non-empty names')
+    if len(names) not in (3, 4):
+        raise _param_error(node, 'jet_names' if p['jet_names'] else 'vehicle', names,
+                           f'gives {len(names)} jets; the motor board drives 3 or 4')
+    if p['n_jets'] not in (0, len(names)):
+        raise _param_error(node, 'n_jets', p['n_jets'], f'differs from the {len(names)} jets '
+                           f'{names}')
+    return names
+
+
+def fault_list(bits: int) -> str:
+    """Fault bits as names ('' for none), STATUS_LOST included."""
+    names = [f.name for f in Fault if f and bits & f]
+    if bits & STATUS_LOST:
+        names.append('STATUS_LOST')
+    return ', '.join(names)
+
+
+class MotorDriverNode(Node):
+    """motor/duty -> MOTOR_COMMAND frames; MOTOR_STATUS frames -> motor/state, motor/faults."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.p = declare_parameters(self, PARAMS + COMMON_PARAMS)
+        self.jets = jet_names(self, self.p)
+        self.n_jets = len(self.jets)
+        protocol = load_protocol(self, self.p)
+        self.period = 1.0 / self.p['command_rate']
+        self.bus = open_can_bus(self, self.p)
+        self.driver = MotorDriver(self.bus, protocol, n_jets=self.n_jets,
+                                  watchdog_timeout=self.p['watchdog_timeout'])
+        self._pending: tuple[float, ...] | None = None
+        self._last_tx: float | None = None
+        self._last_duty_rx: float | None = None
+        self._last_refusal = ''
+        self._seen_status = [False] * self.n_jets
+        self._status_count = 0
+        self._tx_count = 0
+
+        self.diag = Diagnostics(self, self.p['diagnostics_period'], hardware_id='motor_board')
+        self.diag.count('duty_refused', 0)
+        self.diag.count('duty_accepted', 0)
+        self._tx_rate = self.diag.add_frequency('CAN command frames', self.p['command_rate'])
+        self._state_rate = self.diag.add_frequency(
+            STATE_TOPIC, min(self.p['command_rate'], 1.0 / protocol.status_period))
+        self.diag.add_task('CAN link', self._link_status)
+        self.diag.add_task('motors', self._motor_status)
+
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.SENSOR)
+        self.faults_pub = self.create_publisher(UInt8MultiArray, FAULTS_TOPIC, qos.RELIABLE)
+        self.create_subscription(Float64MultiArray, DUTY_TOPIC, self.duty_callback, qos.RELIABLE)
+        self.create_timer(self.period, self.bus_callback)
+        self.get_logger().info(f'{self.n_jets} jets {self.jets} on CAN {self.bus.description}, '
+                               f'commands at {self.p["command_rate"]:g} Hz, watchdog '
+                               f'{self.p["watchdog_timeout"]:g} s')
+
+    # -- time -------------------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- callbacks --------------------------------------------------------------------------
+    def duty_callback(self, msg: Float64MultiArray) -> None:
+        """Validate a duty command; send it now, or at the next bus tick if a frame just left."""
+        now = self._now()
+        try:
+            duties = self.driver.protocol.check_duties(msg.data)
+            if len(duties) != self.n_jets:
+                raise ValueError(f'expected {self.n_jets} duties ({", ".join(self.jets)}), '
+                                 f'got {len(duties)}')
+        except ValueError as e:
+            n = self.diag.count('duty_refused')
+            self._last_refusal = f'refused motor/duty {list(msg.data)}: {e}'
+            self.get_logger().warning(f'{self._last_refusal} ({n} refused so far)',
+                                      throttle_duration_sec=1.0)
+            return
+        self.diag.count('duty_accepted')
+        self._last_duty_rx = now
+        if self._last_tx is not None and 0.0 <= now - self._last_tx < 0.5 * self.period:
+            self._pending = duties     # rate limit: the bus tick sends the latest one
+            return
+        self._pending = None
+        self._command(duties, now)
+
+    def bus_callback(self) -> None:
+        """Bus upkeep, watchdog, heartbeat, pending or repeated duty, status in, state out."""
+        now = self._now()
+        if self._last_tx is not None and now < self._last_tx:
+            self._last_tx = None         # sim time restarted
+        self.driver.tick(now)
+        if self._pending is not None and not self.driver.watchdog_active:
+            self._command(self._pending, now)
+        elif (self._last_tx is None or now - self._last_tx >= 1.5 * self.period) \
+                and self.driver.repeat(now):
+            # the control loop is slower than the command rate: the frame stays cyclic
+            self._last_tx = now
+        self._pending = None
+        if self.driver.poll(now):
+            self._publish_state()
+        self._publish_faults(now)
+        self._count_tx()
+        self._set_status(now)
+
+    # -- internals --------------------------------------------------------------------------
+    def _command(self, duties: tuple[float, ...], now: float) -> None:
+        if self.driver.command(duties, now):
+            self._last_tx = now
+
+    def _count_tx(self) -> None:
+        s = self.driver.stats
+        total = s['tx_commands'] + s['tx_repeats'] + s['tx_zero_commands']
+        self._tx_rate.tick(total - self._tx_count)
+        self._tx_count = total
+
+    def _publish_state(self) -> None:
+        s = self.driver.stats['rx_status']
+        if s == self._status_count:
+            return                      # frames arrived, but no status among them
+        self._status_count = s
+        motors = self.driver.motor_state
+        for m in motors:
+            if m.stamp is not None:
+                self._seen_status[m.jet] = True
+        msg = JointState()
+        msg.header.stamp = now_stamp(self)
+        msg.name = list(self.jets)
+        msg.velocity = [m.speed_rpm * RPM_TO_RAD_S for m in motors]
+        msg.effort = [m.current_a for m in motors]
+        self.state_pub.publish(msg)
+        self._state_rate.tick()
+
+    def fault_bits(self, now: float) -> list[int]:
+        """motor/faults payload: hard fault bits per jet, STATUS_LOST for a silent jet."""
+        out = []
+        for m in self.driver.motor_state:
+            bits = int(m.faults & HARD_FAULTS)
+            if self._seen_status[m.jet] and m.age(now) > self.p['status_timeout']:
+                bits |= STATUS_LOST
+            out.append(bits)
+        return out
+
+    def _publish_faults(self, now: float) -> None:
+        msg = UInt8MultiArray(data=self.fault_bits(now))
+        msg.layout.dim = [MultiArrayDimension(label='jets', size=self.n_jets,
+                                              stride=self.n_jets)]
+        self.faults_pub.publish(msg)
+
+    def _set_status(self, now: float) -> None:
+        level, words = OK, []
+        if self.driver.watchdog_active:
+            had = self._last_duty_rx is not None
+            level = worst(level, WARN if had else OK)
+            words.append('watchdog: zero duty, motor/duty stopped' if had
+                         else 'idle: no motor/duty yet')
+        if not self.bus.up:
+            level = worst(level, ERROR)
+            words.append(f'CAN bus down ({self.bus.last_error}), reopening')
+        faults = self.fault_bits(now)
+        if any(faults):
+            level = worst(level, ERROR)
+            words.append('motor fault: ' + '; '.join(
+                f'{j}: {fault_list(b)}' for j, b in zip(self.jets, faults) if b))
+        if self._last_refusal:
+            words.append(self._last_refusal)
+        self.diag.set_status(level, '; '.join(words) or 'driving',
+                             watchdog_active=self.driver.watchdog_active,
+                             duties=' '.join(f'{d:.4f}' for d in self.driver.duties))
+
+    def _link_status(self):
+        s = self.driver.stats
+        malformed = sum(s[f'rx_{kind}'] for kind in FRAME_ERROR_KINDS)
+        values = dict(s)
+        values['rx_malformed'] = malformed
+        board = self.driver.board_state
+        values['board_state'] = board.name if board is not None else 'none'
+        values['board_heartbeat_age'] = self.driver.board_heartbeat_age(self._now())
+        if not self.bus.up:
+            return ERROR, f'bus down: {self.bus.last_error}', values
+        if board is None:
+            return WARN, 'no heartbeat from the motor board', values
+        if malformed:
+            return OK, f'{malformed} malformed frames ignored (last: {s["last_frame_error"]})', \
+                values
+        return OK, 'ok', values
+
+    def _motor_status(self):
+        now = self._now()
+        values: dict[str, object] = {}
+        level = OK
+        bits = self.fault_bits(now)
+        for name, m, b in zip(self.jets, self.driver.motor_state, bits):
+            values[f'{name} speed (rpm)'] = m.speed_rpm
+            values[f'{name} current (A)'] = m.current_a
+            values[f'{name} voltage (V)'] = m.voltage_v
+            values[f'{name} faults'] = fault_list(int(m.faults) | b) or 'none'
+            values[f'{name} status age (s)'] = m.age(now)
+            if b:
+                level = ERROR
+        msg = 'motor fault' if level == ERROR else 'ok' if all(self._seen_status) \
+            else 'waiting for status frames'
+        return level, msg, values
+
+    def destroy_node(self) -> None:
+        """Stop the motors (one zero-duty frame, best effort), release the bus, destroy."""
+        if self.bus.up:
+            self.driver.command((0.0,) * self.n_jets, self._now())
+        self.bus.shutdown()
+        super().destroy_node()
+
+
+def run_node(factory: type[Node], args: list[str] | None = None) -> None:
+    """The Jazzy main(): spin until SIGINT/SIGTERM; a bad parameter exits 2 with its name."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as e:
+        if node is not None:
+            raise
+        print(f'{factory.__name__}: {e}', file=sys.stderr)
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(MotorDriverNode, args)
+
+
+if __name__ == '__main__':
+    main()

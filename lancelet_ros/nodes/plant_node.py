@@ -1,0 +1,409 @@
+"""plant_node: the water and the vehicle, with the motor driver board emulated on the CAN bus.
+
+A thin wrapper over `lancelet_ros.model.Vehicle` (RK4 at a fixed internal `step`) and
+`lancelet_ros.canbus.MotorBoardEmulator` (docs/can.md). Each internal step of dt at time t:
+
+    board.poll(t)                  MOTOR_COMMAND frames received up to t -> applied duties
+    x <- vehicle.step(x, u, dt)    duty held over [t, t + dt]; the jets follow through the
+                                   model's first-order thruster lag (time_constant)
+    board.tick(t + dt)             heartbeat, board watchdog (zero duty when commands stop)
+    board.send_status(t + dt, ..)  MOTOR_STATUS at the DBC period: pump speed and current from
+                                   the lagged thruster level (`pump_readings`), supply voltage
+
+Topics (truth, sensor QoS, stamped with the plant time t of the state they describe):
+  truth/odom            nav_msgs/Odometry: pose of the CB in `frame_id` (ENU), orientation
+                        body FLU -> ENU; twist = nu in the body frame (`child_frame_id`, REP-105)
+  truth/accel           geometry_msgs/AccelStamped, body frame: nu_dot = d/dt [u v w p q r]
+                        (Fossen's; the inertial acceleration in body axes is nu_dot[:3] +
+                        omega x v: what sensors.imu.specific_force computes from eta, nu, nu_dot)
+  truth/water_velocity  geometry_msgs/TwistStamped, body frame: nu_r, velocity relative to the
+                        water (differs from nu in a current; the pitot port needs it)
+  truth/jets            sensor_msgs/JointState: name = jets, velocity = pump speed [rad/s],
+                        effort = thrust [N], position empty
+  /clock                rosgraph_msgs/Clock, when this node owns sim time (drive = sim)
+  /diagnostics          status (sim time, real-time factor, CAN counts), rates
+
+`drive` says who advances the plant:
+  sim       this node owns sim time: a wall-clock timer advances it `step` at a time, at
+            `real_time_factor` sim seconds per wall second, and publishes /clock (separate
+            processes; the other nodes run with use_sim_time).
+  clock     a timer on the node's clock (wall time, or someone else's /clock) steps the plant
+            up to the clock's time.
+  external  nothing here: the owner calls `step(t_ns)`; `add_to_graph` does this for the
+            in-process graph of `lancelet sim` (graph.py drives sim time and /clock).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import AccelStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from lancelet_ros.canbus import Fault, MotorBoardEmulator
+from lancelet_ros.canbus.protocol import FAULT_SIGNALS
+from lancelet_ros.gap.effects import apply_to_params, parse_effects, plant_effects
+from lancelet_ros.model import quaternion as quat
+from lancelet_ros.model.params import VehicleParams, load_vehicle
+from lancelet_ros.model.thrusters import static_thrust
+from lancelet_ros.model.vehicle import SimulationError, Vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
+from lancelet_ros.nodes.motor_driver_node import (
+    CAN_PARAMS,
+    RPM_TO_RAD_S,
+    load_protocol,
+    open_can_bus,
+    run_node,
+)
+from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.simtime import ClockPublisher
+from lancelet_ros.paths import vehicle_path
+
+NODE_NAME = 'plant_node'
+ODOM_TOPIC = 'truth/odom'
+ACCEL_TOPIC = 'truth/accel'
+WATER_TOPIC = 'truth/water_velocity'
+JETS_TOPIC = 'truth/jets'
+DRIVES = ('sim', 'clock', 'external')
+# In `clock` drive, a plant further behind its clock than this jumps ahead instead of
+# integrating the whole gap in one callback (a stalled process must not freeze the graph).
+MAX_CATCH_UP = 0.25   # s
+_ALL_FAULTS = int(sum(FAULT_SIGNALS))
+
+PARAMS = [
+    ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path)',
+              read_only=True),
+    ParamSpec('inject', [], "effects that make the truth differ from the file, in the --inject "
+              "vocabulary (lancelet_ros.gap.effects), e.g. 'buoyancy_offset=0.05'; sensor_* "
+              'effects are for sensor_board_node and ignored here', item_type=str,
+              read_only=True),
+    ParamSpec('step', 0.005, 'fixed internal integration step (s)', range=(1e-4, 0.05),
+              read_only=True),
+    ParamSpec('truth_rate', 200.0, 'rate of the truth topics (Hz); a whole number of steps '
+              'per message', range=(0.1, 10000.0), read_only=True),
+    ParamSpec('initial_depth', 0.0, 'initial depth of the CB (m, positive down)',
+              range=(0.0, 1000.0), read_only=True),
+    ParamSpec('initial_rpy', [0.0, 0.0, 0.0], 'initial roll, pitch, yaw, ZYX, ENU/FLU (rad)',
+              range=(-2.0 * math.pi, 2.0 * math.pi), read_only=True),
+    ParamSpec('drive', 'sim', 'who advances the plant: sim (owns sim time, publishes /clock), '
+              'clock (follows the node clock), external (step() called by the owner)',
+              choices=DRIVES, read_only=True),
+    ParamSpec('real_time_factor', 1.0, 'drive sim: sim seconds per wall second',
+              range=(0.01, 1000.0), read_only=True),
+    ParamSpec('frame_id', 'odom', 'earth-fixed ENU frame of truth/odom', read_only=True),
+    ParamSpec('child_frame_id', 'base_link', 'body FLU frame (origin at the CB)',
+              read_only=True),
+    ParamSpec('board_watchdog_timeout', 0.2, "emulated board's own watchdog: zero duty when "
+              'no valid MOTOR_COMMAND arrived for this long (s)', range=(0.01, 60.0)),
+    ParamSpec('pump_max_speed', 10000.0, 'pump speed at full duty and nominal voltage (rpm)',
+              range=(1.0, 32000.0), read_only=True),
+    ParamSpec('pump_efficiency', 0.3, 'electrical to jet power efficiency of a pump (1)',
+              range=(0.01, 1.0), read_only=True),
+    ParamSpec('motor_faults', [], 'fault bits the emulated board reports per jet (canbus '
+              'Fault: 1 overcurrent, 2 undervoltage, 4 overtemperature, 8 stall); [] none. A '
+              'jet with a fault is not driven. Settable at run time to test failsafes',
+              range=(0, _ALL_FAULTS), item_type=int),
+    *CAN_PARAMS,
+]
+
+_HARD_FAULTS = int(Fault.OVERCURRENT | Fault.UNDERVOLTAGE | Fault.OVERTEMPERATURE | Fault.STALL)
+
+
+def pump_readings(params: VehicleParams, level: np.ndarray, max_speed_rpm: float,
+                  efficiency: float) -> tuple[np.ndarray, np.ndarray]:
+    """(speed [rpm], current [A]) per jet at the lagged thruster levels (duty fractions).
+
+    DC motor: speed proportional to the applied voltage level * V_supply, zero inside the
+    deadband (the pump does not turn); scaled so that full duty at the nominal voltage gives
+    `max_speed_rpm` (the model's (V / V_nom)^2 thrust law is this speed squared). Current:
+    the jet's kinetic power flux 0.5 F0 V_j (F0 = rho A_n V_j^2, the static thrust) divided by
+    `efficiency` and the supply voltage; both signed with the level (reverse runs backwards).
+    """
+    V = params.environment.supply_voltage
+    rho = params.fluid.density
+    speed = np.zeros(len(params.thrusters))
+    current = np.zeros(len(params.thrusters))
+    for i, t in enumerate(params.thrusters):
+        s = float(np.clip(level[i], -1.0, 1.0))
+        if abs(s) <= t.deadband:
+            continue
+        speed[i] = max_speed_rpm * s * V / t.nominal_voltage
+        F0 = abs(static_thrust(t, s, V))
+        Vj = math.sqrt(F0 / (rho * t.nozzle_area))
+        current[i] = math.copysign(0.5 * F0 * Vj / (efficiency * V), s)
+    return speed, current
+
+
+def _fill(twist_or_accel: Any, v6: list[float]) -> None:
+    """linear <- v6[0:3], angular <- v6[3:6] of a Twist or Accel."""
+    lin, ang = twist_or_accel.linear, twist_or_accel.angular
+    lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = v6
+
+
+def _error(node: Node, name: str, value: Any, why: str) -> ValueError:
+    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
+
+
+class PlantNode(Node):
+    """The simulated vehicle: CAN commands in, truth and (drive = sim) /clock out."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.p = p = declare_parameters(self, PARAMS + COMMON_PARAMS)
+        self.params_nominal, self.effects = self._load_vehicle()
+        truth = apply_to_params(self.params_nominal, self.effects)
+        self.vehicle = Vehicle(truth)
+        self.jets = [t.name for t in truth.thrusters]
+        self.n_jets = len(self.jets)
+        if self.n_jets not in (3, 4):
+            raise _error(self, 'vehicle', p['vehicle'], f'has {self.n_jets} thrusters; the '
+                         'motor board drives 3 or 4')
+        self.dt = p['step']
+        self.dt_ns = round(self.dt * 1e9)
+        per_truth = 1.0 / (p['truth_rate'] * self.dt)
+        self._truth_every = round(per_truth)
+        if self._truth_every < 1 or abs(per_truth - self._truth_every) > 1e-6:
+            raise _error(self, 'truth_rate', p['truth_rate'], f'Hz is not a whole number of '
+                         f'{self.dt:g} s steps per message (at most {1.0 / self.dt:g} Hz)')
+        rpy = p['initial_rpy']
+        if len(rpy) != 3:
+            raise _error(self, 'initial_rpy', rpy, 'needs 3 angles (roll, pitch, yaw)')
+        self._check_motor_faults(p['motor_faults'])
+        self.add_on_set_parameters_callback(self._on_set)
+
+        protocol = load_protocol(self, p)
+        self.bus = open_can_bus(self, p)
+        self.board = MotorBoardEmulator(self.bus, protocol, n_jets=self.n_jets,
+                                        watchdog_timeout=p['board_watchdog_timeout'])
+
+        self.x = self.vehicle.initial_state(position=(0.0, 0.0, -p['initial_depth']), rpy=rpy)
+        self.u = np.zeros(self.vehicle.n_u)
+        self.thrust = np.zeros(self.n_jets)
+        self.speed_rpm = np.zeros(self.n_jets)
+        self.current_a = np.zeros(self.n_jets)
+        self.steps = 0
+        self._t_ns = self.get_clock().now().nanoseconds
+        self._overruns = 0
+        self._wall0, self._sim0 = time.perf_counter(), self._t_ns
+        self._rtf = float('nan')
+
+        self._has_current = bool(np.any(self.vehicle.current != 0.0))
+        self._make_messages()
+        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, qos.SENSOR)
+        self.accel_pub = self.create_publisher(AccelStamped, ACCEL_TOPIC, qos.SENSOR)
+        self.water_pub = self.create_publisher(TwistStamped, WATER_TOPIC, qos.SENSOR)
+        self.jets_pub = self.create_publisher(JointState, JETS_TOPIC, qos.SENSOR)
+
+        self.clock: ClockPublisher | None = None
+        if p['drive'] == 'sim':
+            self.clock = ClockPublisher(self, start_ns=self._t_ns)
+            wall = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(self.dt / p['real_time_factor'], self.sim_callback, clock=wall)
+        elif p['drive'] == 'clock':
+            self.create_timer(self.dt, self.clock_callback)
+
+        self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='plant')
+        self._truth_rate = self.diag.add_frequency(ODOM_TOPIC, p['truth_rate'])
+        self._cmd_rate = self.diag.add_frequency('CAN commands received',
+                                                 1.0 / protocol.command_period, tolerance=0.5)
+        self._rx_commands = 0
+        self.diag.add_task('simulation', self._sim_status)
+        self.diag.add_task('motor board', self._board_status)
+        self.get_logger().info(
+            f'{truth.name}: {self.n_jets} jets, step {self.dt:g} s, drive {p["drive"]}, CAN '
+            f'{self.bus.description}' + (f', inject {self.effects}' if self.effects else ''))
+
+    # -- set-up -----------------------------------------------------------------------------
+    def _load_vehicle(self):
+        try:
+            nominal = load_vehicle(vehicle_path(self.p['vehicle']))
+        except (OSError, ValueError) as e:
+            raise _error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') from e
+        try:
+            effects = parse_effects(self.p['inject'], nominal)
+        except ValueError as e:
+            raise _error(self, 'inject', self.p['inject'], f'is refused: {e}') from e
+        ignored = [str(e) for e in effects if e.is_sensor]
+        if ignored:
+            self.get_logger().info(f'sensor effects {ignored} are for sensor_board_node')
+        return nominal, plant_effects(effects)
+
+    def _check_motor_faults(self, faults: list[int]) -> None:
+        if faults and len(faults) != self.n_jets:
+            raise _error(self, 'motor_faults', faults, f'needs {self.n_jets} values (one per '
+                         f'jet {self.jets}) or []')
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        for prm in params:
+            if prm.name == 'motor_faults':
+                try:
+                    self._check_motor_faults(list(prm.value))
+                except ValueError as e:
+                    return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    @property
+    def now_ns(self) -> int:
+        """Plant time (ns): the time of the state `x`."""
+        return self._t_ns
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, t_ns: int) -> None:
+        """Integrate up to t_ns in whole internal steps (the remainder waits for the next call),
+        publishing the truth when due. The driver function of `Graph.set_driver`."""
+        t_ns = int(t_ns)
+        if t_ns < self._t_ns:
+            self._t_ns = t_ns           # the clock restarted: go on from its time
+            return
+        if (t_ns - self._t_ns) * 1e-9 > MAX_CATCH_UP and self.p['drive'] == 'clock':
+            self._overruns += 1
+            self._t_ns = t_ns - self.dt_ns
+        while self._t_ns + self.dt_ns <= t_ns:
+            self._step_once()
+
+    def _step_once(self) -> None:
+        t = self._t_ns * 1e-9
+        if self.board.poll(t):
+            rx = self.board.stats['rx_commands']
+            self._cmd_rate.tick(rx - self._rx_commands)
+            self._rx_commands = rx
+        duties = np.array(self.board.duties, dtype=float)
+        faults = self.p['motor_faults']
+        if faults:
+            # the board cuts a jet it reports a hard fault on
+            duties[[bool(f & _HARD_FAULTS) for f in faults]] = 0.0
+        self.u[:self.n_jets] = duties
+        try:
+            self.x = self.vehicle.step(self.x, self.u, self.dt, t)
+        except SimulationError as e:
+            self.diag.set_status(ERROR, f'simulation diverged: {e}')
+            raise
+        self._t_ns += self.dt_ns
+        self.steps += 1
+        t = self._t_ns * 1e-9
+        self.board.tick(t)
+        level = self.vehicle.thrusters.effective_level(self.u[:self.n_jets], self.x[13:])
+        self.speed_rpm, self.current_a = pump_readings(
+            self.vehicle.params, level, self.p['pump_max_speed'], self.p['pump_efficiency'])
+        self.board.send_status(t, self.speed_rpm, self.current_a,
+                               self.vehicle.params.environment.supply_voltage,
+                               faults=faults or None)
+        if self.steps % self._truth_every == 0:
+            self.publish_truth()
+
+    def sim_callback(self) -> None:
+        """drive sim: one step of sim time per wall timer tick, then /clock."""
+        t = self.clock.now_ns + self.dt_ns
+        self.step(t)
+        self.clock.publish(t)
+
+    def clock_callback(self) -> None:
+        """drive clock: catch up with the node clock."""
+        self.step(self.get_clock().now().nanoseconds)
+
+    # -- truth ------------------------------------------------------------------------------
+    def truth(self) -> dict[str, np.ndarray]:
+        """True eta (position, q), nu, nu_r, nu_dot and thrust at the plant time."""
+        nu_dot, self.thrust = self.vehicle.accelerations(self.x, self.u)
+        q = self.x[3:7]
+        nu = self.x[7:13]
+        nu_r = nu.copy()
+        if self._has_current:
+            nu_r[:3] -= quat.rotate_inverse(q, self.vehicle.current)
+        return {'position': self.x[0:3], 'q': q, 'nu': nu, 'nu_r': nu_r, 'nu_dot': nu_dot,
+                'thrust': self.thrust}
+
+    def _make_messages(self) -> None:
+        # Built once and refilled: a message constructor costs ten times the field updates,
+        # and publish() serialises at once, so reusing the object is safe.
+        body = self.p['child_frame_id']
+        self._odom = Odometry()
+        self._odom.header.frame_id = self.p['frame_id']
+        self._odom.child_frame_id = body
+        self._accel = AccelStamped()
+        self._accel.header.frame_id = body
+        self._water = TwistStamped()
+        self._water.header.frame_id = body
+        self._jets = JointState()
+        self._jets.name = list(self.jets)
+
+    def publish_truth(self) -> None:
+        """Publish truth/odom, truth/accel, truth/water_velocity and truth/jets at the plant
+        time."""
+        tr = self.truth()
+        sec, nanosec = divmod(self._t_ns, 1_000_000_000)
+        pos = tr['position'].tolist()
+        w, qx, qy, qz = tr['q'].tolist()
+        nu, nu_r, nu_dot = tr['nu'].tolist(), tr['nu_r'].tolist(), tr['nu_dot'].tolist()
+        odom, accel, water, jets = self._odom, self._accel, self._water, self._jets
+        for m in (odom, accel, water, jets):
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+        p, o = odom.pose.pose.position, odom.pose.pose.orientation
+        p.x, p.y, p.z = pos
+        o.x, o.y, o.z, o.w = qx, qy, qz, w     # ROS order x, y, z, w
+        _fill(odom.twist.twist, nu)
+        _fill(accel.accel, nu_dot)
+        _fill(water.twist, nu_r)
+        jets.velocity = (self.speed_rpm * RPM_TO_RAD_S).tolist()
+        jets.effort = tr['thrust'].tolist()
+        self.odom_pub.publish(odom)
+        self.accel_pub.publish(accel)
+        self.water_pub.publish(water)
+        self.jets_pub.publish(jets)
+        self._truth_rate.tick()
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def _sim_status(self):
+        wall = time.perf_counter()
+        if wall > self._wall0:
+            self._rtf = (self._t_ns - self._sim0) * 1e-9 / (wall - self._wall0)
+        self._wall0, self._sim0 = wall, self._t_ns
+        depth = -float(self.x[2])
+        values = {'sim time (s)': self._t_ns * 1e-9, 'steps': self.steps,
+                  'real-time factor': self._rtf, 'depth (m)': depth,
+                  'applied duties': ' '.join(f'{d:.4f}' for d in self.u[:self.n_jets]),
+                  'overruns': self._overruns, 'inject': ' '.join(map(str, self.effects))}
+        if self._overruns:
+            return WARN, f'{self._overruns} times behind the clock by > {MAX_CATCH_UP} s', values
+        return OK, 'running', values
+
+    def _board_status(self):
+        values = self.board.stats
+        values['board_state'] = self.board.state.name
+        main = self.board.main_state
+        values['main_board_state'] = main.name if main is not None else 'none'
+        if not self.bus.up:
+            return ERROR, f'bus down: {self.bus.last_error}', values
+        if self.board.watchdog_tripped:
+            return OK, 'watchdog: zero duty (no valid MOTOR_COMMAND)', values
+        return OK, 'driving', values
+
+    def destroy_node(self) -> None:
+        self.bus.shutdown()
+        super().destroy_node()
+
+
+def add_to_graph(graph: Any, period: float | None = None, **kwargs: Any) -> PlantNode:
+    """Add a plant_node to an in-process `Graph` as its driver (drive = external), stepped
+    every `period` s (default: the plant's step). Returns the node."""
+    overrides = list(kwargs.pop('parameter_overrides', []))
+    overrides.append(Parameter('drive', Parameter.Type.STRING, 'external'))
+    plant = graph.add(PlantNode, parameter_overrides=overrides, **kwargs)
+    graph.set_driver(plant, plant.step, period or plant.dt)
+    return plant
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    main()
