@@ -117,6 +117,14 @@ def test_motor_fault_latched_until_reset(params):
     assert log[-1][3].mode == 'external' and np.max(np.abs(log[-1][1])) > 0.1
 
 
+def test_bad_fault_report_refused(params):
+    mc = MainControl(params)
+    with pytest.raises(ValueError, match='fault bits'):
+        mc.report_motor_faults(0.0, {'jet1': -1})
+    with pytest.raises(ValueError, match='fault bits'):
+        mc.report_motor_faults(0.0, [0, 'x', 0, 0])
+
+
 @pytest.mark.parametrize('field', ['depth', 'speed', 'q', 'omega'])
 def test_nan_in_the_estimate(params, field):
     bad = {'depth': math.nan, 'speed': math.nan, 'q': np.array([math.nan, 0, 0, 0]),

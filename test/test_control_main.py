@@ -46,7 +46,10 @@ def test_bad_setpoint_refused_last_valid_kept(params, bad, field):
     assert field in st.refused and st.level == Level.WARN
     assert st.setpoint == good and not st.failsafe.tripped
     assert np.max(np.abs(duty)) > 0.0
-    assert mc.set_setpoint(2 * DT, bad) == st.refused
+    # reported once: the next step, with the good setpoint still in force, is OK again
+    _d, _t, st2 = mc.update(2 * DT, _level(2 * DT))
+    assert st2.refused == '' and st2.level == Level.OK and st2.setpoint == good
+    assert mc.set_setpoint(3 * DT, bad) == st.refused
 
 
 def test_time_must_not_go_backwards(params):

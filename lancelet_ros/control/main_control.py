@@ -131,8 +131,13 @@ class MainControl:
         return ''
 
     def report_motor_faults(self, now: float, faults: Mapping[str, int] | Sequence[int]) -> None:
-        """Fault bits per jet from the motor driver's status (name -> bits or in jet order)."""
-        self._faults = faults
+        """Fault bits per jet from the motor driver's status (name -> bits or in jet order);
+        any set bit trips the motor_fault failsafe at the next update."""
+        items = faults.values() if isinstance(faults, Mapping) else faults
+        for v in items:
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f'motor fault bits must be non-negative integers, got {v!r}')
+        self._faults = dict(faults) if isinstance(faults, Mapping) else list(faults)
 
     def reset_failsafe(self, now: float) -> None:
         """Clear a latched failsafe; the loop goes idle (start the mission or send a setpoint)."""
@@ -181,6 +186,7 @@ class MainControl:
         status = ControlStatus(now=now, mode=self.mode, level=Level.OK, message='ok',
                                failsafe=fs.state, recovery='none', setpoint=None,
                                refused=self._refused)
+        self._refused = ''             # reported once, in the step that follows the refusal
         if not fs.tripped and not est_ok:
             status.message = 'waiting for the first estimate'
         elif not fs.tripped:
@@ -214,9 +220,9 @@ class MainControl:
                 self.allocator.reset()
             status.level = Level.ERROR
             status.message = f'{fs.state.reason} ({rec})'
-        elif self._refused:
+        elif status.refused:
             status.level = Level.WARN
-            status.message = f'setpoint refused: {self._refused}'
+            status.message = f'setpoint refused: {status.refused}'
         self._last = (duty, tau, status)
         return self._last
 
