@@ -190,7 +190,8 @@ class PlantNode(Node):
         self.speed_rpm = np.zeros(self.n_jets)
         self.current_a = np.zeros(self.n_jets)
         self.steps = 0
-        self._t_ns = self.get_clock().now().nanoseconds
+        # drive sim starts sim time at 0; otherwise the plant starts at its clock's time
+        self._t_ns = 0 if p['drive'] == 'sim' else self.get_clock().now().nanoseconds
         self._overruns = 0
         self._wall0, self._sim0 = time.perf_counter(), self._t_ns
         self._rtf = float('nan')
