@@ -2,5 +2,51 @@
 # Same layout as `--ros-args --params-file`; a key the node does not declare is an error.
 estimator_node:
   ros__parameters:
+    # vehicle file (name in config/vehicles or a path): gravity, magnetic field, atmosphere, port positions, sensor noise and rates
+    vehicle: lancelet_4jet
+    # attitude filter: accelerometer (tilt) correction gain (1/s)
+    kp_acc: 0.25
+    # attitude filter: magnetometer (heading) correction gain (1/s)
+    kp_mag: 0.1
+    # attitude filter: gyro bias integral gain (1/s^2)
+    ki: 0.01
+    # apparent linear acceleration (g) below which the accelerometer has full weight
+    acc_gate_low: 0.01
+    # apparent linear acceleration (g) above which the accelerometer is ignored (> acc_gate_low)
+    acc_gate_high: 0.03
+    # accelerometer rejected this long (s): trusted again
+    recovery_time: 10.0
+    # boosted gains for this long after the start (s)
+    startup_time: 3.0
+    # gain boost factor during start-up (1)
+    startup_gain: 10.0
+    # largest gyro bias estimate (rad/s)
+    bias_limit: 0.1
+    # depth filter: white vertical acceleration spectral density ((m/s^2)^2/Hz)
+    depth_accel_psd: 0.05
+    # depth filter: innovation gate (standard deviations) against pressure spikes
+    depth_gate: 4.0
+    # depth filter: rejections in a row before a jump is believed
+    depth_max_rejections: 25
+    # pitot speed: first-order smoothing time constant (s)
+    speed_tau: 0.3
+    # orientation covariance: roll and pitch standard deviation reported (rad; 1 degree, the benchmark bound)
+    tilt_stddev: 0.0175
+    # orientation covariance: yaw standard deviation reported (rad; 3 degrees, the benchmark bound)
+    yaw_stddev: 0.0524
+    # pitot surge speed standard deviation (m/s)
+    speed_stddev: 0.05
+    # prior standard deviation of the body sway and heave speed (m/s)
+    lateral_speed_stddev: 0.3
+    # IMU samples further apart than this count as a gap; no IMU for this long is stale (s)
+    imu_timeout: 0.1
+    # magnetometer sample older than this is not used (s)
+    mag_timeout: 0.5
+    # depth / speed older than this is published as NaN (s)
+    pressure_timeout: 0.5
+    # frame_id of estimate/odom (ENU)
+    odom_frame_id: odom
+    # child_frame_id of estimate/odom (FLU)
+    base_frame_id: base_link
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0

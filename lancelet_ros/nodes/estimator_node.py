@@ -1,0 +1,493 @@
+"""estimator_node: attitude, depth and speed on the main board (thesis 3.3.2).
+
+In (sensor QoS), from sensor_board_node:
+    imu/data_raw      sensor_msgs/Imu            gyro rad/s, accelerometer m/s^2
+    imu/mag           sensor_msgs/MagneticField  T (only its direction is used)
+    pressure/static   sensor_msgs/FluidPressure  Pa, absolute
+    pressure/pitot    sensor_msgs/FluidPressure  Pa, absolute total pressure
+Out (sensor QoS), each stamped with the IMU sample it comes from:
+    imu/data          sensor_msgs/Imu   orientation body FLU -> ENU (x, y, z, w) from the
+                                        ComplementaryFilter; angular velocity with the
+                                        estimated gyro bias removed; acceleration as measured
+    estimate/odom     nav_msgs/Odometry one estimate for the control loop (below)
+
+The attitude filter runs once per IMU sample with the latest magnetometer sample (held between
+its samples, dropped when older than `mag_timeout`); it starts (TRIAD) at the first IMU sample
+that has a magnetometer sample to go with it. Depth and depth rate come from the static
+pressure in the filterpy Kalman filter (`DepthFilter`, the port offset removed with the
+estimated attitude, innovation gate against spikes), speed through the water from the pitot
+and static samples of the same stamp (`PitotSpeed`).
+
+`estimate/odom` (frame `odom` ENU, child `base_link` FLU):
+- pose.position.z = -depth (x, y not estimated: variance 1e6); orientation = the filter's;
+- twist.angular = bias-corrected gyro rates;
+- twist.linear = the body velocity [u, v, w] that matches the depth rate exactly (its earth
+  vertical component is -depth_rate) and is otherwise closest to [u_pitot, 0, 0], closeness
+  weighted by `speed_stddev` (u) and `lateral_speed_stddev` (v, w). Level it is
+  [u_pitot, 0, -depth_rate]; nose up it is [-depth_rate, 0, 0]: the vertical surfacing
+  is seen by the pressure filter, not by a pitot port that reads only forward flow.
+  Hence `depth_rate = -(R twist.linear)_z` and `speed = twist.linear.x`: `decode_estimate`.
+- A stale input (older than its timeout relative to the IMU stamp) gives NaN in what it feeds
+  (depth: position.z and twist.linear; pitot: twist.linear), so a consumer cannot mistake an
+  old value for a current one.
+/diagnostics: input and output rates, input ages (stale or missing named), the gyro bias,
+accelerometer-gate rejections, depth spike rejections, non-finite samples skipped.
+"""
+from __future__ import annotations
+
+import inspect
+import math
+import os
+import sys
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+
+from lancelet_ros.estimation.complementary import ComplementaryFilter
+from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
+from lancelet_ros.model import quaternion as Q
+from lancelet_ros.model.params import VehicleParams, load_vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import (
+    ns_from_stamp,
+    quaternion_from_msg,
+    quaternion_to_msg,
+    vector3_from_msg,
+    vector3_to_msg,
+)
+from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
+from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+
+NODE_NAME = 'estimator_node'
+UNKNOWN_VARIANCE = 1e6     # m^2, (m/s)^2: a component that is not estimated
+
+
+def _default(cls, name):
+    """A core's own default, so the parameter table holds no second copy of it."""
+    return float(inspect.signature(cls).parameters[name].default)
+
+
+_CF_GATE = inspect.signature(ComplementaryFilter).parameters['acc_gate'].default
+
+PARAMS = [
+    ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path): '
+              'gravity, magnetic field, atmosphere, port positions, sensor noise and rates',
+              read_only=True),
+    ParamSpec('kp_acc', _default(ComplementaryFilter, 'kp_acc'),
+              'attitude filter: accelerometer (tilt) correction gain (1/s)', range=(0.0, 100.0)),
+    ParamSpec('kp_mag', _default(ComplementaryFilter, 'kp_mag'),
+              'attitude filter: magnetometer (heading) correction gain (1/s)',
+              range=(0.0, 100.0)),
+    ParamSpec('ki', _default(ComplementaryFilter, 'ki'),
+              'attitude filter: gyro bias integral gain (1/s^2)', range=(0.0, 100.0)),
+    ParamSpec('acc_gate_low', float(_CF_GATE[0]), 'apparent linear acceleration (g) below '
+              'which the accelerometer has full weight', range=(0.0, 10.0)),
+    ParamSpec('acc_gate_high', float(_CF_GATE[1]), 'apparent linear acceleration (g) above '
+              'which the accelerometer is ignored (> acc_gate_low)', range=(0.0, 10.0)),
+    ParamSpec('recovery_time', _default(ComplementaryFilter, 'recovery_time'),
+              'accelerometer rejected this long (s): trusted again', range=(0.0, 600.0)),
+    ParamSpec('startup_time', _default(ComplementaryFilter, 'startup_time'),
+              'boosted gains for this long after the start (s)', range=(0.0, 600.0),
+              read_only=True),
+    ParamSpec('startup_gain', _default(ComplementaryFilter, 'startup_gain'),
+              'gain boost factor during start-up (1)', range=(1.0, 1000.0), read_only=True),
+    ParamSpec('bias_limit', _default(ComplementaryFilter, 'bias_limit'),
+              'largest gyro bias estimate (rad/s)', range=(1e-6, 10.0)),
+    ParamSpec('depth_accel_psd', _default(DepthFilter, 'accel_psd'),
+              'depth filter: white vertical acceleration spectral density ((m/s^2)^2/Hz)',
+              range=(1e-9, 100.0), read_only=True),
+    ParamSpec('depth_gate', _default(DepthFilter, 'gate'), 'depth filter: innovation gate '
+              '(standard deviations) against pressure spikes', range=(1.0, 100.0),
+              read_only=True),
+    ParamSpec('depth_max_rejections', int(_default(DepthFilter, 'max_rejections')),
+              'depth filter: rejections in a row before a jump is believed',
+              range=(1, 100000), read_only=True),
+    ParamSpec('speed_tau', _default(PitotSpeed, 'tau'),
+              'pitot speed: first-order smoothing time constant (s)', range=(0.0, 60.0),
+              read_only=True),
+    ParamSpec('tilt_stddev', 0.0175, 'orientation covariance: roll and pitch '
+              'standard deviation reported (rad; 1 degree, the benchmark bound)',
+              range=(1e-6, math.pi)),
+    ParamSpec('yaw_stddev', 0.0524, 'orientation covariance: yaw standard deviation '
+              'reported (rad; 3 degrees, the benchmark bound)', range=(1e-6, math.pi)),
+    ParamSpec('speed_stddev', 0.05, 'pitot surge speed standard deviation (m/s)',
+              range=(1e-4, 10.0)),
+    ParamSpec('lateral_speed_stddev', 0.3, 'prior standard deviation of the body sway and heave '
+              'speed (m/s)', range=(1e-4, 10.0)),
+    ParamSpec('imu_timeout', 0.1, 'IMU samples further apart than this count as a gap; no IMU for this long is stale (s)',
+              range=(1e-3, 60.0)),
+    ParamSpec('mag_timeout', 0.5, 'magnetometer sample older than this is not used (s)',
+              range=(1e-3, 60.0)),
+    ParamSpec('pressure_timeout', 0.5, 'depth / speed older than this is published as NaN (s)',
+              range=(1e-3, 60.0)),
+    ParamSpec('odom_frame_id', 'odom', 'frame_id of estimate/odom (ENU)', read_only=True),
+    ParamSpec('base_frame_id', 'base_link', 'child_frame_id of estimate/odom (FLU)',
+              read_only=True),
+]
+
+_INPUTS = ('imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot')
+_SENSOR_OF = {'imu/data_raw': 'gyro', 'imu/mag': 'magnetometer',
+              'pressure/static': 'static_port', 'pressure/pitot': 'pitot_port'}
+
+
+def body_velocity(u: float, depth_rate: float, q: np.ndarray, var_depth_rate: float,
+                  speed_std: float, lateral_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Body velocity [u, v, w] (m/s) and its covariance from the pitot surge and the depth rate.
+
+    The prior [u, 0, 0] with covariance W = diag(speed_std, lateral_std, lateral_std)^2 is
+    moved, along W r, onto the constraint r . v = -depth_rate (r: the body components of the
+    earth up axis, the third row of R): the minimum-W-norm correction, exact in the vertical.
+    """
+    r = Q.to_rotation_matrix(q)[2]
+    W = np.diag([speed_std ** 2, lateral_std ** 2, lateral_std ** 2])
+    v0 = np.array([u, 0.0, 0.0])
+    Wr = W @ r
+    s = float(r @ Wr)
+    k = Wr / s
+    v = v0 + k * (-depth_rate - float(r @ v0))
+    P = W - np.outer(Wr, Wr) / s + np.outer(k, k) * var_depth_rate
+    return v, P
+
+
+def decode_estimate(msg: Odometry) -> dict:
+    """estimate/odom -> {stamp (s), depth (m, down), depth_rate (m/s, down), q [w, x, y, z],
+    omega (rad/s), speed (m/s)}: the fields of lancelet_ros.control.setpoint.Estimate."""
+    q = quaternion_from_msg(msg.pose.pose.orientation)
+    v = vector3_from_msg(msg.twist.twist.linear)
+    return {'stamp': ns_from_stamp(msg.header.stamp) * 1e-9,
+            'depth': -msg.pose.pose.position.z,
+            'depth_rate': -float(Q.to_rotation_matrix(q)[2] @ v),
+            'q': q, 'omega': vector3_from_msg(msg.twist.twist.angular),
+            'speed': float(v[0])}
+
+
+def _finite(*xs: float) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+class EstimatorNode(Node):
+    """Complementary attitude filter, depth Kalman filter and pitot speed; see the module doc.
+
+    `vehicle` (optional) injects already loaded vehicle parameters instead of the file named
+    by the `vehicle` parameter.
+    """
+
+    def __init__(self, vehicle: VehicleParams | None = None, node_name: str = NODE_NAME,
+                 **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.p = p = declare_parameters(self, PARAMS + COMMON_PARAMS)
+        if vehicle is None:
+            try:
+                vehicle = load_vehicle(p['vehicle'])
+            except (OSError, ValueError) as e:
+                raise ValueError(f"parameter 'vehicle': {p['vehicle']!r}: {e}") from e
+        self.vehicle = vehicle
+        self._check_gate(p['acc_gate_low'], p['acc_gate_high'])
+        env, fluid, spec = vehicle.environment, vehicle.fluid, vehicle.sensors
+        for name in ('gyro', 'accelerometer'):
+            if name not in spec:
+                raise ValueError(f"parameter 'vehicle': {vehicle.source} has no sensors.{name}")
+        try:
+            self.attitude = ComplementaryFilter(
+                kp_acc=p['kp_acc'], kp_mag=p['kp_mag'], ki=p['ki'],
+                acc_gate=(p['acc_gate_low'], p['acc_gate_high']),
+                recovery_time=p['recovery_time'], startup_time=p['startup_time'],
+                startup_gain=p['startup_gain'], bias_limit=p['bias_limit'],
+                gravity=fluid.gravity, mag_reference=env.magnetic_field)
+        except ValueError as e:
+            raise ValueError(f'estimator_node: vehicle {vehicle.source}: {e}') from e
+        self.depth = None
+        if 'static_port' in spec:
+            self.depth = DepthFilter.from_spec(
+                spec['static_port'], env, fluid, accel_psd=p['depth_accel_psd'],
+                gate=p['depth_gate'], max_rejections=p['depth_max_rejections'])
+        self.speed = None
+        if 'static_port' in spec and 'pitot_port' in spec:
+            self.speed = PitotSpeed(fluid.density, fluid.gravity,
+                                    spec['pitot_port']['position'],
+                                    spec['static_port']['position'], tau=p['speed_tau'])
+        self.has_mag = 'magnetometer' in spec
+
+        self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='main_board')
+        self.rates = {t: self.diag.add_frequency(t, float(spec[_SENSOR_OF[t]]['rate']))
+                      for t in _INPUTS if _SENSOR_OF[t] in spec}
+        self.rate_out = self.diag.add_frequency('imu/data', float(spec['gyro']['rate']))
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', qos.SENSOR)
+        self.pub_odom = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR)
+        self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR)
+        self.create_subscription(MagneticField, 'imu/mag', self.mag_callback, qos.SENSOR)
+        self.create_subscription(FluidPressure, 'pressure/static', self.static_callback,
+                                 qos.SENSOR)
+        self.create_subscription(FluidPressure, 'pressure/pitot', self.pitot_callback,
+                                 qos.SENSOR)
+        self.add_post_set_parameters_callback(self._parameters_changed)
+        self.add_on_set_parameters_callback(self._check_new_gate)
+
+        self.last_ns = {t: None for t in _INPUTS}      # stamp of the last usable sample
+        self._imu_first_ns: int | None = None
+        self._mag: np.ndarray | None = None
+        self._static: dict[int, float] = {}
+        self._pitot: dict[int, float] = {}
+        self._depth_ns = self._speed_ns = None           # stamps of the current depth, speed
+        self._speed_prev_ns: int | None = None
+        self.accel_rejected_samples = 0
+        self.diag.add_task('inputs', self._inputs_status)
+        self.diag.add_task('attitude', self._attitude_status)
+        self.diag.add_task('depth and speed', self._depth_status)
+
+    # -- parameters ------------------------------------------------------------------------
+    @staticmethod
+    def _check_gate(lo: float, hi: float) -> None:
+        if not hi > lo:
+            raise ValueError(f"parameter 'acc_gate_high': {hi!r} must be greater than "
+                             f"acc_gate_low ({lo!r})")
+
+    def _check_new_gate(self, params: list[Parameter]):
+        new = {prm.name: prm.value for prm in params}
+        lo = new.get('acc_gate_low', self.p['acc_gate_low'])
+        hi = new.get('acc_gate_high', self.p['acc_gate_high'])
+        try:
+            self._check_gate(lo, hi)
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def _parameters_changed(self, params: list[Parameter]) -> None:
+        # rclpy runs the latest registered callback first: self.p may not be updated yet
+        new = {prm.name: prm.value for prm in params}
+        names = set(new)
+        p, f = {**self.p, **new}, self.attitude
+        if names & {'kp_acc', 'kp_mag', 'ki'}:
+            f.set_gains(p['kp_acc'], p['kp_mag'], p['ki'])
+        if names & {'acc_gate_low', 'acc_gate_high'}:
+            f.set_acc_gate(p['acc_gate_low'], p['acc_gate_high'])
+        if 'recovery_time' in names:
+            f.recovery_time = p['recovery_time']
+        if 'bias_limit' in names:
+            f.bias_limit = p['bias_limit']
+
+    # -- inputs ----------------------------------------------------------------------------
+    def imu_callback(self, msg: Imu) -> None:
+        t_ns = ns_from_stamp(msg.header.stamp)
+        gyro = vector3_from_msg(msg.angular_velocity)
+        accel = vector3_from_msg(msg.linear_acceleration)
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            self.diag.count('imu_nonfinite')
+            return
+        f = self.attitude
+        last = self.last_ns['imu/data_raw']
+        mag = self._mag_for(t_ns)
+        if not f.initialised:
+            if self._imu_first_ns is None:
+                self._imu_first_ns = t_ns
+            # heading needs the magnetometer: wait for it, but not for ever
+            if mag is None and self.has_mag and \
+                    (t_ns - self._imu_first_ns) * 1e-9 < self.p['mag_timeout']:
+                return
+            f.update(gyro, accel, mag, 0.0)
+        else:
+            if t_ns <= last:
+                self.diag.count('imu_out_of_order')
+                return
+            dt = (t_ns - last) * 1e-9
+            if dt > self.p['imu_timeout']:
+                self.diag.count('imu_gaps')
+            f.update(gyro, accel, mag, dt)
+            if f.accel_rejected:
+                self.accel_rejected_samples += 1
+        self.last_ns['imu/data_raw'] = t_ns
+        self.rates['imu/data_raw'].tick()
+        self._publish(msg, t_ns, gyro - f.bias)
+
+    def _mag_for(self, t_ns: int) -> np.ndarray | None:
+        m_ns = self.last_ns['imu/mag']
+        if m_ns is None or abs(t_ns - m_ns) * 1e-9 > self.p['mag_timeout']:
+            return None
+        return self._mag
+
+    def mag_callback(self, msg: MagneticField) -> None:
+        m = vector3_from_msg(msg.magnetic_field)
+        if not (np.all(np.isfinite(m)) and np.any(m)):
+            self.diag.count('mag_nonfinite')
+            return
+        self._mag = m
+        self.last_ns['imu/mag'] = ns_from_stamp(msg.header.stamp)
+        if 'imu/mag' in self.rates:
+            self.rates['imu/mag'].tick()
+
+    def static_callback(self, msg: FluidPressure) -> None:
+        if self.depth is None:
+            return
+        t_ns = ns_from_stamp(msg.header.stamp)
+        p = msg.fluid_pressure
+        if not _finite(p):
+            self.diag.count('static_nonfinite')
+            return
+        last = self.last_ns['pressure/static']
+        if last is not None and t_ns <= last:
+            self.diag.count('static_out_of_order')
+            return
+        if not self.attitude.initialised:
+            # the port's offset from the CB is removed with the attitude: a first depth
+            # without it would be a step (3.5 cm on lancelet_4jet) the filter reads as motion
+            return
+        dt = 0.0 if last is None else (t_ns - last) * 1e-9
+        self.depth.update(p, dt, self.attitude.q)
+        self.last_ns['pressure/static'] = self._depth_ns = t_ns
+        self.rates['pressure/static'].tick()
+        self._static[t_ns] = p
+        self._pair_pressures(t_ns)
+
+    def pitot_callback(self, msg: FluidPressure) -> None:
+        if self.speed is None:
+            return
+        t_ns = ns_from_stamp(msg.header.stamp)
+        if not _finite(msg.fluid_pressure):
+            self.diag.count('pitot_nonfinite')
+            return
+        self.last_ns['pressure/pitot'] = t_ns
+        self.rates['pressure/pitot'].tick()
+        self._pitot[t_ns] = msg.fluid_pressure
+        self._pair_pressures(t_ns)
+
+    def _pair_pressures(self, t_ns: int) -> None:
+        """Speed from the pitot and static samples of one stamp (either may arrive first)."""
+        if self.speed is None:
+            return
+        if t_ns in self._static and t_ns in self._pitot:
+            dt = 0.0 if self._speed_prev_ns is None else (t_ns - self._speed_prev_ns) * 1e-9
+            q = self.attitude.q if self.attitude.initialised else None
+            self.speed.update(self._pitot[t_ns], self._static[t_ns], dt, q)
+            self._speed_prev_ns = self._speed_ns = t_ns
+            for d in (self._static, self._pitot):
+                for k in [k for k in d if k <= t_ns]:
+                    del d[k]
+        for d in (self._static, self._pitot):
+            while len(d) > 8:
+                del d[min(d)]
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _fresh(self, t_ns: int, s_ns: int | None) -> bool:
+        return s_ns is not None and abs(t_ns - s_ns) * 1e-9 <= self.p['pressure_timeout']
+
+    def _publish(self, raw: Imu, t_ns: int, omega: np.ndarray) -> None:
+        q = self.attitude.q
+        tilt, yaw = self.p['tilt_stddev'] ** 2, self.p['yaw_stddev'] ** 2
+        out = Imu(header=raw.header)
+        out.orientation = quaternion_to_msg(q)
+        out.orientation_covariance = [tilt, 0.0, 0.0, 0.0, tilt, 0.0, 0.0, 0.0, yaw]
+        out.angular_velocity = vector3_to_msg(omega)
+        out.angular_velocity_covariance = raw.angular_velocity_covariance
+        out.linear_acceleration = raw.linear_acceleration
+        out.linear_acceleration_covariance = raw.linear_acceleration_covariance
+        self.pub_imu.publish(out)
+        self.rate_out.tick()
+
+        o = Odometry()
+        o.header.stamp = raw.header.stamp
+        o.header.frame_id, o.child_frame_id = self.p['odom_frame_id'], self.p['base_frame_id']
+        pose_cov = np.zeros((6, 6))
+        pose_cov[0, 0] = pose_cov[1, 1] = UNKNOWN_VARIANCE
+        pose_cov[3:, 3:] = np.diag([tilt, tilt, yaw])
+        twist_cov = np.zeros((6, 6))
+        twist_cov[3:, 3:] = np.diag(np.asarray(raw.angular_velocity_covariance)[[0, 4, 8]])
+        depth_ok = self.depth is not None and self.depth.initialised and \
+            self._fresh(t_ns, self._depth_ns)
+        speed_ok = self.speed is not None and self._fresh(t_ns, self._speed_ns) and \
+            math.isfinite(self.speed.u)
+        if depth_ok:
+            P = self.depth.kf.P
+            o.pose.pose.position.z = -self.depth.depth
+            pose_cov[2, 2] = P[0, 0]
+        else:
+            o.pose.pose.position.z = math.nan
+            pose_cov[2, 2] = UNKNOWN_VARIANCE
+        if depth_ok and speed_ok:
+            v, Pv = body_velocity(self.speed.u, self.depth.depth_rate, q, P[1, 1],
+                                  self.p['speed_stddev'], self.p['lateral_speed_stddev'])
+        else:
+            v, Pv = np.full(3, math.nan), UNKNOWN_VARIANCE * np.eye(3)
+        twist_cov[:3, :3] = Pv
+        o.pose.pose.orientation = out.orientation
+        o.pose.covariance = [float(x) for x in pose_cov.ravel()]
+        o.twist.twist.linear = vector3_to_msg(v)
+        o.twist.twist.angular = out.angular_velocity
+        o.twist.covariance = [float(x) for x in twist_cov.ravel()]
+        self.pub_odom.publish(o)
+
+    # -- diagnostics -----------------------------------------------------------------------
+    def _inputs_status(self):
+        now = self.get_clock().now().nanoseconds
+        spec = self.vehicle.sensors
+        timeouts = {'imu/data_raw': self.p['imu_timeout'], 'imu/mag': self.p['mag_timeout'],
+                    'pressure/static': self.p['pressure_timeout'],
+                    'pressure/pitot': self.p['pressure_timeout']}
+        level, problems, values = OK, [], {}
+        for topic in _INPUTS:
+            if _SENSOR_OF[topic] not in spec:
+                continue
+            last = self.last_ns[topic]
+            if last is None:
+                problems.append(f'{topic} missing')
+                lv = ERROR
+            else:
+                age = (now - last) * 1e-9
+                values[f'{topic} age (s)'] = age
+                lv = OK
+                if age > timeouts[topic]:
+                    problems.append(f'{topic} stale ({age:.3g} s)')
+                    lv = ERROR if topic in ('imu/data_raw', 'pressure/static') else WARN
+            level = worst(level, lv)
+        return level, '; '.join(problems) or 'all inputs current', values
+
+    def _attitude_status(self):
+        f = self.attitude
+        b = f.bias
+        values = {'initialised': f.initialised, 'gyro bias x (rad/s)': float(b[0]),
+                  'gyro bias y (rad/s)': float(b[1]), 'gyro bias z (rad/s)': float(b[2]),
+                  'accel rejected samples': self.accel_rejected_samples,
+                  'accel rejecting now': f.accel_rejected}
+        if not f.initialised:
+            return WARN, 'waiting for the first IMU (and magnetometer) sample', values
+        return OK, 'accelerometer gated' if f.accel_rejected else 'running', values
+
+    def _depth_status(self):
+        if self.depth is None:
+            return WARN, 'no static port on this vehicle: no depth', {}
+        d = self.depth
+        values = {'depth (m)': d.depth, 'depth rate (m/s)': d.depth_rate,
+                  'depth spike rejections': d.rejected,
+                  'speed (m/s)': self.speed.u if self.speed is not None else math.nan}
+        if not d.initialised:
+            return WARN, 'waiting for the attitude and static pressure', values
+        return OK, 'running', values
+
+
+def main(args=None) -> int:
+    """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(args=args)
+    try:
+        node = EstimatorNode()
+    except ValueError as e:
+        rclpy.logging.get_logger(NODE_NAME).fatal(str(e))
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,255 @@
+"""estimator_node: attitude within the benchmark bound on the sensor board's output for the
+thesis manoeuvres, depth and speed tracking a known truth, stamps kept, NaN and spike samples
+ignored and counted, stale inputs reported, bad parameters refused by name."""
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from lancelet_ros.bench.estimator import SETTLE, attitude_errors, synthetic_trajectory
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+from test_nodes_sensor_board import TruthProbe
+
+from lancelet_ros.model import quaternion as Q
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.conversions import (
+    ns_from_stamp,
+    quaternion_from_msg,
+    stamp_from_ns,
+    vector3_to_msg,
+)
+from lancelet_ros.nodes.diagnostics import ERROR
+from lancelet_ros.nodes.estimator_node import EstimatorNode, body_velocity, decode_estimate, main
+from lancelet_ros.nodes.graph import Graph
+from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
+
+VEHICLE = load_vehicle('lancelet_4jet')
+RHO, G, P_ATM = VEHICLE.fluid.density, VEHICLE.fluid.gravity, 101325.0
+OUT_TOPICS = {'imu/data': Imu, 'estimate/odom': Odometry, 'imu/data_raw': Imu}
+
+
+def run_stack(truth, duration, period=0.01, seed=0):
+    """Probe (plant stand-in) -> sensor_board_node -> estimator_node -> probe."""
+    with Graph(fast_clock=True) as g:
+        probe = g.add(TruthProbe, truth, topics=OUT_TOPICS)
+        g.add(SensorBoardNode, parameter_overrides=[
+            Parameter('seed', Parameter.Type.INTEGER, seed)])
+        est = g.add(EstimatorNode)
+        g.set_driver(probe, probe.step, period=period)
+        g.run(duration)
+        return probe.got, est
+
+
+def test_attitude_error_under_benchmark_bound_through_the_nodes():
+    # the bench's trajectory, cut after the turn in place and the pitch to vertical and back
+    traj = synthetic_trajectory(rate=100.0)
+    duration = 56.0
+
+    def truth(t):
+        i = round(t * 100.0)
+        return traj['eta'][i], traj['nu'][i], traj['nu_dot'][i]
+
+    got, est = run_stack(truth, duration)
+    stamps = np.array([ns_from_stamp(m.header.stamp) for _, m in got['imu/data']])
+    raw_stamps = {ns_from_stamp(m.header.stamp) for _, m in got['imu/data_raw']}
+    # every raw sample gives one estimate with the raw sample's stamp
+    # (the first raw sample only waits for its magnetometer sample to start the filter)
+    assert set(stamps.tolist()) <= raw_stamps and len(stamps) >= len(raw_stamps) - 1
+    q_est = np.array([quaternion_from_msg(m.orientation) for _, m in got['imu/data']])
+    idx = np.round(stamps * 1e-7).astype(int)
+    keep = stamps * 1e-9 >= SETTLE
+    e = np.degrees(attitude_errors(traj['eta'][idx[keep], 3:7], q_est[keep]))
+    rms = np.sqrt(np.mean(e * e, axis=0))
+    # the issue's bound for the default MEMS noise: 1 degree roll and pitch, 3 degrees yaw
+    assert rms[0] < 1.0 and rms[1] < 1.0 and rms[2] < 3.0, rms
+    # the gyro bias (vehicle file: 2, -1, 1.5 mrad/s turn-on) is being learnt, not ignored
+    b = est.attitude.bias
+    assert np.linalg.norm(b - np.array([0.002, -0.001, 0.0015])) < 0.0015, b
+
+
+def dive(depth0=0.5, rate=0.1, u=0.5):
+    """Level, heading north-east, sinking at `rate` m/s while surging at u through still water."""
+    q = Q.from_euler(0.0, 0.0, 0.7)
+
+    def truth(t):
+        v_enu = Q.rotate(q, [u, 0.0, 0.0]) + np.array([0.0, 0.0, -rate])
+        nu = np.concatenate([Q.rotate_inverse(q, v_enu), np.zeros(3)])
+        eta = np.concatenate([[0.0, 0.0, -(depth0 + rate * t)], q])
+        return eta, nu, np.zeros(6)
+    return truth
+
+
+def test_depth_depth_rate_and_speed_track_a_known_dive():
+    got, _ = run_stack(dive(), duration=8.0)
+    est = [decode_estimate(m) for _, m in got['estimate/odom']]
+    late = [e for e in est if e['stamp'] >= 3.0]
+    depth_err = np.array([e['depth'] - (0.5 + 0.1 * e['stamp']) for e in late])
+    # 1 cm: five times the depth noise of one static sample (21 Pa = 2 mm)
+    assert np.max(np.abs(depth_err)) < 0.01
+    assert np.mean([e['depth_rate'] for e in late]) == pytest.approx(0.1, abs=0.01)
+    assert np.mean([e['speed'] for e in late]) == pytest.approx(0.5, abs=0.03)
+    odom = got['estimate/odom'][-1][1]
+    assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
+    assert 0.0 < odom.pose.covariance[14] < 1e-4       # depth variance, m^2
+    assert odom.pose.covariance[0] >= 1e6              # x is not estimated
+
+
+def test_body_velocity_matches_depth_rate_level_and_vertical():
+    # level: [u, 0, -depth_rate]; nose up: the depth rate is the surge
+    v, _ = body_velocity(0.4, 0.1, Q.IDENTITY, 1e-4, 0.05, 0.3)
+    np.testing.assert_allclose(v, [0.4, 0.0, -0.1], atol=1e-12)
+    nose_up = Q.from_euler(0.0, -math.pi / 2, 0.0)
+    v, P = body_velocity(0.2, -0.3, nose_up, 1e-4, 0.05, 0.3)
+    np.testing.assert_allclose(v, [0.3, 0.0, 0.0], atol=1e-9)
+    assert P[0, 0] == pytest.approx(1e-4) and P[1, 1] == pytest.approx(0.09)
+
+
+class RawProbe(Node):
+    """Publishes raw sensor messages straight to the estimator: level, at rest, 0.8 m deep,
+    noise-free, with chosen samples replaced (NaN, spike) and inputs that stop."""
+
+    def __init__(self, bad_imu=(), bad_static=(), spike_static=(), static_until=math.inf,
+                 **kwargs):
+        super().__init__('raw_probe', **kwargs)
+        self.bad_imu, self.bad_static, self.spike = set(bad_imu), set(bad_static), \
+            set(spike_static)
+        self.static_until = static_until
+        self.k = 0
+        self.pubs = {t: self.create_publisher(m, t, qos.SENSOR) for t, m in (
+            ('imu/data_raw', Imu), ('imu/mag', MagneticField),
+            ('pressure/static', FluidPressure), ('pressure/pitot', FluidPressure))}
+        self.got = {'imu/data': [], 'estimate/odom': [], '/diagnostics': []}
+        for t, m in (('imu/data', Imu), ('estimate/odom', Odometry)):
+            self.create_subscription(m, t, lambda msg, t=t: self.got[t].append(msg),
+                                     qos.SENSOR)
+        self.create_subscription(DiagnosticArray, '/diagnostics',
+                                 self.got['/diagnostics'].append, qos.DIAGNOSTICS)
+
+    def step(self, t_ns):
+        k = self.k
+        self.k += 1
+        stamp = stamp_from_ns(t_ns)
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.linear_acceleration = vector3_to_msg([0.0, 0.0, G])
+        if k in self.bad_imu:
+            imu.angular_velocity.x = math.nan
+        self.pubs['imu/data_raw'].publish(imu)
+        if k % 2:
+            return
+        mag = MagneticField(magnetic_field=vector3_to_msg(VEHICLE.environment.magnetic_field))
+        mag.header.stamp = stamp
+        self.pubs['imu/mag'].publish(mag)
+        if t_ns * 1e-9 >= self.static_until:
+            return
+        p = P_ATM + RHO * G * (0.8 - 0.035)          # static port 3.5 cm above the CB
+        if k in self.bad_static:
+            p = math.nan
+        if k in self.spike:
+            p += 2000.0                              # 20 cm of water in one sample
+        for topic, value in (('pressure/static', p), ('pressure/pitot', P_ATM + RHO * G * 0.8)):
+            m = FluidPressure(fluid_pressure=value, variance=450.0)
+            m.header.stamp = stamp
+            self.pubs[topic].publish(m)
+
+
+def run_raw(duration=3.0, **probe_kwargs):
+    with Graph(fast_clock=True) as g:
+        probe = g.add(RawProbe, **probe_kwargs)
+        est = g.add(EstimatorNode)
+        g.set_driver(probe, probe.step, period=0.01)
+        g.run(duration)
+        return probe, est
+
+
+def diag_values(array, name):
+    for s in array.status:
+        if s.name == name:
+            return s, {v.key: v.value for v in s.values}
+    raise KeyError(name)
+
+
+def test_nan_samples_are_ignored_and_counted_spikes_rejected():
+    bad_imu = [50, 51, 120]
+    probe, est = run_raw(3.0, bad_imu=bad_imu, bad_static=[100, 102], spike_static=[150])
+    assert est.diag.counters['imu_nonfinite'] == 3
+    assert est.diag.counters['static_nonfinite'] == 2
+    n_imu = probe.k
+    # one estimate per finite sample, except the first (it waits for its magnetometer sample)
+    assert len(probe.got['imu/data']) == n_imu - len(bad_imu) - 1
+    for m in probe.got['imu/data']:
+        q = quaternion_from_msg(m.orientation)
+        assert np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 1e-9
+    est = [decode_estimate(m) for m in probe.got['estimate/odom']]
+    # NaN only until the first static sample after the attitude started (no depth yet)
+    depths = np.array([e['depth'] for e in est if e['stamp'] >= 0.05])
+    assert np.all(np.isfinite(depths))
+    # the NaN samples are skipped and the 20 cm spike is rejected: the depth never leaves the
+    # true 0.8 m by more than 5 mm
+    assert np.max(np.abs(depths - 0.8)) < 0.005
+    _, v = diag_values(probe.got['/diagnostics'][-1], 'estimator_node: depth and speed')
+    assert v['depth spike rejections'] == '1'
+    _, v = diag_values(probe.got['/diagnostics'][-1], 'estimator_node: status')
+    assert v['imu_nonfinite'] == '3'
+    _, v = diag_values(probe.got['/diagnostics'][-1], 'estimator_node: attitude')
+    assert 'gyro bias x (rad/s)' in v
+
+
+def test_stale_pressure_is_reported_and_depth_published_as_nan():
+    probe, _ = run_raw(3.0, static_until=1.0)
+    last = probe.got['/diagnostics'][-1]
+    status, _ = diag_values(last, 'estimator_node: inputs')
+    assert status.level == ERROR and 'pressure/static stale' in status.message
+    assert 'pressure/pitot stale' in status.message
+    ends = [decode_estimate(m) for m in probe.got['estimate/odom']]
+    assert math.isfinite(ends[50]['depth'])                     # t = 0.5 s: current
+    assert all(math.isnan(e['depth']) for e in ends if e['stamp'] > 1.6)
+
+
+def test_missing_inputs_are_named():
+    with Graph(fast_clock=True) as g:
+        driver = g.add(Node, 'driver')
+        g.add(EstimatorNode)
+        got = []
+        driver.create_subscription(DiagnosticArray, '/diagnostics', got.append,
+                                   qos.DIAGNOSTICS)
+        g.set_driver(driver, lambda t: None, period=0.01)
+        g.run(1.0)
+    status, _ = diag_values(got[-1], 'estimator_node: inputs')
+    assert status.level == ERROR
+    for topic in ('imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot'):
+        assert f'{topic} missing' in status.message
+
+
+@pytest.mark.parametrize('overrides, words', [
+    ([('kp_acc', -1.0)], ['kp_acc', 'range']),
+    ([('acc_gate_low', 0.05), ('acc_gate_high', 0.02)], ['acc_gate_high', 'acc_gate_low']),
+    ([('vehicle', 'no_such_vehicle')], ['vehicle', 'no_such_vehicle']),
+    ([('depth_max_rejections', 0)], ['depth_max_rejections']),
+])
+def test_bad_parameter_refuses_start_up_naming_it(overrides, words):
+    kinds = {float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING,
+             int: Parameter.Type.INTEGER}
+    params = [Parameter(n, kinds[type(v)], v) for n, v in overrides]
+    with Graph() as g, pytest.raises(ValueError) as e:
+        g.add(EstimatorNode, parameter_overrides=params)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_gate_change_at_run_time_is_checked():
+    with Graph() as g:
+        est = g.add(EstimatorNode)
+        r = est.set_parameters([Parameter('acc_gate_high', Parameter.Type.DOUBLE, 0.001)])
+        assert not r[0].successful and 'acc_gate_high' in r[0].reason
+        r = est.set_parameters([Parameter('kp_acc', Parameter.Type.DOUBLE, 0.5)])
+        assert r[0].successful and est.attitude.kp_acc == 0.5
+
+
+def test_console_main_exits_2_naming_the_parameter(capfd):
+    assert main(['--ros-args', '-p', 'ki:=-1.0']) == 2
+    assert 'ki' in capfd.readouterr().err
