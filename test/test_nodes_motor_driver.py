@@ -6,11 +6,19 @@ main_control_node: it publishes motor/duty at 50 Hz while `probe.duty` is set.
 """
 import itertools
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import can
 import numpy as np
 import pytest
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -299,3 +307,39 @@ def test_motor_fault_and_lost_status_are_published_for_the_failsafe(channel):
 def test_bad_parameter_refuses_start_up_naming_it(channel, params, name):
     with Graph() as g, pytest.raises(ValueError, match=f"'{name}'"):
         g.add(MotorDriverNode, parameter_overrides=can_params(channel) + params)
+
+
+
+def test_console_node_runs_and_exits_cleanly_on_sigint(channel):
+    """The console entry point: up (its /diagnostics arrive), then exit 0 on SIGINT."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'lancelet_ros.nodes.motor_driver_node', '--ros-args', '-p',
+         'interface:=virtual', '-p', f'channel:={channel}', '-p', 'diagnostics_period:=0.2'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = Node('diag_probe', context=ctx)
+    ex.add_node(node)
+    got = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', got.append, qos.DIAGNOSTICS)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not got and time.monotonic() < deadline and proc.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+        assert got, 'motor_driver_node published no /diagnostics within 30 s'
+        names = {s.name for s in got[0].status}
+        assert {'motor_driver_node: status', 'motor_driver_node: CAN link'} <= names
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+        assert proc.returncode == 0, out
+        assert 'Traceback' not in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
