@@ -2,11 +2,12 @@
 measurement time and delivered after the link latency; physical readings at rest (+g on z,
 hydrostatic pressure at the ports' depths, dynamic pressure of the surge); seeded; refused
 parameters named. The probe node plays the plant: it drives /clock and publishes the truth."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import AccelStamped
+from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -40,21 +41,25 @@ def at_rest(depth=1.0, q=Q.IDENTITY, u=0.0):
 
 
 class TruthProbe(Node):
-    """The plant's stand-in: publishes truth/odom and truth/accel at each driver step, and
-    records what arrives on `topics` with the probe's clock at reception."""
+    """The plant's stand-in (plant_node's truth topics): publishes truth/odom, truth/accel and
+    truth/water_velocity at each driver step, and records what arrives on `topics` with the
+    probe's clock at reception. `truth(t)` -> (eta, nu, nu_dot[, nu_r]); nu_r = nu if absent
+    (still water)."""
 
     def __init__(self, truth, topics=RAW_TOPICS, **kwargs):
         super().__init__('probe', **kwargs)
         self.truth = truth
         self.pub_odom = self.create_publisher(Odometry, 'truth/odom', qos.SENSOR)
         self.pub_accel = self.create_publisher(AccelStamped, 'truth/accel', qos.SENSOR)
+        self.pub_water = self.create_publisher(TwistStamped, 'truth/water_velocity', qos.SENSOR)
         self.got = {t: [] for t in topics}
         for topic, mtype in topics.items():
             self.create_subscription(mtype, topic, lambda m, t=topic: self.got[t].append(
                 (self.get_clock().now().nanoseconds, m)), qos.SENSOR)
 
     def step(self, t_ns):
-        eta, nu, nu_dot = self.truth(t_ns * 1e-9)
+        eta, nu, nu_dot, *rest = self.truth(t_ns * 1e-9)
+        nu_r = rest[0] if rest else nu
         o = Odometry()
         o.header.stamp, o.header.frame_id, o.child_frame_id = stamp_from_ns(t_ns), 'odom', \
             'base_link'
@@ -65,16 +70,20 @@ class TruthProbe(Node):
         a = AccelStamped()
         a.header.stamp, a.header.frame_id = o.header.stamp, 'base_link'
         a.accel.linear, a.accel.angular = vector3_to_msg(nu_dot[:3]), vector3_to_msg(nu_dot[3:])
-        # accel first: the board must pair the two halves whatever their order
+        w = TwistStamped()
+        w.header = a.header
+        w.twist.linear, w.twist.angular = vector3_to_msg(nu_r[:3]), vector3_to_msg(nu_r[3:])
+        # not the plant's order: the board must pair the parts whatever their order
+        self.pub_water.publish(w)
         self.pub_accel.publish(a)
         self.pub_odom.publish(o)
 
 
-def run_board(truth, duration=2.0, period=0.005, seed=0, **board_kwargs):
+def run_board(truth, duration=2.0, period=0.005, seed=0, extra=(), **board_kwargs):
     with Graph() as g:
         probe = g.add(TruthProbe, truth)
         board = g.add(SensorBoardNode, parameter_overrides=[
-            Parameter('seed', Parameter.Type.INTEGER, seed)], **board_kwargs)
+            Parameter('seed', Parameter.Type.INTEGER, seed), *extra], **board_kwargs)
         g.set_driver(probe, probe.step, period=period)
         g.run(duration)
         return probe.got, board
@@ -139,6 +148,25 @@ def test_surge_adds_dynamic_pressure_and_pitch_up_turns_g_to_x():
     got, _ = run_board(at_rest(depth=1.0, q=nose_up), duration=1.0)
     f = np.mean(values(got, 'imu/data_raw', 'linear_acceleration'), axis=0)
     assert f[0] == pytest.approx(G, abs=0.1) and abs(f[2]) < 0.1
+
+
+def test_pitot_reads_the_water_velocity_in_a_current():
+    # holding station (nu = 0) in a 0.5 m/s head current: the pitot sees 1/2 rho 0.5^2 = 125 Pa
+    def truth(t):
+        eta, nu, nu_dot = at_rest(depth=1.0)(t)
+        return eta, nu, nu_dot, np.array([0.5, 0, 0, 0, 0, 0])
+
+    got, _ = run_board(truth, duration=1.0)
+    p_t = np.mean([m.fluid_pressure for _, m in got['pressure/pitot']])
+    assert p_t == pytest.approx(P_ATM + RHO * G + 125.0, abs=15.0)
+    # without truth/water_velocity, nu_r from the vehicle file's current (ENU; heading east,
+    # so a current towards the west is a head current); the probe's nu_r is then ignored
+    env = dataclasses.replace(VEHICLE.environment, current=np.array([-0.5, 0.0, 0.0]))
+    got, _ = run_board(truth, duration=1.0, vehicle=VEHICLE.replace(environment=env),
+                       extra=[Parameter('water_velocity_from_truth', Parameter.Type.BOOL,
+                                        False)])
+    p_t = np.mean([m.fluid_pressure for _, m in got['pressure/pitot']])
+    assert p_t == pytest.approx(P_ATM + RHO * G + 125.0, abs=15.0)
 
 
 def test_same_seed_same_readings_other_seed_other_noise():

@@ -12,6 +12,8 @@ sensor_board_node:
     pressure_frame_id: base_link
     # period of the timer that delivers readings after the link latency (s)
     delivery_period: 0.001
+    # nu_r from truth/water_velocity (true), or from nu and the vehicle file's current (false)
+    water_velocity_from_truth: true
     # truth older than this on the node clock is reported stale (s)
     truth_timeout: 0.5
     # period of the node's /diagnostics status (s)

@@ -1,12 +1,14 @@
 """sensor_board_node: the sensor board (thesis 3.2.2) on the true state from the plant.
 
-Subscribes (sensor QoS) to the plant's truth, paired by stamp:
+Subscribes (sensor QoS) to the plant's truth (plant_node), paired by stamp:
 - `truth/odom` (`nav_msgs/Odometry`): pose ENU (position, body -> ENU orientation), twist in
   the body frame FLU (`nu` = [u, v, w, p, q, r], inertial velocity);
 - `truth/accel` (`geometry_msgs/AccelStamped`, body frame): `nu_dot`, the time derivative of
-  the body-frame velocity components (linear: v_dot, angular: the angular acceleration).
-The velocity relative to the water is nu_r = nu - [R^T v_current; 0], the current from the
-vehicle file. At each truth sample the `SensorSuite` returns the readings due at that time,
+  the body-frame velocity components (linear: v_dot, angular: the angular acceleration);
+- `truth/water_velocity` (`geometry_msgs/TwistStamped`, body frame): `nu_r`, the velocity
+  relative to the water. With `water_velocity_from_truth` false it is not awaited and
+  nu_r = nu - [R^T v_current; 0] is computed with the vehicle file's current instead.
+At each truth sample the `SensorSuite` returns the readings due at that time,
 each sensor at its own rate from the vehicle file, and each is published (sensor QoS) on
 
     imu/data_raw      sensor_msgs/Imu            gyro rad/s, accelerometer m/s^2 (specific force;
@@ -33,7 +35,7 @@ import sys
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import AccelStamped
+from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -66,6 +68,8 @@ PARAMS = [
               read_only=True),
     ParamSpec('delivery_period', 0.001, 'period of the timer that delivers readings after the '
               'link latency (s)', range=(1e-4, 0.1), read_only=True),
+    ParamSpec('water_velocity_from_truth', True, 'nu_r from truth/water_velocity (true), or '
+              "from nu and the vehicle file's current (false)", read_only=True),
     ParamSpec('truth_timeout', 0.5, 'truth older than this on the node clock is reported '
               'stale (s)', range=(0.01, 60.0)),
 ]
@@ -92,15 +96,16 @@ def water_relative(eta: np.ndarray, nu: np.ndarray, current_enu: np.ndarray) -> 
     return nu_r
 
 
+def _six(v) -> np.ndarray:
+    """[linear; angular] of a Twist or Accel."""
+    return np.concatenate([vector3_from_msg(v.linear), vector3_from_msg(v.angular)])
+
+
 def truth_from_msgs(odom: Odometry, accel: AccelStamped) -> tuple[np.ndarray, ...]:
     """(eta (7,), nu (6,), nu_dot (6,)) from the plant's truth messages (see module doc)."""
     p = odom.pose.pose
     eta = np.concatenate([vector3_from_msg(p.position), quaternion_from_msg(p.orientation)])
-    tw = odom.twist.twist
-    nu = np.concatenate([vector3_from_msg(tw.linear), vector3_from_msg(tw.angular)])
-    a = accel.accel
-    nu_dot = np.concatenate([vector3_from_msg(a.linear), vector3_from_msg(a.angular)])
-    return eta, nu, nu_dot
+    return eta, _six(odom.twist.twist), _six(accel.accel)
 
 
 def load_vehicle_param(value: str) -> VehicleParams:
@@ -158,13 +163,18 @@ class SensorBoardNode(Node):
         self.imu_frame = self.p['imu_frame_id']
         self.pressure_frame = self.p['pressure_frame_id']
 
-        self._odom: dict[int, Odometry] = {}
-        self._accel: dict[int, AccelStamped] = {}
+        # the halves of the truth waiting for the rest of their stamp
+        self._parts = {'odom': {}, 'accel': {}}
+        if self.p['water_velocity_from_truth']:
+            self._parts['water'] = {}
         self._last_truth_ns: int | None = None
         self._last_truth_rx_ns: int | None = None
         self._queue: collections.deque = collections.deque()
         self.create_subscription(Odometry, 'truth/odom', self.odom_callback, qos.SENSOR)
         self.create_subscription(AccelStamped, 'truth/accel', self.accel_callback, qos.SENSOR)
+        if 'water' in self._parts:
+            self.create_subscription(TwistStamped, 'truth/water_velocity', self.water_callback,
+                                     qos.SENSOR)
         if self.latency_ns > 0:
             self.create_timer(self.p['delivery_period'], self.delivery_callback)
         self.diag.add_task('truth input', self._truth_status)
@@ -173,46 +183,47 @@ class SensorBoardNode(Node):
 
     # -- truth in ---------------------------------------------------------------------------
     def odom_callback(self, msg: Odometry) -> None:
-        t_ns = ns_from_stamp(msg.header.stamp)
-        self._odom[t_ns] = msg
-        self._pair(t_ns)
+        self._collect('odom', msg)
 
     def accel_callback(self, msg: AccelStamped) -> None:
-        t_ns = ns_from_stamp(msg.header.stamp)
-        self._accel[t_ns] = msg
-        self._pair(t_ns)
+        self._collect('accel', msg)
 
-    def _pair(self, t_ns: int) -> None:
-        """Sample once both halves of the truth at t_ns are here (either may come first)."""
-        if t_ns in self._odom and t_ns in self._accel:
-            odom, accel = self._odom.pop(t_ns), self._accel.pop(t_ns)
-            # anything older can no longer be paired: the plant moved on
-            for d in (self._odom, self._accel):
+    def water_callback(self, msg: TwistStamped) -> None:
+        self._collect('water', msg)
+
+    def _collect(self, part: str, msg) -> None:
+        """Sample once every part of the truth at one stamp is here (in any order)."""
+        t_ns = ns_from_stamp(msg.header.stamp)
+        self._parts[part][t_ns] = msg
+        if all(t_ns in d for d in self._parts.values()):
+            msgs = {name: d.pop(t_ns) for name, d in self._parts.items()}
+            # anything older can no longer be completed: the plant moved on
+            for d in self._parts.values():
                 for k in [k for k in d if k < t_ns]:
                     del d[k]
                     self.diag.count('truth_unpaired')
-            self.sample(t_ns, odom, accel)
+            self.sample(t_ns, msgs['odom'], msgs['accel'], msgs.get('water'))
         else:
-            # one half lost (best effort): keep the buffers small
-            for d in (self._odom, self._accel):
+            # a part lost (best effort): keep the buffers small
+            for d in self._parts.values():
                 while len(d) > 8:
                     del d[min(d)]
                     self.diag.count('truth_unpaired')
 
-    def sample(self, t_ns: int, odom: Odometry, accel: AccelStamped) -> None:
+    def sample(self, t_ns: int, odom: Odometry, accel: AccelStamped,
+               water: TwistStamped | None = None) -> None:
         """Readings due at t_ns from one truth sample; queued for delivery."""
         if self._last_truth_ns is not None and t_ns <= self._last_truth_ns:
             self.diag.count('truth_out_of_order')
             return
         eta, nu, nu_dot = truth_from_msgs(odom, accel)
-        if not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))
-                and np.all(np.isfinite(nu_dot))):
+        nu_r = water_relative(eta, nu, self.current) if water is None else _six(water.twist)
+        if not all(np.all(np.isfinite(a)) for a in (eta, nu, nu_dot, nu_r)):
             self.diag.count('truth_nonfinite')
             return
         self._last_truth_ns = t_ns
         self._last_truth_rx_ns = self.get_clock().now().nanoseconds
-        readings = self.suite.sample(t_ns * 1e-9, eta, water_relative(eta, nu, self.current),
-                                     nu, nu_dot)
+        readings = self.suite.sample(t_ns * 1e-9, eta, nu_r, nu, nu_dot)
         if readings:
             for pub, msg, rate in self._messages(t_ns, readings):
                 if self.latency_ns == 0:
@@ -260,7 +271,7 @@ class SensorBoardNode(Node):
 
     def _truth_status(self):
         if self._last_truth_rx_ns is None:
-            return ERROR, 'no truth received (truth/odom + truth/accel)', {}
+            return ERROR, 'no truth received (truth/odom, truth/accel, truth/water_velocity)', {}
         age = (self.get_clock().now().nanoseconds - self._last_truth_rx_ns) * 1e-9
         values = {'age of last truth (s)': age, 'queued readings': len(self._queue)}
         if age > self.p['truth_timeout']:
