@@ -4,14 +4,24 @@ Sim-time mode (default) runs in lock step, as fast as the CPU allows:
 
     for each tick t = t0 + k * period:
         driver step(t)          the plant integrates to t and publishes its outputs stamped t
-        spin until idle         every message stamped <= t is delivered
-        /clock <- t             every node's clock reaches t
-        spin until idle         timers due at <= t fire and their outputs are delivered
+        deliver                 every message published so far is taken and its callback run
+        clocks <- t, /clock     every node's clock reaches t (and /clock is published)
+        timers                  timers due at t fire, in node order; each one's outputs are
+                                delivered before the next timer fires
 
-"Idle" means a zero-timeout wait finds nothing ready: in one process Fast DDS delivers a
-message inside `publish`, so nothing is in flight. Each tick's callbacks then run in an order
-fixed by construction order, and two runs with the same seed give the same messages bit for bit.
-The topics stay real DDS topics, so a recorder, or a node in another process, sees them.
+Delivery is the graph's own dispatcher (`dispatch='lockstep'`, the default). It keeps the
+middleware: publishers publish through rmw_fastrtps_cpp and subscriptions take from it, as an
+executor does. What it leaves out is the wait set, which rclpy rebuilds in Python on every
+wait (about 0.65 ms with a node's parameter services and QoS event handlers; lock step needs
+several per tick). Instead the graph notes the topic each in-graph publisher writes to, and
+takes from that topic's in-graph subscriptions right away: Fast DDS delivers a message between
+two participants of one process inside `publish`, so nothing is in flight once it returns.
+Timers are the nodes' own rcl timers, asked `is_timer_ready` once the clocks are set. Services,
+QoS events, guard conditions and messages from other processes are served by the rclpy
+executor at idle points every `housekeeping_period` s of sim time. Callback order is fixed by
+node order, creation order and publication order, so two runs with the same seed give the same
+messages bit for bit. `dispatch='executor'` runs every step with the SingleThreadedExecutor
+instead (slower by an order of magnitude, same results for a pipeline).
 
 Real-time mode (`sim_time=False`) is the vehicle's situation: every node on the wall clock,
 the driver stepped by a wall timer, the executor spinning normally.
@@ -25,6 +35,7 @@ the driver stepped by a wall timer, the executor spinning normally.
 """
 from __future__ import annotations
 
+import collections
 import signal
 import threading
 import time
@@ -34,13 +45,16 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
 
 StepFn = Callable[[int], None]
+DISPATCH = ('lockstep', 'executor')
 
 
 @dataclass
@@ -58,18 +72,144 @@ class RunStats:
         return self.sim_s / self.wall_s if self.wall_s > 0.0 else float('inf')
 
 
-class Graph:
-    """A private rclpy Context, its nodes, a SingleThreadedExecutor and the sim clock driver.
+class _GraphExecutor(SingleThreadedExecutor):
+    """The rclpy executor, told by its nodes when they create or destroy an entity (rclpy
+    calls `wake` then), so the lock-step dispatcher knows when to refresh its lists."""
 
-    `fast_clock` (sim time only) hands /clock to the in-process nodes' time sources directly
-    instead of through one /clock subscription each; /clock is still published for recorders
-    and other processes. It saves one callback per node per tick and gives the same results.
+    def __init__(self, context: Context, on_change: Callable[[], None]):
+        self._on_change = on_change
+        super().__init__(context=context)
+
+    def wake(self) -> None:
+        self._on_change()
+        super().wake()
+
+
+class _Lockstep:
+    """Takes messages and fires timers of the graph's nodes without a wait set.
+
+    `pending` is the FIFO of topics published to since the last delivery; `deliver` takes
+    from the in-graph subscriptions of each (until empty) and runs their callbacks, which may
+    publish again. `fire_timers` runs the ready timers of all nodes in node order.
     """
 
-    def __init__(self, sim_time: bool = True, fast_clock: bool = False,
-                 domain_id: int | None = None, max_callbacks_per_tick: int = 100_000):
+    def __init__(self, graph: Graph):
+        self._graph = graph
+        self.pending: collections.deque[str] = collections.deque()
+        self.stale = True
+        self.callbacks = 0
+        self._subs: dict[str, list[Subscription]] = {}
+        self._timers: list = []
+        self._wrapped: set[int] = set()
+
+    def refresh(self) -> None:
+        """Re-read every node's subscriptions, timers and publishers."""
+        self.stale = False
+        subs: dict[str, list[Subscription]] = {}
+        timers = []
+        for node in self._graph.nodes:
+            for sub in node.subscriptions:
+                subs.setdefault(sub.topic_name, []).append(sub)
+            timers.extend(node.timers)
+            for pub in node.publishers:
+                if id(pub) not in self._wrapped:
+                    self._note_topic(pub)
+        self._subs = subs
+        self._timers = timers
+
+    def _note_topic(self, pub: Any) -> None:
+        # The message still goes through the publisher's rmw publish; the graph only learns
+        # which topic now has data for its subscriptions.
+        self._wrapped.add(id(pub))
+        publish, note, topic = pub.publish, self.pending.append, pub.topic_name
+
+        def publish_and_note(msg: Any) -> None:
+            publish(msg)
+            note(topic)
+
+        pub.publish = publish_and_note
+
+    def take_all(self) -> int:
+        """Take from every in-graph subscription (a message from outside the graph, or one
+        published before the dispatcher existed); returns the callbacks run."""
+        if self.stale:
+            self.refresh()
+        self.pending.extend(self._subs)
+        return self.deliver()
+
+    def deliver(self) -> int:
+        """Deliver every pending topic, and whatever the callbacks publish in turn."""
+        pending, n = self.pending, 0
+        limit = self._graph.max_callbacks_per_tick
+        while pending:
+            if self.stale:
+                self.refresh()
+            for sub in self._subs.get(pending.popleft(), ()):
+                try:
+                    take, msg_type, raw = sub.handle.take_message, sub.msg_type, sub.raw
+                    while (taken := take(msg_type, raw)) is not None:
+                        if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                            sub.callback(taken[0])
+                        else:
+                            sub.callback(*taken)
+                        n += 1
+                except InvalidHandle:
+                    self.stale = True   # destroyed by a callback: skip it from now on
+            if n > limit:
+                raise RuntimeError(f'more than {limit} callbacks without going idle: a '
+                                   'feedback loop between subscriptions?')
+        self.callbacks += n
+        return n
+
+    def fire_timers(self) -> int:
+        """Fire every ready timer in node order, delivering each one's outputs before the next;
+        again while some fired (a callback may create or reset a timer). Returns callbacks."""
+        total, fired = 0, True
+        while fired:
+            fired = False
+            if self.stale:
+                self.refresh()
+            for tmr in self._timers:
+                try:
+                    handle = tmr.handle
+                    if not handle.is_timer_ready():
+                        continue
+                    handle.call_timer()
+                except InvalidHandle:
+                    self.stale = True
+                    continue
+                tmr.callback()
+                self.callbacks += 1
+                total += 1 + self.deliver()
+                fired = True
+            if total > self._graph.max_callbacks_per_tick:
+                raise RuntimeError(f'more than {self._graph.max_callbacks_per_tick} callbacks '
+                                   'in one tick: a timer faster than the clock tick?')
+        return total
+
+
+class Graph:
+    """A private rclpy Context, its nodes, an executor and the sim clock driver.
+
+    `fast_clock` (sim time only, default) hands the sim time to the in-process nodes' time
+    sources directly instead of through one /clock subscription each; /clock is still
+    published for recorders and other processes. It saves one callback per node per tick and
+    gives the same results. `dispatch` is 'lockstep' (default, see the module docstring) or
+    'executor'. `housekeeping_period` (sim s) is how often, in lock step, the rclpy executor
+    serves services, QoS events and messages from outside the graph.
+    """
+
+    def __init__(self, sim_time: bool = True, fast_clock: bool = True,
+                 domain_id: int | None = None, max_callbacks_per_tick: int = 100_000,
+                 dispatch: str = 'lockstep', housekeeping_period: float = 0.5):
+        if dispatch not in DISPATCH:
+            raise ValueError(f'dispatch must be one of {", ".join(DISPATCH)}, got {dispatch!r}')
+        if not housekeeping_period > 0.0:
+            raise ValueError(f'housekeeping_period must be > 0 s, got {housekeeping_period}')
         self.sim_time = sim_time
         self.fast_clock = fast_clock and sim_time
+        self.dispatch = dispatch
+        self.housekeeping_period = housekeeping_period
         self.max_callbacks_per_tick = max_callbacks_per_tick
         self.context = Context()
         init_kwargs: dict = {'context': self.context,
@@ -77,8 +217,9 @@ class Graph:
         if domain_id is not None:
             init_kwargs['domain_id'] = domain_id
         rclpy.init(**init_kwargs)
-        self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes: list[Node] = []
+        self._lockstep = _Lockstep(self)
+        self.executor = _GraphExecutor(self.context, self._entities_changed)
         self.clock: ClockPublisher | None = None
         self._driver: Node | None = None
         self._step: StepFn | None = None
@@ -86,6 +227,9 @@ class Graph:
         self._stop = threading.Event()
         self._time_sources: list = []
         self._callbacks = 0
+
+    def _entities_changed(self) -> None:
+        self._lockstep.stale = True
 
     # building -----------------------------------------------------------------------------
     def node_kwargs(self, **kwargs: Any) -> dict:
@@ -105,6 +249,9 @@ class Graph:
             node = node_or_factory(*args, **self.node_kwargs(**kwargs))
         self.executor.add_node(node)
         self.nodes.append(node)
+        self._lockstep.stale = True
+        if self._time_sources:
+            self._use_fast_clock()
         return node
 
     def set_driver(self, node: Node, step: StepFn, period: float) -> None:
@@ -126,7 +273,8 @@ class Graph:
 
     # spinning -----------------------------------------------------------------------------
     def spin_until_idle(self) -> int:
-        """Run callbacks until a zero-timeout wait finds none ready; returns how many ran."""
+        """Run callbacks with the rclpy executor until a zero-timeout wait finds none ready;
+        returns how many ran."""
         n = 0
         batch = 0
         while True:
@@ -183,10 +331,10 @@ class Graph:
 
     def _use_fast_clock(self) -> None:
         # The nodes keep use_sim_time = true; only the transport of /clock into them changes.
-        self._time_sources = []
         for n in self.nodes:
             ts = getattr(n, '_time_source', None)
-            if n is not self._driver and ts is not None and ts.ros_time_is_active:
+            if (n is not self._driver and ts is not None and ts.ros_time_is_active
+                    and ts not in self._time_sources):
                 ts.detach_node()
                 self._time_sources.append(ts)
 
@@ -218,10 +366,18 @@ class Graph:
         self._stop.set()
 
     def _run_sim(self, duration: float, on_tick) -> RunStats:
-        if self.fast_clock and not self._time_sources:
+        if self.fast_clock:
             self._use_fast_clock()
+        lockstep = self.dispatch == 'lockstep'
+        ls = self._lockstep
+        cb_ls0 = ls.callbacks
+        if lockstep:
+            self.spin_until_idle()      # services and events waiting since the set-up
+            ls.take_all()
         t0 = self.clock.now_ns
         end = t0 + round(duration * 1e9)
+        housekeeping_ns = round(self.housekeeping_period * 1e9)
+        next_housekeeping = t0 + housekeeping_ns
         t = t0
         ticks, cb0 = 0, self._callbacks
         w0 = time.perf_counter()
@@ -235,16 +391,27 @@ class Graph:
                 break
             t = min(t + self._period_ns, end)
             self._step(t)
-            self.spin_until_idle()
+            if lockstep:
+                ls.deliver()
+            else:
+                self.spin_until_idle()
             msg = self.clock.publish(t)
             for ts in self._time_sources:
                 ts.clock_callback(msg)
-            self.spin_until_idle()
+            if lockstep:
+                ls.deliver()
+                ls.fire_timers()
+                if t >= next_housekeeping:
+                    next_housekeeping += housekeeping_ns
+                    self.spin_until_idle()
+            else:
+                self.spin_until_idle()
             ticks += 1
             if on_tick is not None:
                 on_tick(t)
         wall = time.perf_counter() - w0
-        return RunStats((t - t0) * 1e-9, wall, ticks, self._callbacks - cb0, stopped_by)
+        callbacks = self._callbacks - cb0 + ls.callbacks - cb_ls0
+        return RunStats((t - t0) * 1e-9, wall, ticks, callbacks, stopped_by)
 
     def _run_realtime(self, duration: float, on_tick) -> RunStats:
         w0 = time.perf_counter()
