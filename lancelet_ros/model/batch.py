@@ -26,21 +26,22 @@ def _simulate_batch_nb(X0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, 
     for i in nb.prange(N):
         K, thrust, nu_r, nu_dot, delta = fast.workspace(X0.shape[1], thr.shape[1],
                                                         fin_max.shape[1])
+        Minv_i, M_A_i, rb_i, thr_i = Minv[i], M_A[i], rb[i], thr[i]
+        fin_i, curves_i, n_curve_i, X_i, U_i = fin_max[i], curves[i], n_curve[i], X[i], U[i]
         status[i] = -1
-        X[i, 0] = X0[i]
+        X_i[0] = X0[i]
         for k in range(steps):
-            uk = U[i, k]
+            uk = U_i[k]
             ok = True
             for j in range(uk.shape[0]):
                 if not np.isfinite(uk[j]):
                     ok = False
-            if not ok or not fast.state_ok_nb(X[i, k]):
+            if not ok or not fast.state_ok_nb(X_i[k]):
                 status[i] = k
                 break
-            fast.rk4_step_nb(X[i, k], uk, dt, Minv[i], M_A[i], rb[i], thr[i], fin_max[i],
-                             curves[i], n_curve[i], packed, X[i, k + 1],
-                             K, thrust, nu_r, nu_dot, delta)
-        if status[i] < 0 and not fast.state_ok_nb(X[i, steps]):
+            fast.rk4_step_nb(X_i[k], uk, dt, Minv_i, M_A_i, rb_i, thr_i, fin_i, curves_i,
+                             n_curve_i, packed, X_i[k + 1], K, thrust, nu_r, nu_dot, delta)
+        if status[i] < 0 and not fast.state_ok_nb(X_i[steps]):
             status[i] = steps
 
 

@@ -194,11 +194,19 @@ def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, 
 
     K (5, n), thrust, nu_r, nu_dot, delta: scratch from `workspace` (overwritten).
     """
+    derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                   K[0], thrust, nu_r, nu_dot, delta)
+    rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
+                  K, thrust, nu_r, nu_dot, delta)
+
+
+@nb.njit(cache=True)
+def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
+                  K, thrust, nu_r, nu_dot, delta):
+    """rk4_step_nb with k1 = f(x, u) already in K[0] (simulate_nb logs it at each sample)."""
     n = x.shape[0]
     n_thr = thr.shape[0]
     k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
-    derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   k1, thrust, nu_r, nu_dot, delta)
     h2 = 0.5 * dt
     for i in range(n):
         xt[i] = x[i] + h2 * k1[i]
@@ -254,11 +262,12 @@ def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                 return k
         if not state_ok_nb(X[k]):
             return k
+        # k1 of the step from X[k] is the derivative logged at X[k]
         derivatives_nb(X[k], uk, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                        K[0], THRUST[k], NU_R[k], NU_DOT[k], delta)
         if k < steps:
-            rk4_step_nb(X[k], uk, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                        X[k + 1], K, thrust, nu_r, nu_dot, delta)
+            rk4_finish_nb(X[k], uk, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                          X[k + 1], K, thrust, nu_r, nu_dot, delta)
         else:
             break
     return -1
