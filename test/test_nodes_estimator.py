@@ -2,6 +2,7 @@
 thesis manoeuvres, depth and speed tracking a known truth, stamps kept, NaN and spike samples
 ignored and counted, stale inputs reported, bad parameters refused by name."""
 import math
+import signal
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
-from test_nodes_sensor_board import TruthProbe
+from test_nodes_sensor_board import TruthProbe, run_console_node_until_signal
 
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import load_vehicle
@@ -23,7 +24,13 @@ from lancelet_ros.nodes.conversions import (
     vector3_to_msg,
 )
 from lancelet_ros.nodes.diagnostics import ERROR
-from lancelet_ros.nodes.estimator_node import EstimatorNode, body_velocity, decode_estimate, main
+from lancelet_ros.nodes.estimator_node import (
+    EstimatorNode,
+    body_velocity,
+    decode_estimate,
+    main,
+    up_in_body,
+)
 from lancelet_ros.nodes.graph import Graph
 from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
 
@@ -106,6 +113,13 @@ def test_body_velocity_matches_depth_rate_level_and_vertical():
     v, P = body_velocity(0.2, -0.3, nose_up, 1e-4, 0.05, 0.3)
     np.testing.assert_allclose(v, [0.3, 0.0, 0.0], atol=1e-9)
     assert P[0, 0] == pytest.approx(1e-4) and P[1, 1] == pytest.approx(0.09)
+
+
+def test_up_in_body_is_the_third_row_of_R():
+    # the fast path the estimate uses against the quaternion module's rotation matrix
+    q = Q.normalize(np.random.default_rng(5).normal(size=(50, 4)))
+    for qi in q:
+        np.testing.assert_allclose(up_in_body(qi), Q.to_rotation_matrix(qi)[2], atol=1e-12)
 
 
 class RawProbe(Node):
@@ -253,3 +267,11 @@ def test_gate_change_at_run_time_is_checked():
 def test_console_main_exits_2_naming_the_parameter(capfd):
     assert main(['--ros-args', '-p', 'ki:=-1.0']) == 2
     assert 'ki' in capfd.readouterr().err
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_console_node_runs_and_exits_cleanly_on_a_signal(sig):
+    code, out = run_console_node_until_signal('lancelet_ros.nodes.estimator_node',
+                                              'estimator_node', sig)
+    assert code == 0, out
+    assert 'Traceback' not in out, out

@@ -4,11 +4,20 @@ hydrostatic pressure at the ports' depths, dynamic pressure of the surge); seede
 parameters named. The probe node plays the plant: it drives /clock and publishes the truth."""
 import dataclasses
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
@@ -219,3 +228,43 @@ def test_bad_parameter_refuses_start_up_naming_it(name, value, words):
 def test_console_main_exits_2_naming_the_parameter(capfd):
     assert main(['--ros-args', '-p', 'seed:=-5']) == 2
     assert 'seed' in capfd.readouterr().err
+
+
+def run_console_node_until_signal(module, node_name, sig):
+    """Start `python -m module` as its own process, wait for its /diagnostics, signal it;
+    returns (exit code, output)."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-m', module], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = Node('signal_probe', context=ctx)
+    ex.add_node(node)
+    seen = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: seen.extend(
+        s.name for s in m.status if s.name.startswith(node_name)), qos.DIAGNOSTICS)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not seen and time.monotonic() < deadline and proc.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+        assert seen, f'{node_name} published no /diagnostics within 30 s'
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=15)
+        return proc.returncode, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_console_node_runs_and_exits_cleanly_on_a_signal(sig):
+    code, out = run_console_node_until_signal('lancelet_ros.nodes.sensor_board_node',
+                                              'sensor_board_node', sig)
+    assert code == 0, out
+    assert 'Traceback' not in out, out

@@ -51,7 +51,6 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField
 
 from lancelet_ros.estimation.complementary import ComplementaryFilter
 from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
-from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import (
@@ -136,6 +135,12 @@ _SENSOR_OF = {'imu/data_raw': 'gyro', 'imu/mag': 'magnetometer',
               'pressure/static': 'static_port', 'pressure/pitot': 'pitot_port'}
 
 
+def up_in_body(q: np.ndarray) -> np.ndarray:
+    """Body components of the earth up axis: the third row of R(q), q = [w, x, y, z]."""
+    w, x, y, z = (float(c) for c in q)
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
 def body_velocity(u: float, depth_rate: float, q: np.ndarray, var_depth_rate: float,
                   speed_std: float, lateral_std: float) -> tuple[np.ndarray, np.ndarray]:
     """Body velocity [u, v, w] (m/s) and its covariance from the pitot surge and the depth rate.
@@ -144,7 +149,7 @@ def body_velocity(u: float, depth_rate: float, q: np.ndarray, var_depth_rate: fl
     moved, along W r, onto the constraint r . v = -depth_rate (r: the body components of the
     earth up axis, the third row of R): the minimum-W-norm correction, exact in the vertical.
     """
-    r = Q.to_rotation_matrix(q)[2]
+    r = up_in_body(q)
     W = np.diag([speed_std ** 2, lateral_std ** 2, lateral_std ** 2])
     v0 = np.array([u, 0.0, 0.0])
     Wr = W @ r
@@ -162,7 +167,7 @@ def decode_estimate(msg: Odometry) -> dict:
     v = vector3_from_msg(msg.twist.twist.linear)
     return {'stamp': ns_from_stamp(msg.header.stamp) * 1e-9,
             'depth': -msg.pose.pose.position.z,
-            'depth_rate': -float(Q.to_rotation_matrix(q)[2] @ v),
+            'depth_rate': -float(up_in_body(q) @ v),
             'q': q, 'omega': vector3_from_msg(msg.twist.twist.angular),
             'speed': float(v[0])}
 
