@@ -17,7 +17,7 @@ from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.vehicle import SimulationError, Vehicle
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, parallel=True, error_model='numpy')
 def _simulate_batch_nb(X0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, X,
                        status):
     """RK4 for each vehicle i over U[i] (steps, n_u); status[i] = first bad sample or -1."""

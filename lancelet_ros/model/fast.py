@@ -36,7 +36,7 @@ MAX_RATE = 1000.0                 # rad/s
 MAX_DISTANCE = 1.0e6              # m
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                    xdot, thrust, nu_r, nu_dot, delta):
     """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,), delta (n_fin,).
@@ -183,14 +183,14 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
         xdot[7 + i] = acc
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def workspace(n_state, n_thr, n_fin):
     """Scratch arrays for rk4_step_nb: (K (5, n_state), thrust, nu_r, nu_dot, delta)."""
     return (np.empty((5, n_state)), np.empty(n_thr), np.empty(6), np.empty(6),
             np.empty(n_fin))
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
                 K, thrust, nu_r, nu_dot, delta):
     """One RK4 step (zero-order-hold u) into x_new; q renormalised, lag-free levels = duty.
@@ -203,7 +203,7 @@ def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, 
                   K, thrust, nu_r, nu_dot, delta)
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
                   K, thrust, nu_r, nu_dot, delta):
     """rk4_step_nb with k1 = f(x, u) already in K[0] (simulate_nb logs it at each sample)."""
@@ -234,7 +234,7 @@ def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed
             x_new[N_BASE + i] = min(max(u[i], -1.0), 1.0)
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def state_ok_nb(x):
     """False for a non-finite or diverged state."""
     for i in range(x.shape[0]):
@@ -247,7 +247,7 @@ def state_ok_nb(x):
     return np.sqrt(x[10] ** 2 + x[11] ** 2 + x[12] ** 2) <= MAX_RATE
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model='numpy')
 def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                 X, NU_DOT, THRUST, NU_R):
     """RK4 over the rows of U (steps, n_u) into X (steps + 1, n) and the per-sample outputs.
