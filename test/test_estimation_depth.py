@@ -62,6 +62,17 @@ def test_a_real_step_is_followed_after_the_gate_gives_up(vehicle):
     assert abs(out[-1, 0] - 1.5) < 0.02
 
 
+def test_a_jump_at_the_second_sample_does_not_run_away(vehicle):
+    # the first sample before the attitude is known reads the port 3.5 cm off the CB
+    t = np.arange(0.0, 4.0, 1.0 / RATE)
+    depth = np.full(t.size, 1.0)
+    p = pressures(depth, seed=3)
+    p[0] -= RHO * G * 0.035
+    out = make(vehicle).filter(t, p)
+    assert np.max(np.abs(out[:, 0] - 1.0)) < 0.05         # never further off than the jump
+    assert np.max(np.abs(out[t > 2.0, 0] - 1.0)) < 0.01   # and back on the truth within 2 s
+
+
 def test_nan_samples_are_skipped(vehicle):
     t = np.arange(0.0, 10.0, 1.0 / RATE)
     p = pressures(np.full(t.size, 2.0), seed=3)

@@ -5,7 +5,7 @@ noise of spectral density `accel_psd` ((m/s^2)^2/Hz). The measurement is the CB 
 static pressure, the port's offset removed with the attitude when one is given. An innovation
 gate (normalised innovation squared above gate^2) rejects outliers, so a single-sample spike
 does not pass through; NaN readings are skipped. After `max_rejections` rejections in a row the
-filter accepts the reading anyway and widens P, so a real jump (a sensor re-zeroed, a dropped
+filter starts again from the reading, so a real jump (a sensor re-zeroed, a dropped
 log) is followed rather than locked out. Counts: `rejected`, `nan_skipped`.
 """
 from __future__ import annotations
@@ -17,6 +17,9 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from lancelet_ros.sensors.pressure import depth_from_static, speed_from_pitot
+
+
+INITIAL_RATE_STD = 0.02     # m/s, depth-rate prior at start-up (the vehicle starts at rest)
 
 
 class DepthFilter:
@@ -83,9 +86,7 @@ class DepthFilter:
             if math.isnan(z):
                 self.nan_skipped += 1
                 return self.depth, self.depth_rate
-            self.kf.x = np.array([[z], [0.0]])
-            self.kf.P = np.diag([self.kf.R[0, 0], 0.25])
-            self.initialised = True
+            self._start(z)
             return self.depth, self.depth_rate
         self.predict(dt)
         if math.isnan(z):
@@ -98,11 +99,20 @@ class DepthFilter:
             self._in_a_row += 1
             if self._in_a_row < self.max_rejections:
                 return self.depth, self.depth_rate
-            # persistently far off: believe the sensor again, with an uncertain state
-            self.kf.P = self.kf.P + np.diag([y * y, 0.25])
+            # persistently far off: the state is wrong, not the sensor; start again from it
+            self._in_a_row = 0
+            self._start(z)
+            return self.depth, self.depth_rate
         self._in_a_row = 0
         self.kf.update(np.array([[z]]))
         return self.depth, self.depth_rate
+
+    def _start(self, z: float) -> None:
+        # A filter starts with the vehicle near rest: a wide rate prior would turn a small jump
+        # at the next sample (a port offset first removed) into a run-away.
+        self.kf.x = np.array([[z], [0.0]])
+        self.kf.P = np.diag([self.kf.R[0, 0], INITIAL_RATE_STD ** 2])
+        self.initialised = True
 
     def filter(self, t: np.ndarray, p_static: np.ndarray, q: np.ndarray | None = None
                ) -> np.ndarray:
