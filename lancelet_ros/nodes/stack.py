@@ -1,0 +1,140 @@
+"""The five onboard and plant nodes in one in-process `Graph`, for `lancelet sim` and benches.
+
+    plant_node --truth/odom, truth/accel--> sensor_board_node --imu/*, pressure/*-->
+    estimator_node --estimate/odom--> main_control_node --motor/duty--> motor_driver_node
+    motor_driver_node ==CAN (python-can virtual bus, one private channel)==> plant_node
+    plant_node --/clock (sim time)--> everyone;  recorder: every topic -> MCAP
+
+    with Graph(sim_time=True) as g:
+        stack = build_stack(g, vehicle='lancelet_4jet', mission='default', seed=0,
+                            record='out/trial.mcap')
+        g.run(60.0)
+        stack.close()          # finishes the MCAP file
+
+`read_recording` reads a recording back into arrays (stamps in s) for the CSV, summary and
+plots: rclpy's C deserializer, only the topics asked for.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from lancelet_ros.nodes.estimator_node import EstimatorNode
+from lancelet_ros.nodes.graph import Graph
+from lancelet_ros.nodes.main_control_node import MainControlNode
+from lancelet_ros.nodes.motor_driver_node import MotorDriverNode
+from lancelet_ros.nodes.plant_node import add_to_graph
+from lancelet_ros.nodes.recorder import RecorderNode
+from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
+
+_channels = itertools.count()
+
+# the topics every run of the stack has (the recorder must have found them all)
+STACK_TOPICS = ('/clock', '/diagnostics', 'truth/odom', 'truth/accel', 'truth/water_velocity',
+                'truth/jets', 'imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot',
+                'imu/data', 'estimate/odom', 'motor/duty', 'control/wrench', 'motor/state',
+                'motor/faults')
+
+
+def _params(values: Mapping[str, Any]) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+@dataclass
+class Stack:
+    """The nodes of one run (recorder None when not recording)."""
+    plant: Node
+    sensor_board: Node
+    estimator: Node
+    main_control: MainControlNode
+    motor_driver: Node
+    recorder: RecorderNode | None
+    channel: str
+
+    @property
+    def nodes(self) -> list[Node]:
+        return [n for n in (self.plant, self.sensor_board, self.estimator, self.main_control,
+                            self.motor_driver, self.recorder) if n is not None]
+
+    def close(self) -> None:
+        """Finish the recording (idempotent); the graph destroys the nodes."""
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'default',
+                seed: int = 0, record: str | None = None, channel: str | None = None,
+                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Stack:
+    """Add plant, sensor board, estimator, main control and motor driver (and a recorder
+    writing `record`) to `graph`, the plant as its driver; CAN on a private virtual channel.
+
+    `vehicle`: a name in config/vehicles or a path; `mission`: a name in config/missions, a
+    path, or '' for none. `overrides`: node name -> {parameter: value}, applied last.
+    """
+    overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+    unknown = sorted(set(overrides) - {'plant_node', 'sensor_board_node', 'estimator_node',
+                                       'main_control_node', 'motor_driver_node', 'recorder'})
+    if unknown:
+        raise ValueError(f'overrides for unknown node(s) {", ".join(unknown)}')
+    channel = channel or f'lancelet-sim-{os.getpid()}-{next(_channels)}'
+    can = {'interface': 'virtual', 'channel': channel}
+
+    def ov(node: str, base: Mapping[str, Any]) -> list[Parameter]:
+        return _params({**base, **overrides.get(node, {})})
+
+    plant = add_to_graph(graph, parameter_overrides=ov('plant_node',
+                                                       {'vehicle': vehicle, **can}))
+    board = graph.add(SensorBoardNode, parameter_overrides=ov(
+        'sensor_board_node', {'vehicle': vehicle, 'seed': int(seed)}))
+    estimator = graph.add(EstimatorNode, parameter_overrides=ov('estimator_node',
+                                                                {'vehicle': vehicle}))
+    control = graph.add(MainControlNode, parameter_overrides=ov(
+        'main_control_node', {'vehicle': vehicle, 'mission': mission}))
+    driver = graph.add(MotorDriverNode, parameter_overrides=ov('motor_driver_node',
+                                                               {'vehicle': vehicle, **can}))
+    recorder = None
+    if record is not None:
+        recorder = graph.add(RecorderNode, parameter_overrides=ov(
+            'recorder', {'path': str(record), 'discovery_period': 0.0}))
+        # every publisher of the stack exists now: subscribe once, before the first tick
+        graph.spin_until(lambda: not _missing(recorder), timeout=5.0)
+        missing = _missing(recorder)
+        if missing:
+            raise RuntimeError(f'recorder did not discover {", ".join(missing)}')
+    return Stack(plant, board, estimator, control, driver, recorder, channel)
+
+
+def _missing(recorder: RecorderNode) -> list[str]:
+    recorder.discover()
+    have = set(recorder.writer.topics)
+    return [t for t in STACK_TOPICS if ('/' + t if not t.startswith('/') else t) not in have]
+
+
+# ---- reading a recording back ---------------------------------------------------------------
+
+def read_recording(path: str, topics: Iterable[str]) -> dict[str, list[tuple[int, Any]]]:
+    """{topic: [(log_time_ns, message), ...]} of the given topics ('/name' or 'name') in an MCAP
+    file, in log-time order, deserialized with rclpy. A topic absent from the file maps to []."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    from lancelet_ros.nodes.recorder import _import_type
+
+    want = {t if t.startswith('/') else '/' + t for t in topics}
+    out: dict[str, list] = {t: [] for t in want}
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        types: dict[int, Any] = {}
+        for schema, channel, message in reader.iter_messages(topics=sorted(want)):
+            cls = types.get(channel.id)
+            if cls is None:
+                cls = types[channel.id] = _import_type(schema.name)
+            out[channel.topic].append((message.log_time,
+                                       deserialize_message(message.data, cls)))
+    return out
