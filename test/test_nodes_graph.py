@@ -1,15 +1,23 @@
-"""The in-process graph: timers on sim time fire at the sim rate, runs are deterministic,
-derived messages keep their source stamp, discovery problems are named, signals stop a run."""
+"""The in-process graph: timers on sim time fire at the sim rate, once per period; runs are
+deterministic and the lock-step dispatcher gives the executor's messages; derived messages keep
+their source stamp; entities created mid-run and messages or service calls from outside the
+graph are served; discovery problems are named; signals stop a run."""
 import os
 import signal
 import time
 
 import numpy as np
 import pytest
+import rclpy
 from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Header
 
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
@@ -103,8 +111,8 @@ class Probe(Node):
             (ns_from_stamp(m.header.stamp), m.linear_acceleration.z)), qos.SENSOR)
 
 
-def run_pipeline(fast_clock):
-    with Graph(fast_clock=fast_clock) as g:
+def run_pipeline(fast_clock, dispatch='lockstep'):
+    with Graph(fast_clock=fast_clock, dispatch=dispatch) as g:
         plant = g.add(Plant)
         g.add(Sensor)
         g.add(Filter)
@@ -125,6 +133,15 @@ def test_pipeline_is_deterministic_and_keeps_source_stamps():
     truth_fast, got_fast = run_pipeline(fast_clock=True)
     assert got_fast == got  # same messages, bit for bit, with /clock fed in directly
     assert truth_fast == truth
+
+
+def test_lockstep_dispatch_gives_the_executors_messages_and_repeats_itself():
+    truth_ex, got_ex = run_pipeline(fast_clock=False, dispatch='executor')
+    truth_a, got_a = run_pipeline(fast_clock=True, dispatch='lockstep')
+    truth_b, got_b = run_pipeline(fast_clock=True, dispatch='lockstep')
+    assert len(got_a) == 400
+    assert got_a == got_ex and truth_a == truth_ex   # same as rclpy's executor, bit for bit
+    assert got_b == got_a and truth_b == truth_a     # and the same again on a second run
 
 
 def test_realtime_mode_steps_on_the_wall_clock():
@@ -179,3 +196,138 @@ def test_sim_clock_refuses_to_go_backwards():
         assert node.get_clock().now().nanoseconds == 2_000
         with pytest.raises(ValueError, match='backwards'):
             clock.publish(1_500)
+
+
+class MultiRate(Node):
+    """Timers of several periods (ms) on the node's clock, each logging its firing times."""
+
+    PERIODS_MS = (5, 10, 20, 50, 1000)
+
+    def __init__(self, **kwargs):
+        super().__init__('multirate', **kwargs)
+        self.fired = {p: [] for p in self.PERIODS_MS}
+        for p in self.PERIODS_MS:
+            self.create_timer(p * 1e-3, lambda p=p: self.fired[p].append(
+                self.get_clock().now().nanoseconds))
+
+
+@pytest.mark.parametrize('dispatch', ['lockstep', 'executor'])
+def test_every_timer_fires_once_per_period_on_its_boundaries(dispatch):
+    with Graph(dispatch=dispatch) as g:
+        driver = g.add(Node, 'driver')
+        node = g.add(MultiRate)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        g.run(3.0)
+        for p, fired in node.fired.items():
+            # 3 s: 3000 / p firings at p, 2p, ..., 3000 ms: none lost, none doubled
+            assert fired == [k * p * 1_000_000 for k in range(1, 3000 // p + 1)], p
+
+
+class Sampler(Node):
+    """A sensor sampling on its 5 ms timer, stamped with sim time."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sampler', **kwargs)
+        self.pub = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+        self.create_timer(0.005, lambda: self.pub.publish(Imu(header=Header(
+            stamp=now_stamp(self)))))
+
+
+class Loop(Node):
+    """A 20 ms control loop that logs (its time, stamp of the newest sample it has)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('loop', **kwargs)
+        self.latest = None
+        self.log = []
+        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback, qos.SENSOR)
+        self.create_timer(0.02, self.loop_callback)
+
+    def sample_callback(self, msg):
+        self.latest = ns_from_stamp(msg.header.stamp)
+
+    def loop_callback(self):
+        self.log.append((self.get_clock().now().nanoseconds, self.latest))
+
+
+def test_lockstep_delivers_a_timers_output_before_the_next_nodes_timer():
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        g.add(Sampler)
+        loop = g.add(Loop)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        g.run(1.0)
+        # the loop at t uses the sample taken at t (added earlier, so its timer fires first and
+        # its message is delivered before the loop runs): no hidden one-tick delay
+        assert len(loop.log) == 50
+        assert all(t == stamp for t, stamp in loop.log)
+
+
+class LateJoiner(Node):
+    """At 0.5 s of sim time creates a subscription and a 10 ms timer (entities added mid-run)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('late', **kwargs)
+        self.samples, self.fired = [], []
+        self._start = self.create_timer(0.5, self.start)
+
+    def start(self):
+        self.destroy_timer(self._start)
+        self.create_subscription(Imu, 'imu/data_raw', lambda m: self.samples.append(
+            ns_from_stamp(m.header.stamp)), qos.SENSOR)
+        self.create_timer(0.01, lambda: self.fired.append(self.get_clock().now().nanoseconds))
+
+
+def test_entities_created_during_a_run_are_served():
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        g.add(Sampler)
+        late = g.add(LateJoiner)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        g.run(1.0)
+        # the subscription matches in-process at once: every sample after 0.5 s arrives
+        # (Fast DDS matching inside one participant is synchronous); the timer fires from 0.51 s
+        assert late.samples == [k * 5_000_000 for k in range(101, 201)]
+        assert late.fired == [500_000_000 + k * 10_000_000 for k in range(1, 51)]
+
+
+def test_messages_and_service_calls_from_outside_the_graph_are_served():
+    outside = Context()
+    rclpy.init(context=outside)
+    try:
+        with Graph() as g:
+            driver = g.add(Node, 'driver')
+            inside = g.add(Node, 'inside')
+            inside.declare_parameter('gain', 1.0)
+            got = []
+            inside.create_subscription(Imu, 'setpoint', lambda m: got.append(
+                m.linear_acceleration.x), qos.RELIABLE)
+            g.set_driver(driver, lambda t_ns: None, period=0.005)
+            other = Node('other', context=outside)
+            ex = SingleThreadedExecutor(context=outside)
+            ex.add_node(other)
+            pub = other.create_publisher(Imu, 'setpoint', qos.RELIABLE)
+            client = other.create_client(SetParameters, '/inside/set_parameters')
+            assert g.spin_until(lambda: pub.get_subscription_count() == 1
+                                and client.service_is_ready(), timeout=5.0)
+            sent, future = [], []
+
+            def on_tick(t_ns):
+                # another participant (as another process would be) publishes every tick
+                # and asks once, at 0.2 s, for a parameter change
+                m = Imu()
+                m.linear_acceleration.x = t_ns * 1e-9
+                pub.publish(m)
+                sent.append(m.linear_acceleration.x)
+                if t_ns == 200_000_000:
+                    future.append(client.call_async(SetParameters.Request(
+                        parameters=[Parameter('gain', value=2.0).to_parameter_msg()])))
+                ex.spin_once(timeout_sec=0.0)
+
+            g.run(2.0, on_tick=on_tick)
+            assert got == sent[:len(got)] and len(got) >= len(sent) - 1  # in order, none lost
+            assert inside.get_parameter('gain').value == 2.0   # served while the sim ran
+            assert future[0].done() and future[0].result().results[0].successful
+            other.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=outside)

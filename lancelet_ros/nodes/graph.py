@@ -36,6 +36,7 @@ the driver stepped by a wall timer, the executor spinning normally.
 from __future__ import annotations
 
 import collections
+import inspect
 import signal
 import threading
 import time
@@ -100,7 +101,7 @@ class _Lockstep:
         self.callbacks = 0
         self._subs: dict[str, list[Subscription]] = {}
         self._timers: list = []
-        self._wrapped: set[int] = set()
+        self._external: list[Subscription] = []
 
     def refresh(self) -> None:
         """Re-read every node's subscriptions, timers and publishers."""
@@ -112,7 +113,7 @@ class _Lockstep:
                 subs.setdefault(sub.topic_name, []).append(sub)
             timers.extend(node.timers)
             for pub in node.publishers:
-                if id(pub) not in self._wrapped:
+                if getattr(pub.publish, 'lockstep', None) is not self:
                     self._note_topic(pub)
         self._subs = subs
         self._timers = timers
@@ -120,41 +121,96 @@ class _Lockstep:
     def _note_topic(self, pub: Any) -> None:
         # The message still goes through the publisher's rmw publish; the graph only learns
         # which topic now has data for its subscriptions.
-        self._wrapped.add(id(pub))
         publish, note, topic = pub.publish, self.pending.append, pub.topic_name
 
         def publish_and_note(msg: Any) -> None:
             publish(msg)
             note(topic)
 
+        publish_and_note.lockstep = self
         pub.publish = publish_and_note
 
+    def _spawn(self, result: Any) -> None:
+        # an async callback returned its coroutine: the rclpy executor runs it (housekeeping)
+        if inspect.iscoroutine(result):
+            self._graph.executor.create_task(result)
+
     def take_all(self) -> int:
-        """Take from every in-graph subscription (a message from outside the graph, or one
-        published before the dispatcher existed); returns the callbacks run."""
+        """Take everything queued in every in-graph subscription (messages from outside the
+        graph, or published before the dispatcher noted the topic); returns callbacks run."""
         if self.stale:
             self.refresh()
-        self.pending.extend(self._subs)
-        return self.deliver()
+        self.pending.clear()
+        external = self._external
+        self._external = [sub for subs in self._subs.values() for sub in subs]
+        try:
+            return self.poll_external()
+        finally:
+            self._external = external
+
+    def find_external(self) -> None:
+        """Note the subscriptions that also match publishers outside the graph (another
+        process or Context): `poll_external` takes from them every tick."""
+        if self.stale:
+            self.refresh()
+        inside: dict[str, int] = {}
+        for node in self._graph.nodes:
+            for pub in node.publishers:
+                inside[pub.topic_name] = inside.get(pub.topic_name, 0) + 1
+        self._external = [sub for topic, subs in self._subs.items() for sub in subs
+                          if sub.get_publisher_count() > inside.get(topic, 0)]
+
+    def poll_external(self) -> int:
+        """Take whatever came from outside the graph into the subscriptions that have such
+        publishers; returns callbacks run (none when nothing outside publishes)."""
+        n = 0
+        for sub in self._external:
+            while True:
+                try:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    self.stale = True
+                    break
+                if taken is None:
+                    break
+                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    r = sub.callback(taken[0])
+                else:
+                    r = sub.callback(*taken)
+                if r is not None:
+                    self._spawn(r)
+                n += 1
+        self.callbacks += n
+        return n + (self.deliver() if n else 0)
 
     def deliver(self) -> int:
-        """Deliver every pending topic, and whatever the callbacks publish in turn."""
+        """Deliver every pending publication, and whatever the callbacks publish in turn.
+
+        One take per subscription per noted publication: Fast DDS has put exactly that
+        message into each matched in-graph reader inside `publish` (none if the QoS does not
+        match), so nothing is left behind and no take comes back empty.
+        """
         pending, n = self.pending, 0
         limit = self._graph.max_callbacks_per_tick
+        message_only = Subscription.CallbackType.MessageOnly
         while pending:
             if self.stale:
                 self.refresh()
             for sub in self._subs.get(pending.popleft(), ()):
                 try:
-                    take, msg_type, raw = sub.handle.take_message, sub.msg_type, sub.raw
-                    while (taken := take(msg_type, raw)) is not None:
-                        if sub._callback_type is Subscription.CallbackType.MessageOnly:
-                            sub.callback(taken[0])
-                        else:
-                            sub.callback(*taken)
-                        n += 1
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 except InvalidHandle:
                     self.stale = True   # destroyed by a callback: skip it from now on
+                    continue
+                if taken is None:
+                    continue
+                if sub._callback_type is message_only:
+                    r = sub.callback(taken[0])
+                else:
+                    r = sub.callback(*taken)
+                if r is not None:
+                    self._spawn(r)
+                n += 1
             if n > limit:
                 raise RuntimeError(f'more than {limit} callbacks without going idle: a '
                                    'feedback loop between subscriptions?')
@@ -162,14 +218,18 @@ class _Lockstep:
         return n
 
     def fire_timers(self) -> int:
-        """Fire every ready timer in node order, delivering each one's outputs before the next;
-        again while some fired (a callback may create or reset a timer). Returns callbacks."""
-        total, fired = 0, True
-        while fired:
-            fired = False
-            if self.stale:
-                self.refresh()
-            for tmr in self._timers:
+        """Fire every ready timer in node order, delivering each one's outputs before the next.
+
+        Then again for the timers that fired (a period shorter than the tick is due more than
+        once), and for all of them after an entity change (a callback created a timer): within
+        a tick the time stands still, so a timer found not ready stays so. Returns callbacks.
+        """
+        if self.stale:
+            self.refresh()
+        candidates, total = self._timers, 0
+        while candidates:
+            fired = []
+            for tmr in candidates:
                 try:
                     handle = tmr.handle
                     if not handle.is_timer_ready():
@@ -178,10 +238,17 @@ class _Lockstep:
                 except InvalidHandle:
                     self.stale = True
                     continue
-                tmr.callback()
+                r = tmr.callback()
+                if r is not None:
+                    self._spawn(r)
                 self.callbacks += 1
                 total += 1 + self.deliver()
-                fired = True
+                fired.append(tmr)
+            if self.stale:
+                self.refresh()
+                candidates = self._timers
+            else:
+                candidates = fired
             if total > self._graph.max_callbacks_per_tick:
                 raise RuntimeError(f'more than {self._graph.max_callbacks_per_tick} callbacks '
                                    'in one tick: a timer faster than the clock tick?')
@@ -333,8 +400,7 @@ class Graph:
         # The nodes keep use_sim_time = true; only the transport of /clock into them changes.
         for n in self.nodes:
             ts = getattr(n, '_time_source', None)
-            if (n is not self._driver and ts is not None and ts.ros_time_is_active
-                    and ts not in self._time_sources):
+            if (ts is not None and ts.ros_time_is_active and ts not in self._time_sources):
                 ts.detach_node()
                 self._time_sources.append(ts)
 
@@ -374,6 +440,7 @@ class Graph:
         if lockstep:
             self.spin_until_idle()      # services and events waiting since the set-up
             ls.take_all()
+            ls.find_external()
         t0 = self.clock.now_ns
         end = t0 + round(duration * 1e9)
         housekeeping_ns = round(self.housekeeping_period * 1e9)
@@ -392,6 +459,8 @@ class Graph:
             t = min(t + self._period_ns, end)
             self._step(t)
             if lockstep:
+                if ls._external:
+                    ls.poll_external()
                 ls.deliver()
             else:
                 self.spin_until_idle()
@@ -404,6 +473,7 @@ class Graph:
                 if t >= next_housekeeping:
                     next_housekeeping += housekeeping_ns
                     self.spin_until_idle()
+                    ls.find_external()
             else:
                 self.spin_until_idle()
             ticks += 1
