@@ -1,0 +1,156 @@
+"""`lancelet sim`: the four files of a short run, readable by the tools users have (mcap_ros2,
+rosbags, the trial CSV reader), and a SIGINT/SIGTERM'ed run that keeps everything up to the
+signal and still writes the other files."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.reader import read_ros2_messages
+from rosbags.highlevel import AnyReader
+
+from lancelet_ros.cli.main import main as lancelet
+from lancelet_ros.nodes.stack import STACK_TOPICS
+from lancelet_ros.trials.trial_csv import MEASURED_CHANNELS, read_trial_csv
+
+TRUTH_RATE = 200.0    # Hz, plant_node's truth_rate default
+SUMMARY_KEYS = ('mission', 'rtf', 'sim_s', 'wall_s', 'stopped_by', 'tracking', 'estimator',
+                'can', 'messages', 'files')
+
+
+def _topics(path):
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None, f'{path}: no summary section (file not finished)'
+    names = {c.id: c.topic for c in summary.channels.values()}
+    return {names[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+
+
+def _last_clock_s(path):
+    last = None
+    for m in read_ros2_messages(str(path), topics=['/clock']):
+        c = m.ros_msg.clock
+        last = c.sec + c.nanosec * 1e-9
+    return last
+
+
+@pytest.fixture(scope='module')
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('sim')
+    assert lancelet(['sim', '--duration', '6', '--seed', '3', '--out', str(out),
+                     '--quiet']) == 0
+    return out
+
+
+def test_short_run_writes_the_four_files(short_run):
+    for name in ('trial.mcap', 'trial.csv', 'summary.json', 'plots.png'):
+        assert (short_run / name).stat().st_size > 0, name
+    with open(short_run / 'plots.png', 'rb') as f:
+        assert f.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_mcap_opens_with_mcap_ros2_and_rosbags_and_holds_every_topic(short_run):
+    path = short_run / 'trial.mcap'
+    counts = _topics(path)
+    for t in STACK_TOPICS:
+        assert counts.get(t if t.startswith('/') else '/' + t, 0) > 0, t
+    # 6 s of truth at 200 Hz, every message of the run recorded
+    assert counts['/truth/odom'] == pytest.approx(6.0 * TRUTH_RATE, abs=2)
+    msgs = list(read_ros2_messages(str(path), topics=['/estimate/odom']))
+    assert len(msgs) > 100
+    z = msgs[-1].ros_msg.pose.pose.position.z
+    assert math.isfinite(z) and -1.0 < z <= 0.2
+    with AnyReader([path]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types['/motor/duty'] == 'std_msgs/msg/Float64MultiArray'
+        assert types['/control/wrench'] == 'geometry_msgs/msg/WrenchStamped'
+        assert types['/imu/data_raw'] == 'sensor_msgs/msg/Imu'
+        conns = [c for c in reader.connections if c.topic == '/motor/duty']
+        duties = [reader.deserialize(raw, c.msgtype).data
+                  for c, _, raw in reader.messages(connections=conns)]
+        assert len(duties) == pytest.approx(6.0 * 50.0, rel=0.05)
+        assert all(len(d) == 4 and np.all(np.abs(d) <= 1.0) for d in duties)
+
+
+def test_csv_reads_back_in_the_trial_format(short_run):
+    log = read_trial_csv(str(short_run / 'trial.csv'),
+                         channels=[c for c in MEASURED_CHANNELS])
+    assert log.actuators == ['jet1', 'jet2', 'jet3', 'jet4']
+    assert np.allclose(np.diff(log.t), 0.02)                    # the control period
+    assert log.t[0] < 0.1 and log.t[-1] > 5.9
+    for c in MEASURED_CHANNELS:
+        assert np.all(np.isfinite(log[c])), c
+    # the channels are physical: gravity on the accelerometer, a real supply voltage, and a
+    # static pressure above one atmosphere under water
+    assert np.median(np.linalg.norm(np.column_stack([log['ax'], log['ay'], log['az']]),
+                                    axis=1)) == pytest.approx(9.81, abs=0.5)
+    assert np.all(log['voltage'] > 5.0)
+    assert np.all(log['p_static'] > 0.9e5)
+    assert np.any(np.abs(log.commands) > 0.05)                  # the mission drives the jets
+
+
+def test_summary_has_the_keys(short_run):
+    s = json.loads((short_run / 'summary.json').read_text())
+    for k in SUMMARY_KEYS:
+        assert k in s, k
+    assert s['mission']['name'] == 'default' and s['mission']['segments'][0]['segment'] == 'dive'
+    assert s['stopped_by'] == 'duration' and s['sim_s'] == pytest.approx(6.0)
+    assert s['rtf'] > 0
+    for k in ('rms_roll_deg', 'rms_pitch_deg', 'rms_yaw_deg', 'rms_depth_m'):
+        assert s['estimator'][k] is not None and s['estimator'][k] >= 0, k
+    assert 'depth' in s['tracking']['all']
+    d = s['can']['motor_driver']
+    assert d['tx_commands'] > 0.9 * 6.0 * 50.0 and d['rx_status'] > 0 and d['rx_malformed'] == 0
+    assert s['can']['motor_board']['rx_commands'] >= d['tx_commands'] - 1
+
+
+def test_bad_mission_is_a_user_error_naming_it(tmp_path, capsys):
+    assert lancelet(['sim', '--mission', 'no_such_mission', '--out', str(tmp_path)]) == 2
+    assert 'no_such_mission' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_sim_keeps_everything_up_to_the_signal(tmp_path, sig):
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen([sys.executable, '-m', 'lancelet_ros.cli.main', 'sim', '--out',
+                             str(tmp_path)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    progress = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            if line.startswith('sim '):
+                progress.append(float(line.split()[1]))
+                if len(progress) >= 2:
+                    break
+        assert progress, 'no progress line from lancelet sim'
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    path = tmp_path / 'trial.mcap'
+    counts = _topics(path)                     # raises if the file was not finished
+    s = json.loads((tmp_path / 'summary.json').read_text())
+    assert s['stopped_by'] == 'signal' and s['mission']['result'] == 'interrupted'
+    # the run went on past the last progress line, and the file holds all of it: /clock up
+    # to the stop, and every truth message the plant published until then
+    last = _last_clock_s(path)
+    assert last >= progress[-1] - 0.05          # progress prints one decimal
+    assert last == pytest.approx(s['sim_s'], abs=0.006)
+    assert counts['/truth/odom'] == pytest.approx(s['sim_s'] * TRUTH_RATE, abs=2)
+    log = read_trial_csv(str(tmp_path / 'trial.csv'))
+    assert log.t[-1] == pytest.approx(s['sim_s'], abs=0.05)
+    assert (tmp_path / 'plots.png').stat().st_size > 0
+    assert Path(s['files']['summary']).name == 'summary.json'
