@@ -24,7 +24,10 @@ messages bit for bit. `dispatch='executor'` runs every step with the SingleThrea
 instead (slower by an order of magnitude, same results for a pipeline).
 
 Real-time mode (`sim_time=False`) is the vehicle's situation: every node on the wall clock,
-the driver stepped by a wall timer, the executor spinning normally.
+the driver stepped by a wall timer. With `dispatch='lockstep'` the same dispatcher fires the
+due timers, delivers their outputs and sleeps until the next timer is due (about half the CPU
+of the executor, which saturates a core with the full stack); with 'executor' the
+SingleThreadedExecutor spins normally.
 
     graph = Graph()
     plant = graph.add(PlantNode)                   # context and use_sim_time are injected
@@ -56,6 +59,9 @@ from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
 
 StepFn = Callable[[int], None]
 DISPATCH = ('lockstep', 'executor')
+# On the wall clock the rclpy executor never goes idle (timers fall due while it waits), so
+# housekeeping runs at most this many of its callbacks at a time.
+_REALTIME_HOUSEKEEPING_CALLBACKS = 8
 
 
 @dataclass
@@ -339,9 +345,9 @@ class Graph:
             node.create_timer(period, lambda: step(node.get_clock().now().nanoseconds))
 
     # spinning -----------------------------------------------------------------------------
-    def spin_until_idle(self) -> int:
-        """Run callbacks with the rclpy executor until a zero-timeout wait finds none ready;
-        returns how many ran."""
+    def spin_until_idle(self, limit: int | None = None) -> int:
+        """Run callbacks with the rclpy executor until a zero-timeout wait finds none ready
+        (or `limit` ran: on the wall clock, timers keep becoming ready); returns how many."""
         n = 0
         batch = 0
         while True:
@@ -360,6 +366,8 @@ class Graph:
             n += 1
             batch += 1
             self._callbacks += 1
+            if limit is not None and n >= limit:
+                return n
             if n > self.max_callbacks_per_tick:
                 raise RuntimeError(f'more than {self.max_callbacks_per_tick} callbacks without '
                                    'going idle: a wall-clock timer or a feedback loop?')
@@ -484,6 +492,8 @@ class Graph:
         return RunStats((t - t0) * 1e-9, wall, ticks, callbacks, stopped_by)
 
     def _run_realtime(self, duration: float, on_tick) -> RunStats:
+        if self.dispatch == 'lockstep':
+            return self._run_realtime_lockstep(duration, on_tick)
         w0 = time.perf_counter()
         deadline = time.monotonic() + duration
         stopped_by = 'duration'
@@ -502,6 +512,47 @@ class Graph:
                 on_tick(self._driver.get_clock().now().nanoseconds)
         wall = time.perf_counter() - w0
         return RunStats(wall, wall, 0, 0, stopped_by)
+
+    def _run_realtime_lockstep(self, duration: float, on_tick) -> RunStats:
+        # The same dispatcher on the wall clock: fire the due timers (the driver's among
+        # them), deliver, sleep until the next timer is due. Messages from other processes
+        # are taken on each wake-up, services at housekeeping.
+        ls = self._lockstep
+        cb0 = ls.callbacks + self._callbacks
+        self.spin_until_idle()
+        ls.take_all()
+        ls.find_external()
+        w0 = time.perf_counter()
+        deadline = time.monotonic() + duration
+        next_housekeeping = time.monotonic() + self.housekeeping_period
+        stopped_by = 'duration'
+        while True:
+            if self._stop.is_set():
+                stopped_by = 'signal'
+                break
+            if not self.context.ok():
+                stopped_by = 'shutdown'
+                break
+            now = time.monotonic()
+            if now >= deadline:
+                break
+            if now >= next_housekeeping:
+                next_housekeeping = now + self.housekeeping_period
+                self.spin_until_idle(limit=_REALTIME_HOUSEKEEPING_CALLBACKS)
+                ls.find_external()
+            if ls._external:
+                ls.poll_external()
+            ls.deliver()
+            if ls.fire_timers() and on_tick is not None:
+                on_tick(self._driver.get_clock().now().nanoseconds)
+            wait_ns = min((w for w in (tmr.handle.time_until_next_call() for tmr in ls._timers)
+                           if w is not None), default=50_000_000)
+            wait = min(wait_ns * 1e-9, 0.05, deadline - time.monotonic(),
+                       next_housekeeping - time.monotonic())
+            if wait > 0.0:
+                time.sleep(wait)
+        wall = time.perf_counter() - w0
+        return RunStats(wall, wall, 0, ls.callbacks + self._callbacks - cb0, stopped_by)
 
     # teardown -----------------------------------------------------------------------------
     def shutdown(self) -> None:
