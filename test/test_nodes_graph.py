@@ -331,3 +331,33 @@ def test_messages_and_service_calls_from_outside_the_graph_are_served():
             other.destroy_node()
     finally:
         rclpy.try_shutdown(context=outside)
+
+
+def test_in_process_messages_are_in_the_reader_when_publish_returns():
+    # the premise of lock step: no message is in flight between two callbacks
+    with Graph() as g:
+        g.add(Node, 'driver')
+        assert g._check_synchronous_delivery(probes=50)
+
+
+def test_profile_times_every_callback_and_restores_them():
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        g.add(Sampler)
+        loop = g.add(Loop)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        before = [(e, e.callback) for n in g.nodes for e in (*n.timers, *n.subscriptions)]
+        report = g.profile(1.0)
+        costs = report['costs']
+        # rates in calls per sim second, as the nodes were built: 200 Hz sampler, 50 Hz loop
+        assert costs['sampler timer 0.005 s']['calls_per_sim_s'] == pytest.approx(200.0)
+        assert costs['loop sub /imu/data_raw']['calls_per_sim_s'] == pytest.approx(200.0)
+        assert costs['loop timer 0.02 s']['calls_per_sim_s'] == pytest.approx(50.0)
+        assert costs['driver step']['calls_per_sim_s'] == pytest.approx(200.0)
+        spent = sum(c['ms_per_sim_s'] for c in costs.values()) + report['graph_ms_per_sim_s']
+        assert spent == pytest.approx(1e3 * report['wall_s'] / report['sim_s'])
+        # the callbacks are the nodes' own again, and a second run goes on as before
+        assert all(e.callback is cb for e, cb in before)
+        g.run(0.1)
+        assert len(loop.log) == 55
+        assert all(t == stamp for t, stamp in loop.log)

@@ -54,7 +54,9 @@ from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rosgraph_msgs.msg import Clock
 
+from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
 
 StepFn = Callable[[int], None]
@@ -300,6 +302,7 @@ class Graph:
         self._stop = threading.Event()
         self._time_sources: list = []
         self._callbacks = 0
+        self.synchronous_delivery: bool | None = None   # checked at the first lock-step run
 
     def _entities_changed(self) -> None:
         self._lockstep.stale = True
@@ -404,6 +407,35 @@ class Graph:
             raise RuntimeError(f'discovery incomplete after {timeout:.1f} s: '
                                + '; '.join(self.unmatched()))
 
+    def _check_synchronous_delivery(self, probes: int = 20) -> bool:
+        """Whether a message published in this process is in the reader once `publish`
+        returns (Fast DDS intra-process delivery, on by default). A profile that turns it off
+        sends in-process messages through shared memory, asynchronously: lock step then cannot
+        know when a tick is over, and runs are no longer reproducible (warned, not refused)."""
+        node = self._driver or self.nodes[0]
+        topic = '/_lancelet_graph/delivery_probe'   # hidden topic, gone after the check
+        pub = node.create_publisher(Clock, topic, qos.RELIABLE)
+        sub = node.create_subscription(Clock, topic, lambda msg: None, qos.RELIABLE)
+        try:
+            if not self.spin_until(lambda: pub.get_subscription_count() > 0, timeout=2.0):
+                ok = False
+            else:
+                ok = True
+                for _ in range(probes):
+                    pub.publish(Clock())
+                    ok = ok and sub.handle.take_message(Clock, True) is not None
+                while sub.handle.take_message(Clock, True) is not None:
+                    pass
+        finally:
+            node.destroy_subscription(sub)
+            node.destroy_publisher(pub)
+        if not ok:
+            node.get_logger().warning(
+                'in-process messages are not delivered inside publish (Fast DDS '
+                'intra-process delivery off in a FASTDDS_DEFAULT_PROFILES_FILE?): the lock-step '
+                'run goes on, but is not reproducible and may drop messages')
+        return ok
+
     def _use_fast_clock(self) -> None:
         # The nodes keep use_sim_time = true; only the transport of /clock into them changes.
         for n in self.nodes:
@@ -446,6 +478,8 @@ class Graph:
         ls = self._lockstep
         cb_ls0 = ls.callbacks
         if lockstep:
+            if self.synchronous_delivery is None:
+                self.synchronous_delivery = self._check_synchronous_delivery()
             self.spin_until_idle()      # services and events waiting since the set-up
             ls.take_all()
             ls.find_external()
@@ -553,6 +587,63 @@ class Graph:
                 time.sleep(wait)
         wall = time.perf_counter() - w0
         return RunStats(wall, wall, 0, ls.callbacks + self._callbacks - cb0, stopped_by)
+
+    def profile(self, duration: float) -> dict:
+        """Run like `run(duration)` with every callback timed: where the wall time goes.
+
+        Returns {'rtf', 'sim_s', 'wall_s', 'callbacks_per_sim_s', 'costs': {entity:
+        {'calls_per_sim_s', 'us_per_call', 'ms_per_sim_s'}}, 'graph_ms_per_sim_s'}. An entity
+        is 'driver step', '<node> timer <period> s' or '<node> sub <topic>'; its cost includes
+        the messages it builds and publishes. 'graph_ms_per_sim_s' is the rest: taking
+        messages (deserialization), dispatch, clocks, housekeeping. For `lancelet bench stack`
+        and for node authors looking for their share.
+        """
+        spent: dict[str, list] = {}
+
+        def timed(name: str, fn: Callable, with_info: bool) -> Callable:
+            cell = spent.setdefault(name, [0, 0.0])
+            clock = time.perf_counter
+
+            def one(*args: Any) -> Any:
+                t = clock()
+                try:
+                    return fn(*args)
+                finally:
+                    cell[0] += 1
+                    cell[1] += clock() - t
+
+            if with_info:   # keep the arity rclpy inspects to pass the MessageInfo
+                return lambda msg, info: one(msg, info)
+            return lambda *args: one(*args)
+
+        restore = []
+        for node in self.nodes:
+            for sub in node.subscriptions:
+                restore.append((sub, sub.callback))
+                sub.callback = timed(f'{node.get_name()} sub {sub.topic_name}', sub.callback,
+                                     sub._callback_type is not
+                                     Subscription.CallbackType.MessageOnly)
+            for tmr in node.timers:
+                restore.append((tmr, tmr.callback))
+                tmr.callback = timed(f'{node.get_name()} timer {tmr.timer_period_ns * 1e-9:g} s',
+                                     tmr.callback, False)
+        step = self._step
+        if step is not None:
+            self._step = timed('driver step', step, False)
+        try:
+            stats = self.run(duration)
+        finally:
+            self._step = step
+            for entity, callback in restore:
+                entity.callback = callback
+        sim = stats.sim_s or float('nan')
+        costs = {name: {'calls_per_sim_s': n / sim, 'us_per_call': 1e6 * t / n if n else 0.0,
+                        'ms_per_sim_s': 1e3 * t / sim}
+                 for name, (n, t) in sorted(spent.items(), key=lambda kv: -kv[1][1])}
+        return {'rtf': stats.rtf, 'sim_s': stats.sim_s, 'wall_s': stats.wall_s,
+                'callbacks_per_sim_s': stats.callbacks / sim, 'costs': costs,
+                'graph_ms_per_sim_s': 1e3 * (stats.wall_s - sum(t for _, t in spent.values()))
+                / sim}
 
     # teardown -----------------------------------------------------------------------------
     def shutdown(self) -> None:
