@@ -21,7 +21,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 sim: $(STAMP)
-	$(BIN)/lancelet trial --vehicle lancelet_4jet --maneuver pitch_in_place --seed 1 --out $(OUT)
+	$(BIN)/lancelet sim --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q test

@@ -50,6 +50,9 @@ def add_arguments(parser) -> None:
                         help='run on the wall clock instead of sim time as fast as possible')
     parser.add_argument('--seed', type=int, default=0, help='sensor noise seed (default 0)')
     parser.add_argument('--out', required=True, metavar='DIR', help='output folder')
+    parser.add_argument('--domain-id', type=int, default=None, metavar='N',
+                        help='ROS domain of the run (default: ROS_DOMAIN_ID); two runs at once '
+                             'on one machine need different domains, or their topics mix')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
@@ -136,6 +139,8 @@ def _check_inputs(args):
         raise ValueError(f'--duration must be a positive number of seconds, got {args.duration}')
     if args.seed < 0:
         raise ValueError(f'--seed must be >= 0, got {args.seed}')
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ValueError(f'--domain-id must be in [0, 232], got {args.domain_id}')
     try:
         vpath = vehicle_path(args.vehicle)
         params = load_vehicle(vpath)
@@ -152,8 +157,7 @@ def run(args) -> int:
     # SIGTERM outside Graph.run (set-up, read-back) must still end in closed files
     def _terminate(*_):
         raise KeyboardInterrupt
-    previous = signal.signal(signal.SIGTERM, _terminate) \
-        if threading_is_main() else None
+    previous = signal.signal(signal.SIGTERM, _terminate) if _is_main_thread() else None
     try:
         return _run(args)
     finally:
@@ -161,7 +165,7 @@ def run(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def threading_is_main() -> bool:
+def _is_main_thread() -> bool:
     import threading
     return threading.current_thread() is threading.main_thread()
 
@@ -176,7 +180,7 @@ def _run(args) -> int:
     mcap_path = os.path.join(out, 'trial.mcap')
     length = mission_length(mission, params)
     duration = args.duration if args.duration is not None else length + 2.0 * DONE_TAIL
-    graph = Graph(sim_time=not args.realtime, fast_clock=True)
+    graph = Graph(sim_time=not args.realtime, fast_clock=True, domain_id=args.domain_id)
     stack = None
     interrupted = False
     try:
