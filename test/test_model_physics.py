@@ -15,6 +15,8 @@ from lancelet_ros.model.params import load_vehicle
 from lancelet_ros.model.vehicle import Vehicle
 
 P4 = load_vehicle('lancelet_4jet')
+# initial CB position far below the free surface (z = 0): these tests are about deep water
+DEEP = (0.0, 0.0, -100.0)
 
 
 def quiet(params, gravity=None, **mass):
@@ -52,7 +54,7 @@ def test_kinetic_energy_is_conserved_without_damping_restoring_and_thrust():
 def test_mechanical_energy_is_conserved_with_restoring_on():
     """With gravity and buoyancy back: kinetic + potential (W z_G - B z_B) is constant."""
     v = Vehicle(quiet(P4, r_G=np.array([0.004, 0.001, -0.004])))
-    x0 = v.initial_state(rpy=(0.5, 0.3, 0.0), nu=NU0)
+    x0 = v.initial_state(position=DEEP, rpy=(0.5, 0.3, 0.0), nu=NU0)
     # 20 s: without drag the net buoyancy accelerates it for ever, and fast motion is where
     # RK4's own (h^4) error shows
     tr = v.simulate(x0, np.zeros((4000, v.n_u)), 0.005)
@@ -105,7 +107,7 @@ def test_steady_surge_speed_matches_the_myring_drag_balance(name):
     v = Vehicle(p)
     U = np.zeros((5000, v.n_u))
     U[:, :v.n_thrusters] = 0.7
-    tr = v.simulate(v.initial_state(), U, 0.01)                             # 50 s
+    tr = v.simulate(v.initial_state(position=DEEP), U, 0.01)                # 50 s
     u = tr.x[-1, 7]
     assert abs(tr.nu_dot[-1, 0]) < 1e-6 * u and np.all(np.abs(tr.x[-1, 8:13]) < 1e-5)
     T = tr.thrust[-1].sum()
@@ -125,7 +127,8 @@ def test_roll_period_from_metacentric_height_and_roll_inertia():
     phi0 = math.radians(30.0)
     T_pred = T0 * 2.0 / math.pi * ellipk(math.sin(phi0 / 2.0) ** 2)   # pendulum amplitude
     dt = T0 / 400.0
-    tr = v.simulate(v.initial_state(rpy=(phi0, 0.0, 0.0)), np.zeros((4000, v.n_u)), dt)
+    tr = v.simulate(v.initial_state(position=DEEP, rpy=(phi0, 0.0, 0.0)),
+                    np.zeros((4000, v.n_u)), dt)
     phi = quat.to_euler(tr.x[:, 3:7])[:, 0]
     # downward zero crossings, linearly interpolated
     k = np.flatnonzero((phi[:-1] > 0) & (phi[1:] <= 0))

@@ -11,6 +11,8 @@ from lancelet_ros.model.vehicle import SimulationError, Vehicle
 
 P4 = load_vehicle('lancelet_4jet')
 V4 = Vehicle(P4)
+# initial CB position far below the free surface (z = 0): these tests are about deep water
+DEEP = (0.0, 0.0, -100.0)
 
 
 def test_nan_command_raises_naming_time_and_state():
@@ -94,7 +96,8 @@ def test_motion_relative_to_a_uniform_current_does_not_depend_on_it():
         # smooth inputs from levels above the dead zone, so no kink spoils the convergence
         U = np.stack([0.9 + 0 * t, 0.5 + 0.3 * np.sin(0.5 * t), 0.4 + 0 * t,
                       0.7 - 0.2 * np.sin(0.3 * t)], axis=1)
-        x0 = V4.initial_state(rpy=(0.3, -0.4, 1.0), nu=(0.2, 0.05, 0, 0.4, 0.3, -0.5))
+        x0 = V4.initial_state(position=DEEP, rpy=(0.3, -0.4, 1.0),
+                              nu=(0.2, 0.05, 0, 0.4, 0.3, -0.5))
         x0[13:] = U[0]
         still = V4.simulate(x0, U, dt)
         x0c = x0.copy()
@@ -112,7 +115,7 @@ def test_motion_relative_to_a_uniform_current_does_not_depend_on_it():
 def test_pitch_loop_through_vertical_and_back_without_singularity():
     """Spun in pitch, the vehicle goes nose up, over the top, nose down and settles level."""
     dt = 0.005
-    x0 = V4.initial_state(nu=(0, 0, 0, 0, -12.0, 0))         # -q: nose up (FLU)
+    x0 = V4.initial_state(position=DEEP, nu=(0, 0, 0, 0, -12.0, 0))   # -q: nose up (FLU)
     tr = V4.simulate(x0, np.zeros((6000, 4)), dt)
     nose_up = quat.rotate(tr.x[:, 3:7], np.array([1.0, 0, 0]))[:, 2]
     k_up = int(np.argmax(nose_up > 0.999))
@@ -131,7 +134,7 @@ def test_pitch_loop_through_vertical_and_back_without_singularity():
 
 
 def test_scipy_and_rk4_agree_and_callable_inputs_are_held_each_step():
-    x0 = V4.initial_state(rpy=(0.2, 0, 0))
+    x0 = V4.initial_state(position=DEEP, rpy=(0.2, 0, 0))
     duty = [0.8, 0.3, 0.6, 0.5]
     ref = V4.simulate(x0, np.tile(duty, (100, 1)), 0.02, method='scipy')
     err = []

@@ -10,7 +10,9 @@ from lancelet_ros.model.vehicle import Vehicle
 P4 = load_vehicle('lancelet_4jet')
 # smooth dynamics (thrusters idle, no drag kinks): restoring, rigid body and C_A only
 SMOOTH = Vehicle(P4.replace(hydro=dataclasses.replace(P4.hydro, drag_scale=0.0, K_pp=0.0)))
-X0 = SMOOTH.initial_state(rpy=(0.5, -0.3, 0.2), nu=(0.4, 0.1, -0.1, 1.0, 0.5, -0.4))
+# far below the free surface (z = 0), whose circle-segment buoyancy is only C1 in depth
+X0 = SMOOTH.initial_state(position=(0.0, 0.0, -100.0), rpy=(0.5, -0.3, 0.2),
+                          nu=(0.4, 0.1, -0.1, 1.0, 0.5, -0.4))
 
 
 def test_rk4_is_fourth_order_on_smooth_dynamics():

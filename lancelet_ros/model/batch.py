@@ -24,8 +24,9 @@ def _simulate_batch_nb(X0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, 
     N = X0.shape[0]
     steps = U.shape[1]
     for i in nb.prange(N):
-        K, thrust, nu_r, nu_dot, delta = fast.workspace(X0.shape[1], thr.shape[1],
-                                                        fin_max.shape[1])
+        K, thrust, nu_r, nu_dot, delta, ws = fast.workspace(X0.shape[1], thr.shape[1],
+                                                            fin_max.shape[1],
+                                                            packed[0].shape[0])
         Minv_i, M_A_i, rb_i, thr_i = Minv[i], M_A[i], rb[i], thr[i]
         fin_i, curves_i, n_curve_i, X_i, U_i = fin_max[i], curves[i], n_curve[i], X[i], U[i]
         status[i] = -1
@@ -40,7 +41,8 @@ def _simulate_batch_nb(X0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, 
                 status[i] = k
                 break
             fast.rk4_step_nb(X_i[k], uk, dt, Minv_i, M_A_i, rb_i, thr_i, fin_i, curves_i,
-                             n_curve_i, packed, X_i[k + 1], K, thrust, nu_r, nu_dot, delta)
+                             n_curve_i, packed, X_i[k + 1], K, thrust, nu_r, nu_dot, delta,
+                             ws)
         if status[i] < 0 and not fast.state_ok_nb(X_i[steps]):
             status[i] = steps
 

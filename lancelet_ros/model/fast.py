@@ -23,7 +23,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from lancelet_ros.model.hydrodynamics import hydro_wrench_nb
+from lancelet_ros.model.hydrodynamics import FASTMATH, hydro_wrench_into_nb, surface_nb
 
 RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR, RB_N = 0, 1, 4, 13, 14, 15, 16, 19
 TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA, TH_KF = 0, 3, 6, 7, 8, 9, 10, 11, 12
@@ -36,10 +36,11 @@ MAX_RATE = 1000.0                 # rad/s
 MAX_DISTANCE = 1.0e6              # m
 
 
-@nb.njit(cache=True, error_model='numpy')
+@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
 def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   xdot, thrust, nu_r, nu_dot, delta):
-    """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,), delta (n_fin,).
+                   xdot, thrust, nu_r, nu_dot, delta, ws):
+    """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,), delta (n_fin,);
+    ws (6 + n_strips,) is scratch (hydrodynamic wrench, strips' submerged fractions).
 
     Allocates nothing itself (the batch path runs it millions of times a second).
     """
@@ -133,7 +134,12 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     # hydrodynamics (added-mass Coriolis, damping, lift, fins) at the saturated deflections
     for j in range(n_fin):
         delta[j] = min(max(u[n_thr + j], -fin_max[j]), fin_max[j])
-    tau_h = hydro_wrench_nb(nu_r, delta, M_A, rb[RB_DRAG], packed)
+    # free surface: submerged fractions, buoyancy lost and its moment, wave radiation
+    ux, uy, uz = R20, R21, R22
+    f = ws[6:]
+    surfaced, wet, arm, Fs, Fx = surface_nb(x[2], ux, uy, uz, nu_r, packed[5], f)
+    tau_h = ws[:6]
+    hydro_wrench_into_nb(nu_r, delta, M_A, rb[RB_DRAG], packed, f, wet, surfaced, tau_h)
 
     # rigid-body Coriolis C_RB(nu) nu (Fossen eq. 3.57 times nu)
     m = rb[RB_M]
@@ -155,15 +161,26 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     C4 = m * (gz * wv0 - gx * wv2) + (r * Iw0 - p * Iw2)
     C5 = m * (gx * wv1 - gy * wv0) + (p * Iw1 - q * Iw0)
 
-    # restoring g(q): up = R^T e_z; g = [(W - B) up; W r_G x up]
+    # restoring g(q): up = R^T e_z; g = [(W - B wet) up; W r_G x up - B arm e_x x up]
     W, Bu = rb[RB_W], rb[RB_B]
-    ux, uy, uz = R20, R21, R22
-    g0 = (W - Bu) * ux
-    g1 = (W - Bu) * uy
-    g2 = (W - Bu) * uz
+    Bw = Bu * wet if surfaced else Bu
+    g0 = (W - Bw) * ux
+    g1 = (W - Bw) * uy
+    g2 = (W - Bw) * uz
     g3 = W * (gy * uz - gz * uy)
     g4 = W * (gz * ux - gx * uz)
     g5 = W * (gx * uy - gy * ux)
+    if surfaced:
+        mb = Bu * arm
+        g4 += mb * uz
+        g5 -= mb * uy
+        # wave radiation (damping, so scaled with drag_scale) along up at the strips
+        ds = rb[RB_DRAG]
+        tau_h[0] += ds * Fs * ux
+        tau_h[1] += ds * Fs * uy
+        tau_h[2] += ds * Fs * uz
+        tau_h[4] -= ds * Fx * uz
+        tau_h[5] += ds * Fx * uy
 
     # M_A acts on the relative acceleration: nu_r_dot = nu_dot + [omega x v_c; 0]
     oc0 = q * vcz - r * vcy
@@ -184,28 +201,28 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
 
 
 @nb.njit(cache=True, error_model='numpy')
-def workspace(n_state, n_thr, n_fin):
-    """Scratch arrays for rk4_step_nb: (K (5, n_state), thrust, nu_r, nu_dot, delta)."""
+def workspace(n_state, n_thr, n_fin, n_strip):
+    """Scratch arrays for rk4_step_nb: (K (5, n_state), thrust, nu_r, nu_dot, delta, ws)."""
     return (np.empty((5, n_state)), np.empty(n_thr), np.empty(6), np.empty(6),
-            np.empty(n_fin))
+            np.empty(n_fin), np.empty(6 + n_strip))
 
 
-@nb.njit(cache=True, error_model='numpy')
+@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
 def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
-                K, thrust, nu_r, nu_dot, delta):
+                K, thrust, nu_r, nu_dot, delta, ws):
     """One RK4 step (zero-order-hold u) into x_new; q renormalised, lag-free levels = duty.
 
-    K (5, n), thrust, nu_r, nu_dot, delta: scratch from `workspace` (overwritten).
+    K (5, n), thrust, nu_r, nu_dot, delta, ws: scratch from `workspace` (overwritten).
     """
     derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   K[0], thrust, nu_r, nu_dot, delta)
+                   K[0], thrust, nu_r, nu_dot, delta, ws)
     rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
-                  K, thrust, nu_r, nu_dot, delta)
+                  K, thrust, nu_r, nu_dot, delta, ws)
 
 
-@nb.njit(cache=True, error_model='numpy')
+@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
 def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
-                  K, thrust, nu_r, nu_dot, delta):
+                  K, thrust, nu_r, nu_dot, delta, ws):
     """rk4_step_nb with k1 = f(x, u) already in K[0] (simulate_nb logs it at each sample)."""
     n = x.shape[0]
     n_thr = thr.shape[0]
@@ -214,15 +231,15 @@ def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed
     for i in range(n):
         xt[i] = x[i] + h2 * k1[i]
     derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   k2, thrust, nu_r, nu_dot, delta)
+                   k2, thrust, nu_r, nu_dot, delta, ws)
     for i in range(n):
         xt[i] = x[i] + h2 * k2[i]
     derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   k3, thrust, nu_r, nu_dot, delta)
+                   k3, thrust, nu_r, nu_dot, delta, ws)
     for i in range(n):
         xt[i] = x[i] + dt * k3[i]
     derivatives_nb(xt, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                   k4, thrust, nu_r, nu_dot, delta)
+                   k4, thrust, nu_r, nu_dot, delta, ws)
     h6 = dt / 6.0
     for i in range(n):
         x_new[i] = x[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -256,7 +273,8 @@ def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     (X holds the trajectory up to and including it).
     """
     steps = U.shape[0]
-    K, thrust, nu_r, nu_dot, delta = workspace(x0.shape[0], thr.shape[0], fin_max.shape[0])
+    K, thrust, nu_r, nu_dot, delta, ws = workspace(x0.shape[0], thr.shape[0],
+                                                   fin_max.shape[0], packed[0].shape[0])
     X[0] = x0
     for k in range(steps + 1):
         uk = U[min(k, steps - 1)]
@@ -267,10 +285,10 @@ def simulate_nb(x0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
             return k
         # k1 of the step from X[k] is the derivative logged at X[k]
         derivatives_nb(X[k], uk, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                       K[0], THRUST[k], NU_R[k], NU_DOT[k], delta)
+                       K[0], THRUST[k], NU_R[k], NU_DOT[k], delta, ws)
         if k < steps:
             rk4_finish_nb(X[k], uk, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
-                          X[k + 1], K, thrust, nu_r, nu_dot, delta)
+                          X[k + 1], K, thrust, nu_r, nu_dot, delta, ws)
         else:
             break
     return -1

@@ -32,6 +32,9 @@ from lancelet_ros.model.added_mass import AddedMass, added_mass, coriolis_added_
 from lancelet_ros.model.coefficients import Coefficients, empirical_coefficients, fin_chord_axis
 from lancelet_ros.model.hull import HullGeometry
 from lancelet_ros.model.params import VehicleParams
+from lancelet_ros.model.surface import FreeSurface
+
+FASTMATH = False
 
 # layout of packed[2] (scalars) and of the per-fin rows packed[3] (geometry), packed[4] (coefs)
 _S_KX, _S_KBL, _S_XCP, _S_XCPR, _S_KPP = range(5)
@@ -63,6 +66,7 @@ class HydroModel:
         st = g.strips()
         self.strip_x = st.x
         self.strip_k = 0.5 * rho * co.C_dc * 2.0 * st.R * st.dx        # kg/m per strip
+        self.surface = FreeSurface(st, rho, params.fluid.gravity)
         self.k_axial = -co.X_uu_hull                                   # kg/m
         self.k_lift = 0.5 * rho * params.hull.d**2 * co.C_ydbeta       # kg/m
         self.K_pp = params.hydro.K_pp
@@ -78,8 +82,11 @@ class HydroModel:
         scal = np.zeros(5)
         scal[[_S_KX, _S_KBL, _S_XCP, _S_XCPR, _S_KPP]] = (
             self.k_axial, self.k_lift, co.x_cp, co.x_cp_reverse, self.K_pp)
-        self.packed = (np.ascontiguousarray(self.strip_x), np.ascontiguousarray(self.strip_k),
-                       scal, np.ascontiguousarray(geo), np.ascontiguousarray(coef))
+        # the kernel sums k_i |V_perp,i| with weights 1, x_i, x_i^2 (see hydro_wrench_into_nb)
+        c = (self.strip_k, self.strip_k * st.x, self.strip_k * st.x**2)
+        self.packed = (np.ascontiguousarray(self.strip_x), np.ascontiguousarray(np.stack(c)),
+                       scal, np.ascontiguousarray(geo), np.ascontiguousarray(coef),
+                       self.surface.packed)
 
     # ---- inputs -------------------------------------------------------------------------------
 
@@ -101,13 +108,14 @@ class HydroModel:
         """Added-mass Coriolis-centripetal matrix C_A(nu_r), (6, 6)."""
         return coriolis_added_mass(self.M_A, np.asarray(nu_r, dtype=float))
 
-    def crossflow(self, nu_r: np.ndarray) -> np.ndarray:
-        """Hull strips' viscous crossflow wrench, unscaled, (6,)."""
+    def crossflow(self, nu_r: np.ndarray, f: np.ndarray | None = None) -> np.ndarray:
+        """Hull strips' viscous crossflow wrench, unscaled, (6,); f: submerged fractions."""
         _u, v, w, _p, q, r = nu_r
         x = self.strip_x
         vy, vz = v + r * x, w - q * x                  # lateral velocity of each strip
         vp = np.hypot(vy, vz)
-        Fy, Fz = -self.strip_k * vp * vy, -self.strip_k * vp * vz
+        k = self.strip_k if f is None else self.strip_k * f
+        Fy, Fz = -k * vp * vy, -k * vp * vz
         # r_i x F_i with r_i = (x, 0, 0)
         return np.array([0.0, Fy.sum(), Fz.sum(), 0.0, -(x * Fz).sum(), (x * Fy).sum()])
 
@@ -154,17 +162,22 @@ class HydroModel:
             - (qS * cd0 * np.abs(Vc) * Vc)[:, None] * c
         return np.concatenate([F.sum(axis=0), np.cross(pos, F).sum(axis=0)])
 
-    def damping(self, nu_r, delta=None) -> np.ndarray:
-        """Damping and lift (C_A excluded), times drag_scale, (6,) N and N m."""
+    def damping(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
+        """Damping and lift (C_A excluded), times drag_scale, (6,) N and N m.
+
+        At the free surface, f (n_strips,) are the strips' submerged fractions and wet the
+        hull's submerged volume fraction (FreeSurface.state): crossflow by strip, the hull's
+        axial drag and body lift by wet. Defaults: fully submerged.
+        """
         nu_r, delta = self._check(nu_r, delta)
-        tau = (self.crossflow(nu_r) + self.axial(nu_r) + self.body_lift(nu_r)
+        tau = (self.crossflow(nu_r, f) + wet * (self.axial(nu_r) + self.body_lift(nu_r))
                + self.roll(nu_r) + self.fins(nu_r, delta))
         return self.drag_scale * tau
 
-    def wrench(self, nu_r, delta=None) -> np.ndarray:
+    def wrench(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
         """-C_A(nu_r) nu_r + damping + lift + fins, (6,): all but -M_A nu_dot."""
         nu_r, delta = self._check(nu_r, delta)
-        return -self.C_A(nu_r) @ nu_r + self.damping(nu_r, delta)
+        return -self.C_A(nu_r) @ nu_r + self.damping(nu_r, delta, f, wet)
 
     def wrench_fast(self, nu_r, delta=None) -> np.ndarray:
         """`wrench` through the numba kernel."""
@@ -172,48 +185,75 @@ class HydroModel:
         return hydro_wrench_nb(nu_r, delta, self.M_A, self.drag_scale, self.packed)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def hydro_wrench_nb(nu_r, delta, M_A, drag_scale, packed):
-    """Numba kernel of HydroModel.wrench: -C_A(nu_r) nu_r + drag_scale * damping, (6,).
+    """HydroModel.wrench fully submerged, (6,) (allocating; kernels use the _into form).
 
     nu_r (6,), delta (n_fin_inputs,) rad, M_A (6, 6), drag_scale float,
-    packed = HydroModel.packed (strip x, strip coefficients, scalars, fin geometry, fin coefs).
+    packed = HydroModel.packed.
     """
-    sx, sk, sc, fg, fc = packed
+    out = np.empty(6)
+    hydro_wrench_into_nb(nu_r, delta, M_A, drag_scale, packed, packed[0], 1.0, False, out)
+    return out
+
+
+@numba.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+def hydro_wrench_into_nb(nu_r, delta, M_A, drag_scale, packed, f, wet, surfaced, out):
+    """Numba kernel of HydroModel.wrench into out (6,): -C_A(nu_r) nu_r + drag_scale * damping.
+
+    f (n_strips,) submerged fractions and wet (hull fraction) are used only when `surfaced`
+    (else the hull is fully submerged: f = 1, wet = 1). Allocates nothing.
+    """
+    sx, sk, sc, fg, fc = packed[0], packed[1], packed[2], packed[3], packed[4]
     u, v, w, p, q, r = nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4], nu_r[5]
-    out = np.zeros(6)
     # -C_A nu = [p1 x omega; p1 x v + p2 x omega], p1 = A11 v + A12 w, p2 = A21 v + A22 w
-    a = np.zeros(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += M_A[i, j] * nu_r[j]
-        a[i] = s
-    out[0] = a[1] * r - a[2] * q
-    out[1] = a[2] * p - a[0] * r
-    out[2] = a[0] * q - a[1] * p
-    out[3] = a[1] * w - a[2] * v + a[4] * r - a[5] * q
-    out[4] = a[2] * u - a[0] * w + a[5] * p - a[3] * r
-    out[5] = a[0] * v - a[1] * u + a[3] * q - a[4] * p
-    # damping, summed unscaled then scaled once
-    Y = 0.0
-    Z = 0.0
-    M = 0.0
-    N = 0.0
-    for i in range(sx.shape[0]):
-        x = sx[i]
-        vy = v + r * x
-        vz = w - q * x
-        k = sk[i] * math.sqrt(vy * vy + vz * vz)
-        Y -= k * vy
-        Z -= k * vz
-        M += x * k * vz
-        N -= x * k * vy
-    X = -sc[0] * u * abs(u)
+    a0 = (M_A[0, 0] * u + M_A[0, 1] * v + M_A[0, 2] * w + M_A[0, 3] * p + M_A[0, 4] * q
+          + M_A[0, 5] * r)
+    a1 = (M_A[1, 0] * u + M_A[1, 1] * v + M_A[1, 2] * w + M_A[1, 3] * p + M_A[1, 4] * q
+          + M_A[1, 5] * r)
+    a2 = (M_A[2, 0] * u + M_A[2, 1] * v + M_A[2, 2] * w + M_A[2, 3] * p + M_A[2, 4] * q
+          + M_A[2, 5] * r)
+    a3 = (M_A[3, 0] * u + M_A[3, 1] * v + M_A[3, 2] * w + M_A[3, 3] * p + M_A[3, 4] * q
+          + M_A[3, 5] * r)
+    a4 = (M_A[4, 0] * u + M_A[4, 1] * v + M_A[4, 2] * w + M_A[4, 3] * p + M_A[4, 4] * q
+          + M_A[4, 5] * r)
+    a5 = (M_A[5, 0] * u + M_A[5, 1] * v + M_A[5, 2] * w + M_A[5, 3] * p + M_A[5, 4] * q
+          + M_A[5, 5] * r)
+    # hull crossflow: F_i = -k_i |V_i| V_i with V_i = (v + r x_i, w - q x_i), so the wrench
+    # needs only S_m = sum k_i x_i^m |V_i| (m = 0, 1, 2): Y = -(v S0 + r S1),
+    # Z = -(w S0 - q S1), M = w S1 - q S2, N = -(v S1 + r S2)
+    S0 = 0.0
+    S1 = 0.0
+    S2 = 0.0
+    n_strip = sx.shape[0]
+    if surfaced:
+        for i in range(n_strip):
+            x = sx[i]
+            vy = v + r * x
+            vz = w - q * x
+            s = f[i] * np.sqrt(vy * vy + vz * vz)
+            S0 += sk[0, i] * s
+            S1 += sk[1, i] * s
+            S2 += sk[2, i] * s
+    else:
+        for i in range(n_strip):
+            x = sx[i]
+            vy = v + r * x
+            vz = w - q * x
+            s = np.sqrt(vy * vy + vz * vz)
+            S0 += sk[0, i] * s
+            S1 += sk[1, i] * s
+            S2 += sk[2, i] * s
+    Y = -(v * S0 + r * S1)
+    Z = -(w * S0 - q * S1)
+    M = w * S1 - q * S2
+    N = -(v * S1 + r * S2)
+    hull = wet if surfaced else 1.0
+    X = -hull * sc[0] * u * abs(u)
     x = sc[2] if u >= 0.0 else sc[3]
     vy = v + r * x
     vz = w - q * x
-    k = sc[1] * abs(u)
+    k = hull * sc[1] * abs(u)
     Y -= k * vy
     Z -= k * vz
     M += x * k * vz
@@ -258,10 +298,43 @@ def hydro_wrench_nb(nu_r, delta, M_A, drag_scale, packed):
         K += py * F2 - pz * F1
         M += pz * F0 - px * F2
         N += px * F1 - py * F0
-    out[0] += drag_scale * X
-    out[1] += drag_scale * Y
-    out[2] += drag_scale * Z
-    out[3] += drag_scale * K
-    out[4] += drag_scale * M
-    out[5] += drag_scale * N
-    return out
+    out[0] = a1 * r - a2 * q + drag_scale * X
+    out[1] = a2 * p - a0 * r + drag_scale * Y
+    out[2] = a0 * q - a1 * p + drag_scale * Z
+    out[3] = a1 * w - a2 * v + a4 * r - a5 * q + drag_scale * K
+    out[4] = a2 * u - a0 * w + a5 * p - a3 * r + drag_scale * M
+    out[5] = a0 * v - a1 * u + a3 * q - a4 * p + drag_scale * N
+
+
+@numba.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+def surface_nb(z, up0, up1, up2, nu_r, surf, f):
+    """The free surface in one pass over the strips (FreeSurface.state and .radiation).
+
+    z: CB height (m, ENU); up = R^T e_z; surf = FreeSurface.packed. Fills f (n,) with the
+    submerged fractions and returns (surfaced, wet, arm, Fs, Fx): arm = -sum w_i (1 - f_i) l_i
+    (m; the buoyancy moment is B arm e_x x up), Fs and Fx the radiation force along up and its
+    first moment sum x_i F_i. (False, 1, 0, 0, 0) and f untouched when fully submerged.
+    """
+    if z <= surf[7, 0]:
+        return False, 1.0, 0.0, 0.0, 0.0
+    u, v, w, q, r = nu_r[0], nu_r[1], nu_r[2], nu_r[4], nu_r[5]
+    ux2 = up0 * up0
+    dry = 0.0
+    arm = 0.0
+    Fs = 0.0
+    Fx = 0.0
+    for i in range(surf.shape[1]):
+        x = surf[0, i]
+        a = np.sqrt(surf[1, i] * (1.0 - ux2) + surf[2, i] * ux2)
+        t = min(max(-(z + up0 * x) / a, -1.0), 1.0)
+        s = np.sqrt(1.0 - t * t)
+        fi = 0.5 + (math.asin(t) + t * s) / math.pi
+        f[i] = fi
+        g = surf[3, i] * (1.0 - fi)
+        dry += g
+        arm -= g * surf[4, i]
+        b = surf[6, i] * np.sqrt(2.0 * a * s) * surf[5, i] * s / a
+        F = -b * (up0 * u + up1 * (v + r * x) + up2 * (w - q * x))
+        Fs += F
+        Fx += F * x
+    return True, 1.0 - dry, arm, Fs, Fx

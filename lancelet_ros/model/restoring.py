@@ -2,7 +2,8 @@
 
     f_g = R^T [0, 0, -W],  f_b = R^T [0, 0, B],  g(q) = -[f_g + f_b; r_G x f_g + r_B x f_b]
 
-with r_B = 0 (the body origin is the CB). ENU: z up, so the weight points along -z.
+with r_B = 0 (the body origin is the CB) under water; at the free surface B and r_B are those
+of the submerged part (surface.py). ENU: z up, so the weight points along -z.
 """
 from __future__ import annotations
 
@@ -33,8 +34,13 @@ def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:
     return W, B + params.mass.buoyancy_offset
 
 
-def restoring_force(q: np.ndarray, W: float, B: float, r_G: np.ndarray) -> np.ndarray:
-    """g(q) (6,), N and N m, for a unit scalar-first quaternion q (body -> ENU)."""
+def restoring_force(q: np.ndarray, W: float, B: float, r_G: np.ndarray,
+                    x_B: float = 0.0) -> np.ndarray:
+    """g(q) (6,), N and N m, for a unit scalar-first quaternion q (body -> ENU).
+
+    B acts at r_B = (x_B, 0, 0): 0 (the CB) when submerged; at the free surface B and x_B are
+    those of the submerged part (lancelet_ros.model.surface).
+    """
     w, x, y, z = q
     # third row of R (body -> ENU) is R^T e_z: the earth's up axis in body coordinates
     up = np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
@@ -42,5 +48,5 @@ def restoring_force(q: np.ndarray, W: float, B: float, r_G: np.ndarray) -> np.nd
     f_b = B * up
     out = np.empty(6)
     out[:3] = -(f_g + f_b)
-    out[3:] = -np.cross(r_G, f_g)
+    out[3:] = -(np.cross(r_G, f_g) + np.cross([x_B, 0.0, 0.0], f_b))
     return out

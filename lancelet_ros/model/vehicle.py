@@ -3,6 +3,10 @@
     (M_RB + M_A) nu_dot = tau_thr + tau_hydro(nu_r, delta) - C_RB(nu) nu - g(q)
                           - M_A [omega x v_c; 0]
 
+with the free surface at z = 0 (lancelet_ros.model.surface): near it, g(q) holds the buoyancy
+of the submerged part of the hull only, at its own centre, and tau_hydro the strips' damping
+scaled by their submerged fractions plus the wave radiation of the strips piercing it.
+
 tau_hydro is everything the water does besides the added-mass inertia (-C_A(nu_r) nu_r,
 damping, lift, fins; lancelet_ros.model.hydrodynamics). nu_r = nu - [R^T v_c; 0] with the ENU
 current v_c; the last term is M_A acting on the relative acceleration (nu_r_dot = nu_dot +
@@ -80,7 +84,8 @@ class Vehicle:
                                      default=np.inf)
                                  for name in self.actuators[self.n_thrusters:]], dtype=float)
         self.arrays = pack(self)
-        self._work = fast.workspace(self.n_state, self.n_thrusters, self.n_fins)
+        self.n_strips = len(self.hydro.strip_x)
+        self._work = fast.workspace(self.n_state, self.n_thrusters, self.n_fins, self.n_strips)
 
     # ---- states and inputs -------------------------------------------------------------
 
@@ -123,9 +128,13 @@ class Vehicle:
         T = self.thrusters.thrust(level, nu_r)
         tau_thr = self.thrusters.wrench(T)
         delta = np.clip(u[n_thr:], -self.fin_max, self.fin_max)
-        tau_h = self.hydro.wrench(nu_r, delta)
+        # free surface z = 0: submerged fractions, buoyancy of the submerged part, radiation
+        up = R[2]                                         # R^T e_z, earth up in body axes
+        f, wet, x_B, b = self.hydro.surface.state(x[2], up)
+        tau_h = (self.hydro.wrench(nu_r, delta, f, wet)
+                 + self.hydro.drag_scale * self.hydro.surface.radiation(nu_r, up, b))
         C_RB = coriolis_matrix(self.m, self.r_G, self.I_o, nu)
-        g = restoring_force(q / np.linalg.norm(q), self.W, self.B, self.r_G)
+        g = restoring_force(q / np.linalg.norm(q), self.W, self.B * wet, self.r_G, x_B)
         omega = nu[3:]
         current_term = self.M_A @ np.concatenate([np.cross(omega, v_c), np.zeros(3)])
         nu_dot = self.M_inv @ (tau_thr + tau_h - C_RB @ nu - g - current_term)
@@ -145,7 +154,7 @@ class Vehicle:
         x, u = self._check(t, x, u)
         out = np.empty(self.n_state)
         fast.derivatives_nb(x, u, *self.arrays, out, np.empty(self.n_thrusters), np.empty(6),
-                            np.empty(6), np.empty(self.n_fins))
+                            np.empty(6), np.empty(self.n_fins), np.empty(6 + self.n_strips))
         return out
 
     def accelerations(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +162,8 @@ class Vehicle:
         x, u = self._check(0.0, x, u)
         out, T, nu_r, nu_dot = (np.empty(self.n_state), np.empty(self.n_thrusters),
                                 np.empty(6), np.empty(6))
-        fast.derivatives_nb(x, u, *self.arrays, out, T, nu_r, nu_dot, np.empty(self.n_fins))
+        fast.derivatives_nb(x, u, *self.arrays, out, T, nu_r, nu_dot, np.empty(self.n_fins),
+                            np.empty(6 + self.n_strips))
         return nu_dot, T
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float, t: float = 0.0) -> np.ndarray:
