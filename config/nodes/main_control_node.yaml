@@ -11,7 +11,7 @@ main_control_node:
     autostart: true
     # control loop rate (Hz)
     rate: 50.0
-    # run each step on the first estimate of its period (least latency); the timer steps when no estimate comes
+    # run each step on the first estimate of its period (least latency); the timer steps when none ran for 1.5 periods
     sync_to_estimate: true
     # failsafe: estimate older than this stops the vehicle (s)
     estimate_timeout: 0.5

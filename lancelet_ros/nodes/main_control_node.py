@@ -43,8 +43,8 @@ Services (std_srvs/Trigger):
 Timing: with `sync_to_estimate` (default) a step runs in the estimate callback for the first
 estimate whose stamp falls in a new control period (stamp // period), so the loop runs at
 `rate` on the sensor clock with the least latency from a sample to the duty it causes; the
-timer at `rate` runs the step when no estimate came since the last step (the failsafes keep
-running when the estimator stops). Without it the timer alone runs the loop.
+timer at `rate` runs the step when none has run for 1.5 periods (the failsafes keep running,
+at half the rate, when the estimator stops). Without it the timer alone runs the loop.
 
     ros2 run lancelet_ros main_control_node --ros-args -p use_sim_time:=true
 """
@@ -102,7 +102,7 @@ PARAMS = [
               'control/start_mission)', read_only=True),
     ParamSpec('rate', 50.0, 'control loop rate (Hz)', range=(1.0, 1000.0), read_only=True),
     ParamSpec('sync_to_estimate', True, 'run each step on the first estimate of its period '
-              '(least latency); the timer steps when no estimate comes', read_only=True),
+              '(least latency); the timer steps when none ran for 1.5 periods', read_only=True),
     ParamSpec('estimate_timeout', _FS.estimate_timeout, 'failsafe: estimate older than this '
               'stops the vehicle (s)', range=(0.01, 60.0), read_only=True),
     ParamSpec('setpoint_timeout', _FS.setpoint_timeout, 'failsafe: external setpoint older '
@@ -181,7 +181,6 @@ class MainControlNode(Node):
 
         self._estimate: Estimate | None = None
         self._estimate_rx_ns: int | None = None
-        self._estimate_since_step = False
         self._period_index: int | None = None
         self._last_step_ns: int | None = None
         self._motor_state_ns: int | None = None
@@ -252,7 +251,6 @@ class MainControlNode(Node):
             return
         self._estimate = est
         self._estimate_rx_ns = self._now_ns()
-        self._estimate_since_step = True
         if self.p['sync_to_estimate']:
             k = ns_from_stamp(msg.header.stamp) // self.period_ns
             if self._period_index is None or k > self._period_index:
@@ -260,7 +258,13 @@ class MainControlNode(Node):
                 self.step()
 
     def timer_callback(self) -> None:
-        if not self.p['sync_to_estimate'] or not self._estimate_since_step:
+        if not self.p['sync_to_estimate']:
+            self.step()
+            return
+        # the estimate of this period is over half a period late (or the estimator stopped):
+        # step without it, so the failsafes keep running (at half the rate while it lasts)
+        last = self._last_step_ns
+        if last is None or self._now_ns() - last >= 1.5 * self.period_ns:
             self.step()
 
     def setpoint_callback(self, field: str, value: float) -> None:
@@ -327,7 +331,6 @@ class MainControlNode(Node):
             self._last_step_ns = now_ns
             return
         self._last_step_ns = now_ns
-        self._estimate_since_step = False
         est = self._estimate
         if est is None:
             # nothing to steer by and no clock of the mission started yet: all stop

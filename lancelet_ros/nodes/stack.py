@@ -103,17 +103,19 @@ def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'de
         recorder = graph.add(RecorderNode, parameter_overrides=ov(
             'recorder', {'path': str(record), 'discovery_period': 0.0}))
         # every publisher of the stack exists now: subscribe once, before the first tick
-        graph.spin_until(lambda: not _missing(recorder), timeout=5.0)
-        missing = _missing(recorder)
+        # (no /clock on the wall clock)
+        expected = [t for t in STACK_TOPICS if graph.sim_time or t != '/clock']
+        graph.spin_until(lambda: not _missing(recorder, expected), timeout=5.0)
+        missing = _missing(recorder, expected)
         if missing:
             raise RuntimeError(f'recorder did not discover {", ".join(missing)}')
     return Stack(plant, board, estimator, control, driver, recorder, channel)
 
 
-def _missing(recorder: RecorderNode) -> list[str]:
+def _missing(recorder: RecorderNode, expected: Iterable[str]) -> list[str]:
     recorder.discover()
     have = set(recorder.writer.topics)
-    return [t for t in STACK_TOPICS if ('/' + t if not t.startswith('/') else t) not in have]
+    return [t for t in expected if ('/' + t if not t.startswith('/') else t) not in have]
 
 
 # ---- reading a recording back ---------------------------------------------------------------
