@@ -310,7 +310,7 @@ def test_messages_and_service_calls_from_outside_the_graph_are_served():
             client = other.create_client(SetParameters, '/inside/set_parameters')
             assert g.spin_until(lambda: pub.get_subscription_count() == 1
                                 and client.service_is_ready(), timeout=5.0)
-            sent, future = [], []
+            sent, future, changed = [], [], []
 
             def on_tick(t_ns):
                 # another participant (as another process would be) publishes every tick
@@ -323,10 +323,13 @@ def test_messages_and_service_calls_from_outside_the_graph_are_served():
                     future.append(client.call_async(SetParameters.Request(
                         parameters=[Parameter('gain', value=2.0).to_parameter_msg()])))
                 ex.spin_once(timeout_sec=0.0)
+                if not changed and inside.get_parameter('gain').value == 2.0:
+                    changed.append(t_ns)
 
             g.run(2.0, on_tick=on_tick)
             assert got == sent[:len(got)] and len(got) >= len(sent) - 1  # in order, none lost
-            assert inside.get_parameter('gain').value == 2.0   # served while the sim ran
+            # served while the sim ran, within the service period (50 ms of sim time)
+            assert 200_000_000 < changed[0] <= 250_000_000
             assert future[0].done() and future[0].result().results[0].successful
             other.destroy_node()
     finally:

@@ -14,14 +14,19 @@ middleware: publishers publish through rmw_fastrtps_cpp and subscriptions take f
 executor does. What it leaves out is the wait set, which rclpy rebuilds in Python on every
 wait (about 0.65 ms with a node's parameter services and QoS event handlers; lock step needs
 several per tick). Instead the graph notes the topic each in-graph publisher writes to, and
-takes from that topic's in-graph subscriptions right away: Fast DDS delivers a message between
-two participants of one process inside `publish`, so nothing is in flight once it returns.
-Timers are the nodes' own rcl timers, asked `is_timer_ready` once the clocks are set. Services,
-QoS events, guard conditions and messages from other processes are served by the rclpy
-executor at idle points every `housekeeping_period` s of sim time. Callback order is fixed by
-node order, creation order and publication order, so two runs with the same seed give the same
+takes from that topic's in-graph subscriptions right away: Fast DDS delivers a message from a
+writer to a reader of the same process inside `publish`, so nothing is in flight once it
+returns (checked at the first run). Timers are the nodes' own rcl timers, asked
+`is_timer_ready` once the clocks are set. Service requests are taken and answered every
+`service_period`; messages from other processes are taken every tick from the subscriptions
+that have outside publishers; client responses, QoS events and guard conditions are served by
+the rclpy executor at idle points every `housekeeping_period`. Callback order is fixed by node
+order, creation order and publication order, so two runs with the same seed give the same
 messages bit for bit. `dispatch='executor'` runs every step with the SingleThreadedExecutor
-instead (slower by an order of magnitude, same results for a pipeline).
+instead, five times slower or more. Both deliver every message stamped t before the timers due
+at t; they differ where a timer and a message meet at one instant: the executor may fire a
+timer due at t before the outputs of another timer due at t reach it, the lock step never does
+(so a 50 Hz loop synced to a sample taken at t sees that sample).
 
 Real-time mode (`sim_time=False`) is the vehicle's situation: every node on the wall clock,
 the driver stepped by a wall timer. With `dispatch='lockstep'` the same dispatcher fires the
@@ -110,21 +115,25 @@ class _Lockstep:
         self._subs: dict[str, list[Subscription]] = {}
         self._timers: list = []
         self._external: list[Subscription] = []
+        self._services: list = []
+        self.tasks_waiting = False
 
     def refresh(self) -> None:
         """Re-read every node's subscriptions, timers and publishers."""
         self.stale = False
         subs: dict[str, list[Subscription]] = {}
-        timers = []
+        timers, services = [], []
         for node in self._graph.nodes:
             for sub in node.subscriptions:
                 subs.setdefault(sub.topic_name, []).append(sub)
             timers.extend(node.timers)
+            services.extend(node.services)
             for pub in node.publishers:
                 if getattr(pub.publish, 'lockstep', None) is not self:
                     self._note_topic(pub)
         self._subs = subs
         self._timers = timers
+        self._services = services
 
     def _note_topic(self, pub: Any) -> None:
         # The message still goes through the publisher's rmw publish; the graph only learns
@@ -139,9 +148,35 @@ class _Lockstep:
         pub.publish = publish_and_note
 
     def _spawn(self, result: Any) -> None:
-        # an async callback returned its coroutine: the rclpy executor runs it (housekeeping)
+        # an async callback returned its coroutine: the rclpy executor runs it (end of tick)
         if inspect.iscoroutine(result):
             self._graph.executor.create_task(result)
+            self.tasks_waiting = True
+
+    def serve_services(self) -> int:
+        """Answer the requests waiting at the graph's services (parameter services too), as
+        the executor does: take, call, send the response. Returns requests served."""
+        if self.stale:
+            self.refresh()
+        n = 0
+        for srv in self._services:
+            while True:
+                try:
+                    taken = srv.handle.service_take_request(srv.srv_type.Request)
+                except InvalidHandle:
+                    self.stale = True
+                    break
+                if taken is None or taken[1] is None:
+                    break
+                request, header = taken
+                response = srv.callback(request, srv.srv_type.Response())
+                if inspect.iscoroutine(response):
+                    raise RuntimeError(f'service {srv.srv_name}: async service callbacks are '
+                                       "not supported in lock step (use dispatch='executor')")
+                srv.send_response(response, header)
+                n += 1
+        self.callbacks += n
+        return n + (self.deliver() if n else 0)
 
     def take_all(self) -> int:
         """Take everything queued in every in-graph subscription (messages from outside the
@@ -270,17 +305,23 @@ class Graph:
     sources directly instead of through one /clock subscription each; /clock is still
     published for recorders and other processes. It saves one callback per node per tick and
     gives the same results. `dispatch` is 'lockstep' (default, see the module docstring) or
-    'executor'. `housekeeping_period` (sim s) is how often, in lock step, the rclpy executor
-    serves services, QoS events and messages from outside the graph.
+    'executor'. In lock step, service requests (parameter services included) are answered
+    every `service_period` s, and every `housekeeping_period` s the rclpy executor serves
+    the rest (client responses, QoS events, guard conditions) and the graph looks for
+    publishers outside it (s of sim time, or of wall time in real-time mode).
     """
 
     def __init__(self, sim_time: bool = True, fast_clock: bool = True,
                  domain_id: int | None = None, max_callbacks_per_tick: int = 100_000,
-                 dispatch: str = 'lockstep', housekeeping_period: float = 0.5):
+                 dispatch: str = 'lockstep', service_period: float = 0.05,
+                 housekeeping_period: float = 1.0):
         if dispatch not in DISPATCH:
             raise ValueError(f'dispatch must be one of {", ".join(DISPATCH)}, got {dispatch!r}')
-        if not housekeeping_period > 0.0:
-            raise ValueError(f'housekeeping_period must be > 0 s, got {housekeeping_period}')
+        for name, value in (('service_period', service_period),
+                            ('housekeeping_period', housekeeping_period)):
+            if not value > 0.0:
+                raise ValueError(f'{name} must be > 0 s, got {value}')
+        self.service_period = service_period
         self.sim_time = sim_time
         self.fast_clock = fast_clock and sim_time
         self.dispatch = dispatch
@@ -487,6 +528,8 @@ class Graph:
         end = t0 + round(duration * 1e9)
         housekeeping_ns = round(self.housekeeping_period * 1e9)
         next_housekeeping = t0 + housekeeping_ns
+        service_ns = round(self.service_period * 1e9)
+        next_service = t0 + service_ns
         t = t0
         ticks, cb0 = 0, self._callbacks
         w0 = time.perf_counter()
@@ -512,8 +555,13 @@ class Graph:
             if lockstep:
                 ls.deliver()
                 ls.fire_timers()
-                if t >= next_housekeeping:
-                    next_housekeeping += housekeeping_ns
+                if t >= next_service:
+                    next_service += service_ns
+                    ls.serve_services()
+                if t >= next_housekeeping or ls.tasks_waiting:
+                    if t >= next_housekeeping:
+                        next_housekeeping += housekeeping_ns
+                    ls.tasks_waiting = False
                     self.spin_until_idle()
                     ls.find_external()
             else:
@@ -559,6 +607,7 @@ class Graph:
         w0 = time.perf_counter()
         deadline = time.monotonic() + duration
         next_housekeeping = time.monotonic() + self.housekeeping_period
+        next_service = time.monotonic() + self.service_period
         stopped_by = 'duration'
         while True:
             if self._stop.is_set():
@@ -570,8 +619,12 @@ class Graph:
             now = time.monotonic()
             if now >= deadline:
                 break
-            if now >= next_housekeeping:
+            if now >= next_service:
+                next_service = now + self.service_period
+                ls.serve_services()
+            if now >= next_housekeeping or ls.tasks_waiting:
                 next_housekeeping = now + self.housekeeping_period
+                ls.tasks_waiting = False
                 self.spin_until_idle(limit=_REALTIME_HOUSEKEEPING_CALLBACKS)
                 ls.find_external()
             if ls._external:
@@ -582,7 +635,7 @@ class Graph:
             wait_ns = min((w for w in (tmr.handle.time_until_next_call() for tmr in ls._timers)
                            if w is not None), default=50_000_000)
             wait = min(wait_ns * 1e-9, 0.05, deadline - time.monotonic(),
-                       next_housekeeping - time.monotonic())
+                       next_housekeeping - time.monotonic(), next_service - time.monotonic())
             if wait > 0.0:
                 time.sleep(wait)
         wall = time.perf_counter() - w0
