@@ -477,6 +477,19 @@ class Graph:
                 'run goes on, but is not reproducible and may drop messages')
         return ok
 
+    def _set_clocks(self, msg: Any) -> None:
+        # What TimeSource.clock_callback does, with one Time for every clock of the graph
+        # (rclpy 7.1's TimeSource keeps its clocks in _associated_clocks; else the public path)
+        now = self.clock.time
+        for ts in self._time_sources:
+            clocks = getattr(ts, '_associated_clocks', None)
+            if clocks is None:
+                ts.clock_callback(msg)
+                continue
+            ts._last_time_set = now
+            for clock in clocks:
+                clock.set_ros_time_override(now)
+
     def _use_fast_clock(self) -> None:
         # The nodes keep use_sim_time = true; only the transport of /clock into them changes.
         for n in self.nodes:
@@ -550,8 +563,8 @@ class Graph:
             else:
                 self.spin_until_idle()
             msg = self.clock.publish(t)
-            for ts in self._time_sources:
-                ts.clock_callback(msg)
+            if self._time_sources:
+                self._set_clocks(msg)
             if lockstep:
                 ls.deliver()
                 ls.fire_timers()

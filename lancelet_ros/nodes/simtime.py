@@ -13,6 +13,7 @@ A node on sim time (`use_sim_time: true`) needs nothing special beyond three rul
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -56,9 +57,12 @@ class ClockPublisher:
         self._node = node
         self._t_ns = int(start_ns)
         self._pub = node.create_publisher(Clock, topic, qos.CLOCK_PUBLISHER)
+        # one message, refilled for each tick (publish serializes it at once)
+        self._msg = Clock(clock=stamp_from_ns(self._t_ns))
         if not uses_sim_time(node):
             node.set_parameters(sim_time_overrides(True))
-        self._set_own_clock()
+        self.time = Time(nanoseconds=self._t_ns, clock_type=ClockType.ROS_TIME)
+        self._node.get_clock().set_ros_time_override(self.time)
 
     @property
     def now_ns(self) -> int:
@@ -67,16 +71,16 @@ class ClockPublisher:
     def stamp(self) -> TimeMsg:
         return stamp_from_ns(self._t_ns)
 
-    def _set_own_clock(self) -> None:
-        self._node.get_clock().set_ros_time_override(Time(nanoseconds=self._t_ns))
-
     def publish(self, t_ns: int) -> Clock:
-        """Advance sim time to t_ns (never backwards) and publish it."""
+        """Advance sim time to t_ns (never backwards) and publish it. Returns the message,
+        which is reused: read it before the next call."""
         t_ns = int(t_ns)
         if t_ns < self._t_ns:
             raise ValueError(f'sim time must not go backwards: {t_ns} ns < {self._t_ns} ns')
         self._t_ns = t_ns
-        self._set_own_clock()
-        msg = Clock(clock=stamp_from_ns(t_ns))
-        self._pub.publish(msg)
-        return msg
+        self.time = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+        self._node.get_clock().set_ros_time_override(self.time)
+        stamp = self._msg.clock
+        stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        self._pub.publish(self._msg)
+        return self._msg
