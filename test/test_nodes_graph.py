@@ -364,3 +364,28 @@ def test_profile_times_every_callback_and_restores_them():
         g.run(0.1)
         assert len(loop.log) == 55
         assert all(t == stamp for t, stamp in loop.log)
+
+
+class AsyncListener(Node):
+    """A coroutine subscription callback (rclpy runs those as tasks)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('async_listener', **kwargs)
+        self.stamps = []
+        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback, qos.SENSOR)
+
+    async def sample_callback(self, msg):
+        self.stamps.append(ns_from_stamp(msg.header.stamp))
+
+
+def test_async_callbacks_run_in_the_tick_of_their_message():
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        g.add(Sampler)
+        listener = g.add(AsyncListener)
+        ticks = []
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        g.run(0.5, on_tick=lambda t_ns: ticks.append((t_ns, len(listener.stamps))))
+        # every sample, in order, and each one handled before its tick ended
+        assert listener.stamps == [k * 5_000_000 for k in range(1, 101)]
+        assert all(n == t_ns // 5_000_000 for t_ns, n in ticks)
