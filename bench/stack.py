@@ -5,7 +5,8 @@ and the MCAP recorder as `lancelet sim` runs them (nodes/stack.py), default rate
 mission:
 
 - rtf: sim seconds per wall second on sim time (lock step, as fast as it goes), measured after
-  a warm-up (numba compilation, first allocations), recording to a temporary MCAP file.
+  a warm-up (numba compilation, first allocations), recording to a temporary MCAP file, on a
+  dive-and-hold mission (the closed loop runs throughout; the default mission ends at ~100 s).
 - rss_growth_mb: resident memory (/proc/self/statm) sampled every 10 s of sim time over the
   same run; the least-squares slope of RSS against sim time after the warm-up, times 3600 s:
   the growth over one hour of sim time, EXTRAPOLATED from the run's length (in the JSON as
@@ -33,7 +34,19 @@ import time
 
 import numpy as np
 
-WARMUP_S = 20.0          # s of sim time before RTF and memory are measured
+WARMUP_S = 60.0          # s of sim time before RTF and memory are measured
+# The RTF / memory run flies this (the default mission ends after ~100 s and then idles): the
+# closed loop runs the whole time, the recorder records every topic.
+HOLD_MISSION = '''name: bench_hold
+segments:
+  - name: dive
+    setpoint: {depth: 1.0, heading_deg: 0.0, speed: 0.3}
+    until: {depth_within: 0.05, for: 5.0}
+    timeout: 90
+  - name: hold
+    setpoint: {depth: 1.0, heading_deg: 90.0, speed: 0.3}
+    duration: 7200
+'''
 SAMPLE_EVERY_S = 10.0    # s of sim time between RSS samples
 
 
@@ -61,8 +74,12 @@ def sim_run(vehicle: str, sim_seconds: float, tmp: str) -> dict:
     from lancelet_ros.nodes.graph import Graph
     from lancelet_ros.nodes.stack import build_stack
 
+    mission = os.path.join(tmp, 'bench_hold.yaml')
+    with open(mission, 'w') as f:
+        f.write(HOLD_MISSION)
     with Graph(sim_time=True, fast_clock=True) as g:
-        stack = build_stack(g, vehicle=vehicle, record=os.path.join(tmp, 'rtf.mcap'))
+        stack = build_stack(g, vehicle=vehicle, mission=mission,
+                            record=os.path.join(tmp, 'rtf.mcap'))
         samples = []
 
         def tick(t_ns: int) -> None:
@@ -82,8 +99,10 @@ def sim_run(vehicle: str, sim_seconds: float, tmp: str) -> dict:
             'mission_mode_at_end': mode,
             'rss_growth_mb': round(slope * 3600.0, 2),
             'rss_method': f'least-squares slope of RSS over {t[keep][0]:.0f}..{t[keep][-1]:.0f} '
-                          f's of sim time (after a {WARMUP_S:.0f} s warm-up), recording to '
-                          'MCAP, times 3600 s: extrapolated to one hour of sim time',
+                          f's of sim time (after a {WARMUP_S:.0f} s warm-up), dive and hold '
+                          'at 1 m, recording to MCAP, times 3600 s: extrapolated to one hour '
+                          'of sim time',
+            'rss_change_in_window_mb': round(float(rss[keep][-1] - rss[keep][0]), 2),
             'rss_samples_mb': [[round(a, 1), round(b, 2)] for a, b in zip(t, rss)],
             'rss_start_mb': round(float(rss[keep][0]), 2),
             'rss_end_mb': round(float(rss[-1]), 2)}
