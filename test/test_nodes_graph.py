@@ -328,8 +328,8 @@ def test_messages_and_service_calls_from_outside_the_graph_are_served():
 
             g.run(2.0, on_tick=on_tick)
             assert got == sent[:len(got)] and len(got) >= len(sent) - 1  # in order, none lost
-            # served while the sim ran, within the service period (50 ms of sim time)
-            assert 200_000_000 < changed[0] <= 250_000_000
+            # served while the sim ran, within the service period (0.1 s of sim time)
+            assert 200_000_000 < changed[0] <= 200_000_000 + round(g.service_period * 1e9)
             assert future[0].done() and future[0].result().results[0].successful
             other.destroy_node()
     finally:

@@ -313,7 +313,7 @@ class Graph:
 
     def __init__(self, sim_time: bool = True, fast_clock: bool = True,
                  domain_id: int | None = None, max_callbacks_per_tick: int = 100_000,
-                 dispatch: str = 'lockstep', service_period: float = 0.05,
+                 dispatch: str = 'lockstep', service_period: float = 0.1,
                  housekeeping_period: float = 1.0):
         if dispatch not in DISPATCH:
             raise ValueError(f'dispatch must be one of {", ".join(DISPATCH)}, got {dispatch!r}')
