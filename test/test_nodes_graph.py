@@ -389,3 +389,25 @@ def test_async_callbacks_run_in_the_tick_of_their_message():
         # every sample, in order, and each one handled before its tick ended
         assert listener.stamps == [k * 5_000_000 for k in range(1, 101)]
         assert all(n == t_ns // 5_000_000 for t_ns, n in ticks)
+
+
+def test_node_clocks_read_sim_time_and_the_wall_clock_once_sim_time_is_off():
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        node = g.add(Node, 'reader')
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        seen = []
+
+        def on_tick(t_ns):
+            seen.append((t_ns, node.get_clock().now().nanoseconds,
+                         node.get_clock().now().clock_type))
+            if t_ns == 50_000_000:
+                node.set_parameters([Parameter('use_sim_time', value=False)])
+
+        w0 = time.time_ns()
+        g.run(0.1, on_tick=on_tick)
+        on_sim = [(t, now) for t, now, _ in seen if t <= 50_000_000]
+        assert all(t == now for t, now in on_sim) and len(on_sim) == 10
+        assert all(ct == node.get_clock().clock_type for *_, ct in seen)
+        # off sim time: the node's clock is the system clock again, not the graph's
+        assert all(now >= w0 for t, now, _ in seen if t > 50_000_000)

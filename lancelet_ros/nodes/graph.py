@@ -484,7 +484,8 @@ class Graph:
         for ts in self._time_sources:
             clocks = getattr(ts, '_associated_clocks', None)
             if clocks is None:
-                ts.clock_callback(msg)
+                if msg is not None:
+                    ts.clock_callback(msg)
                 continue
             ts._last_time_set = now
             for clock in clocks:
@@ -497,6 +498,24 @@ class Graph:
             if (ts is not None and ts.ros_time_is_active and ts not in self._time_sources):
                 ts.detach_node()
                 self._time_sources.append(ts)
+                for clock in getattr(ts, '_associated_clocks', ()):
+                    self._fast_now(ts, clock)
+        if self.clock is not None and self._time_sources:
+            self._set_clocks(None)
+
+    def _fast_now(self, ts: Any, clock: Any) -> None:
+        # clock.now() of a clock the graph sets is the graph's sim time, which the graph holds
+        # as one rclpy Time per tick: the same value without a call into rcl and a new Time
+        # (about 5 us; the recorder alone asks for the time once per message).
+        if getattr(clock.now, 'graph', None) is self:
+            return
+        on_rcl, graph = clock.now, self
+
+        def now() -> Any:
+            return graph.clock.time if ts.ros_time_is_active else on_rcl()
+
+        now.graph = self
+        clock.now = now
 
     def run(self, duration: float, on_tick: Callable[[int], None] | None = None) -> RunStats:
         """Run for `duration` s (sim time, or wall time in real-time mode).
