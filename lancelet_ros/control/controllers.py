@@ -5,6 +5,14 @@ depth loop commands pitch, an inner pitch loop commands the pitch moment M; head
 yaw moment N (differential side jets), speed by the surge force X (common thrust). The output
 is the desired body wrench tau = [X, Y, Z, K, M, N] (N, N m) for the allocator.
 
+The speed through the water comes from a pitot, V = sqrt(2 dp / rho) >= 0: it cannot tell
+forward from backward (a nose port in the wake of a hull going backwards reads about 0), nor a
+small speed from its noise. `SurgeObserver` gives the speed loop a signed speed: its sign from a
+surge model driven by the commanded force (the speed changes sign only where thrust pushes it
+through zero), its magnitude from the pitot where the pitot reads above its noise floor. Speed
+0 asks for no surge force: only a braking impulse, bounded by the momentum the model says the
+vehicle has, so a speed loop cannot chase its own rectified noise backwards.
+
 Attitude comes as a quaternion. Pitch and heading are measured from the body x axis (see
 setpoint.heading_pitch), which is well defined through the pole; the heading loop fades out as
 the nose nears vertical (its error is then meaningless and the body z moment no longer turns the
@@ -120,6 +128,16 @@ class ControllerConfig:
     speed_ki: float = 1.0
     speed_i_limit: float = 2.0           # N
     drag_feedforward: float = 0.0        # N/(m/s)^2: X = c u_ref |u_ref| (0: integral does it)
+    # signed speed (SurgeObserver): surge model and where the pitot stops meaning anything
+    surge_mass: float = 1.595            # kg, m - X_udot (M[0, 0] of lancelet_4jet)
+    surge_drag: float = 0.309            # N/(m/s)^2, -X_uu (lancelet_4jet, the model at 0.5 m/s)
+    pitot_floor: float = 0.15            # m/s: below it a pitot reads its noise (and 1 degree of
+    #                                      attitude error in the port-height correction is
+    #                                      26 Pa, 0.23 m/s), not speed
+    speed_correction_tau: float = 0.3    # s: the model follows the pitot's magnitude
+    brake_margin: float = 1.2            # braking impulse at speed 0: this times m |u|
+    stop_speed: float = 0.03             # m/s: at speed 0, braking ends below it (the model's
+    #                                      speed: the pitot cannot see it)
     # roll damping (used only where the layout makes a roll moment)
     roll_kp: float = 0.01
     roll_kd: float = 0.005
@@ -135,18 +153,73 @@ class ControllerConfig:
 
     @classmethod
     def for_vehicle(cls, M: np.ndarray, wn: float = 3.0, zeta: float = 0.9,
-                    moment_limit: float | None = None, **changes) -> ControllerConfig:
+                    moment_limit: float | None = None, surge_drag: float | None = None,
+                    **changes) -> ControllerConfig:
         """Pitch and heading gains placed on wn (rad/s) for the mass matrix M (6, 6) of
-        model/vehicle.py (M_RB + M_A); other fields from `changes`."""
+        model/vehicle.py (M_RB + M_A), the surge observer's mass from M[0, 0] and its drag
+        (N/(m/s)^2, -X_uu) if given; other fields from `changes`."""
         M = np.asarray(M, dtype=float)
         kp, ki, kd = second_order_gains(float(M[4, 4]), wn, zeta)
         kpn, kin, kdn = second_order_gains(float(M[5, 5]), wn, zeta)
         g = {'pitch_kp': kp, 'pitch_ki': ki, 'pitch_kd': kd,
-             'heading_kp': kpn, 'heading_ki': kin, 'heading_kd': kdn}
+             'heading_kp': kpn, 'heading_ki': kin, 'heading_kd': kdn,
+             'surge_mass': float(M[0, 0])}
+        if surge_drag is not None:
+            g['surge_drag'] = float(surge_drag)
         if moment_limit is not None:
             g.update(max_pitch_moment=moment_limit, max_yaw_moment=moment_limit)
         g.update(changes)
         return cls(**g)
+
+
+class SurgeObserver:
+    """Signed surge speed through the water (m/s) from an unsigned pitot speed.
+
+    Model: m u_dot = X - c u |u| (m = m - X_udot, c = -X_uu), driven by the surge force that
+    acts over the step (the commanded one; the pumps' 0.15 s lag is left out). Where the pitot
+    reads above `floor`, the model is pulled toward the pitot's magnitude with the model's own
+    sign (time constant `tau`) and the output is that signed pitot reading, so a speed loop
+    regulates the sensor without a model bias. Below the floor the output is the model, pulled
+    down to the floor if it is faster (the reading still bounds a forward speed). The
+    correction never changes the sign: only the force can push the speed through zero, and a
+    zero reading (the wake of a hull going backwards) is taken for what it is, no information.
+    """
+
+    def __init__(self, mass: float, drag: float, floor: float = 0.15, tau: float = 0.3):
+        for name, v in (('surge mass', mass), ('correction tau', tau)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be positive, got {v!r}')
+        self.mass = float(mass)
+        self.drag = _check_gain('surge drag', drag)
+        self.floor = _check_gain('pitot floor', floor)
+        self.tau = float(tau)
+        self.reset()
+
+    def reset(self, u: float = 0.0) -> None:
+        self.u_model = float(u)
+        self.u = float(u)
+
+    def update(self, measured: float, X: float, dt: float) -> float:
+        """Speed (m/s, signed) after dt (s) with force X (N) held, given the pitot speed."""
+        dt = _check_dt(dt)
+        u = self.u_model
+        # semi-implicit drag: stable and sign-keeping for any dt
+        u = (u + dt * X / self.mass) / (1.0 + dt * self.drag * abs(u) / self.mass)
+        a = 1.0 - math.exp(-dt / self.tau)
+        V = abs(measured) if math.isfinite(measured) else math.nan
+        if V > self.floor:
+            # a forward prior at exactly zero: a torpedo hull is normally going forward
+            signed = math.copysign(V, u) if u != 0.0 else V
+            u += a * (signed - u)
+            self.u_model = u
+            self.u = signed
+            return signed
+        if V <= self.floor and abs(u) > self.floor:
+            # a low reading still says "not faster than the floor" (more drag than the
+            # model's, at the surface say): the model may not hold a speed the pitot denies
+            u += a * (math.copysign(self.floor, u) - u)
+        self.u_model = self.u = u
+        return u
 
 
 class RateLimiter:
@@ -203,6 +276,11 @@ class Autopilot:
         self.heading_ref = RateLimiter(c.max_heading_rate, wrap=True)
         self.depth_ref = RateLimiter(c.max_depth_rate)
         self._heading_memory: float | None = None
+        # the signed speed outlives a controller reset (it is the vehicle's, not the loop's)
+        self.speed_observer = SurgeObserver(c.surge_mass, c.surge_drag, c.pitot_floor,
+                                            c.speed_correction_tau)
+        self._X_next = 0.0                 # N, the surge force acting over the coming step
+        self._brake: float | None = None   # N s of braking left at speed 0 (None: not braking)
 
     def _pitch_error(self, R: np.ndarray, pitch_cmd: float) -> float:
         """Angle (rad) about body y from the nose to the commanded nose direction.
@@ -233,16 +311,35 @@ class Autopilot:
             pid.out_min, pid.out_max = max(pid.out_min, lo), min(pid.out_max, hi)
 
     def reset(self) -> None:
+        """Forget the loops' states (integrals, ramps); the speed observer keeps tracking."""
         self._heading_memory = None
+        self._brake = None
         for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):
             p.reset()
         for r in (self.pitch_ref, self.heading_ref, self.depth_ref):
             r.reset()
 
+    @property
+    def speed(self) -> float:
+        """Signed surge speed through the water (m/s) of the last step (SurgeObserver)."""
+        return self.speed_observer.u
+
+    def track_speed(self, measured: float, dt: float) -> float:
+        """Advance the speed observer by dt (s) with the noted surge force; for steps in which
+        `update` does not run (manoeuvres, stops), so it knows the direction afterwards."""
+        return self.speed_observer.update(float(measured), self._X_next, dt)
+
+    def note_surge_force(self, X: float) -> None:
+        """The surge force (N) that acts over the next step, if not the commanded tau[0]
+        (the allocator's achieved wrench, a manoeuvre's thrust, 0 when stopped)."""
+        X = float(X)
+        self._X_next = X if math.isfinite(X) else 0.0
+
     def update(self, setpoint: Setpoint, est: Estimate, dt: float) -> ControlOutput:
         """Wrench for one control step of dt seconds."""
         c = self.config
         dt = _check_dt(dt)
+        u_hat = self.track_speed(est.speed, dt)
         R = est.R
         heading, pitch, horizontal = heading_pitch(R)
         p_rate, q_rate, r_rate = (float(v) for v in est.omega)
@@ -263,10 +360,10 @@ class Autopilot:
             e_d = d_ref - est.depth
             errors['depth'] = setpoint.depth - est.depth
             # flying backwards reverses the pitch-to-depth-rate sign
-            sign = -1.0 if est.speed < -c.depth_min_speed else 1.0
+            sign = -1.0 if u_hat < -c.depth_min_speed else 1.0
             pitch_cmd = sign * self.depth_pid.update(
                 e_d, dt, error_rate=d_ref_rate - est.depth_rate,
-                integrate=abs(est.speed) >= c.depth_min_speed)
+                integrate=abs(u_hat) >= c.depth_min_speed)
             self.pitch_ref.reset(pitch_cmd)
         else:
             self.depth_pid.reset()
@@ -307,20 +404,43 @@ class Autopilot:
         else:
             self.heading_pid.reset()
             self.heading_ref.reset()
-        # speed through the water by common thrust
-        if setpoint.speed is not None:
-            e_u = setpoint.speed - est.speed
+        # speed through the water by common thrust, on the signed speed
+        if setpoint.speed is not None and setpoint.speed != 0.0:
+            self._brake = None
+            e_u = setpoint.speed - u_hat
             errors['speed'] = e_u
             ff = c.drag_feedforward * setpoint.speed * abs(setpoint.speed)
             tau[0] = self.speed_pid.update(e_u, dt, error_rate=0.0, feedforward=ff)
         else:
             self.speed_pid.reset()
+            if setpoint.speed is not None:
+                errors['speed'] = -u_hat
+                tau[0] = self._stop(u_hat, dt)
+            else:
+                self._brake = None
         # roll: hold wings level by damping and the roll angle (only layouts with a K row act)
         if pitch_cmd is not None or heading_cmd is not None:
             roll = math.atan2(R[2, 1], R[2, 2]) if horizontal > lo else 0.0
             tau[3] = -c.roll_kp * roll - c.roll_kd * p_rate + float(g_moment[0])
+        self._X_next = float(tau[0])
         return ControlOutput(tau=tau, pitch_command=pitch_cmd, heading_command=heading_cmd,
                              heading_weight=weight, errors=errors)
+
+    def _stop(self, u_hat: float, dt: float) -> float:
+        """Surge force (N) for speed 0: no demand, except a braking impulse against the
+        speed the observer has, at most brake_margin times the momentum m |u| it had when
+        the stop began, and only while that speed is above stop_speed."""
+        c = self.config
+        if self._brake is None:
+            self._brake = c.brake_margin * c.surge_mass * abs(u_hat)
+        if abs(u_hat) <= c.stop_speed or self._brake <= 0.0:
+            self._brake = 0.0          # done: it does not start again until a speed is asked
+            return 0.0
+        X = -c.speed_kp * u_hat
+        X = min(max(X, self.speed_pid.out_min), self.speed_pid.out_max)
+        X = math.copysign(min(abs(X), self._brake / dt), X)
+        self._brake -= abs(X) * dt
+        return X
 
 
 def restoring_function(params):

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lancelet_ros.control.allocation import JetAllocator
+from lancelet_ros.control.allocation import JetAllocator, default_weights
 from lancelet_ros.control.controllers import Autopilot, ControllerConfig, restoring_function
 from lancelet_ros.control.failsafe import Failsafe, FailsafeConfig, FailsafeState, Level
 from lancelet_ros.control.mission import Mission, MissionRunner
@@ -76,9 +76,17 @@ class MainControl:
                  nominal_dt: float = 0.02):
         self.params = params
         self.allocator = JetAllocator(params)
+        # in place (speed 0) the surge force is held as firmly as the moments: when pitch and
+        # yaw saturate together (a turn that starts with a pitch correction) the moments-first
+        # allocator would trade them for forward thrust (0.8 N on lancelet_4jet) and the hull
+        # would make way during a turn in place
+        w = default_weights(self.allocator.B)
+        w[0] = w[3:].max()
+        self.allocator_in_place = JetAllocator(params, weights=w)
         self.n_u = len(params.actuators)
         self.n_thr = self.allocator.n
-        self.autopilot = Autopilot(controller or ControllerConfig(), restoring_function(params))
+        self.autopilot = Autopilot(controller or surge_config(params),
+                                   restoring_function(params))
         cap = self.allocator.pure_capacity()
         self.autopilot.limit_outputs(surge=cap.get(0, (0.0, 0.0)) if 0 in cap else None,
                                      pitch=cap.get(4), yaw=cap.get(5))
@@ -101,6 +109,7 @@ class MainControl:
         self._refused = ''
         self._faults: Mapping[str, int] | Sequence[int] = ()
         self._last: tuple | None = None
+        self._X_applied: float | None = None
 
     # ---- inputs between steps ---------------------------------------------------------------
 
@@ -144,6 +153,7 @@ class MainControl:
         self.failsafe.reset()
         self.autopilot.reset()
         self.allocator.reset()
+        self.allocator_in_place.reset()
         self._external = None
         self.mode = 'idle'
 
@@ -183,6 +193,7 @@ class MainControl:
             fs.check_setpoint(now, self._external_stamp)
         tau = np.zeros(6)
         duty = np.zeros(self.n_u)
+        self._X_applied = None
         status = ControlStatus(now=now, mode=self.mode, level=Level.OK, message='ok',
                                failsafe=fs.state, recovery='none', setpoint=None,
                                refused=self._refused)
@@ -218,11 +229,19 @@ class MainControl:
             else:
                 self.autopilot.reset()
                 self.allocator.reset()
+                self.allocator_in_place.reset()
             status.level = Level.ERROR
             status.message = f'{fs.state.reason} ({rec})'
         elif status.refused:
             status.level = Level.WARN
             status.message = f'setpoint refused: {status.refused}'
+        # the speed observer follows every step, so after a manoeuvre or a stop it still
+        # knows which way the hull is going (the pitot cannot tell)
+        if self._X_applied is None:
+            if est_ok:
+                self.autopilot.track_speed(est.speed, dt)
+            self._X_applied = float(tau[0])
+        self.autopilot.note_surge_force(self._X_applied)
         self._last = (duty, tau, status)
         return self._last
 
@@ -252,8 +271,10 @@ class MainControl:
     def _closed_loop(self, setpoint: Setpoint, est: Estimate, dt: float,
                      status: ControlStatus) -> tuple[np.ndarray, np.ndarray]:
         out = self.autopilot.update(setpoint, est, dt)
-        nu_r = np.array([est.speed, 0.0, 0.0, *est.omega])
-        thr_duty, alloc = self.allocator.allocate(out.tau, nu_r)
+        nu_r = np.array([self.autopilot.speed, 0.0, 0.0, *est.omega])
+        allocator = self.allocator_in_place if setpoint.speed == 0.0 else self.allocator
+        thr_duty, alloc = allocator.allocate(out.tau, nu_r)
+        self._X_applied = float(alloc.wrench[0])
         duty = np.zeros(self.n_u)
         duty[:self.n_thr] = thr_duty
         status.thrust = alloc.thrust
@@ -275,3 +296,15 @@ class MainControl:
         V = self.allocator.thrusters.supply_voltage
         return np.array([thr.static_thrust(t, d, V)
                          for t, d in zip(self.allocator.thrusters.thrusters, duty)])
+
+
+def surge_config(params, speed: float = 0.5) -> ControllerConfig:
+    """ControllerConfig with the surge observer's mass (m - X_udot) and quadratic drag
+    (-X(u) / u^2 at `speed`, m/s) from the vehicle's model; the loop gains are the defaults."""
+    import dataclasses
+
+    from lancelet_ros.model.hydrodynamics import HydroModel
+    hydro = HydroModel(params)
+    mass = float(params.mass.m + hydro.M_A[0, 0])
+    drag = -float(hydro.wrench(np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0]))[0]) / speed ** 2
+    return dataclasses.replace(ControllerConfig(), surge_mass=mass, surge_drag=max(drag, 0.0))
