@@ -13,7 +13,12 @@ reversals: `manoeuvre`):
 - `reference_rk4_steps_per_s`: the numpy `Vehicle.derivatives` path with the same RK4;
 - `max_abs_diff_vs_reference`: largest state difference between the fast and the reference
   path over a common 10 s trajectory (must stay <= 1e-9).
-Each timing is the best of `--repeats` runs after a warm-up (numba compiles once, cached).
+- `rk4_steps_per_s_at_surface`: the single-vehicle run started floating at the free surface,
+  where every derivative evaluates the submerged fraction of every strip.
+The other runs start `--depth` (default 200 m) down, where the surface code is skipped, as it
+is for a submerged vehicle. Each timing is the best of `--repeats` runs after a warm-up (numba
+compiles once, cached). CPU figures are wall clock: other work on the machine lowers them
+(`load_average_1min`).
 """
 from __future__ import annotations
 
@@ -44,6 +49,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--reference-steps', type=int, default=1000,
                         help='steps of the reference run and the comparison (default 1000)')
     parser.add_argument('--repeats', type=int, default=3, help='timing repeats (default 3)')
+    parser.add_argument('--depth', type=float, default=200.0,
+                        help='start depth of the CB, m (default 200: far below the surface)')
 
 
 def manoeuvre(v: Vehicle, steps: int, dt: float = DT) -> np.ndarray:
@@ -93,11 +100,15 @@ def run(args) -> dict:
     started = time.perf_counter()
     params = load_vehicle(args.vehicle)
     v = Vehicle(params)
-    x0 = v.initial_state(nu=(0.1, 0, 0, 0, 0, 0))
+    x0 = v.initial_state(position=(0.0, 0.0, -args.depth), nu=(0.1, 0, 0, 0, 0, 0))
 
     U = manoeuvre(v, args.steps)
     v.simulate(x0, U[:10], DT)                                      # compile or load cache
     t_single = _best(lambda: v.simulate(x0, U, DT), args.repeats)
+
+    x_float = v.initial_state(nu=(0.1, 0, 0, 0, 0, 0))
+    n_surf = min(args.steps, 20_000)
+    t_surface = _best(lambda: v.simulate(x_float, U[:n_surf], DT), args.repeats)
 
     n_calls = min(args.steps, 20_000)
 
@@ -131,7 +142,9 @@ def run(args) -> dict:
         'vehicle': params.name,
         'dt_s': DT,
         'hull_strips': len(v.hydro.strip_x),
+        'start_depth_m': args.depth,
         'rk4_steps_per_s': rk4,
+        'rk4_steps_per_s_at_surface': n_surf / t_surface,
         'python_step_calls_per_s': n_calls / t_python,
         'batch_vehicles': args.batch,
         'batch_vehicle_steps_per_s': args.batch * args.batch_steps / t_batch,

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from lancelet_ros.model.hydrodynamics import FASTMATH, hydro_wrench_into_nb, surface_nb
+from lancelet_ros.model.hydrodynamics import hydro_wrench_into_nb, surface_nb
 
 RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR, RB_N = 0, 1, 4, 13, 14, 15, 16, 19
 TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA, TH_KF = 0, 3, 6, 7, 8, 9, 10, 11, 12
@@ -36,7 +36,7 @@ MAX_RATE = 1000.0                 # rad/s
 MAX_DISTANCE = 1.0e6              # m
 
 
-@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+@nb.njit(cache=True, error_model='numpy')
 def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                    xdot, thrust, nu_r, nu_dot, delta, ws):
     """x_dot into `xdot`; also fills thrust (n,), nu_r (6,), nu_dot (6,), delta (n_fin,);
@@ -44,6 +44,19 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
 
     Allocates nothing itself (the batch path runs it millions of times a second).
     """
+    # two compiled copies: the deep one has no free-surface code at all (it halves the cost)
+    if x[2] > packed[5][7, 0]:
+        _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                     xdot, thrust, nu_r, nu_dot, delta, ws, True)
+    else:
+        _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                     xdot, thrust, nu_r, nu_dot, delta, ws, False)
+
+
+@nb.njit(cache=True, error_model='numpy', inline='always')
+def _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                 xdot, thrust, nu_r, nu_dot, delta, ws, near_surface):
+    """derivatives_nb; near_surface False (a constant at each call) leaves the surface out."""
     n_thr = thr.shape[0]
     n_fin = fin_max.shape[0]
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
@@ -137,7 +150,10 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     # free surface: submerged fractions, buoyancy lost and its moment, wave radiation
     ux, uy, uz = R20, R21, R22
     f = ws[6:]
-    surfaced, wet, arm, Fs, Fx = surface_nb(x[2], ux, uy, uz, nu_r, packed[5], f)
+    if near_surface:
+        surfaced, wet, arm, Fs, Fx = surface_nb(x[2], ux, uy, uz, nu_r, packed[5], f)
+    else:
+        surfaced, wet, arm, Fs, Fx = False, 1.0, 0.0, 0.0, 0.0
     tau_h = ws[:6]
     hydro_wrench_into_nb(nu_r, delta, M_A, rb[RB_DRAG], packed, f, wet, surfaced, tau_h)
 
@@ -207,7 +223,7 @@ def workspace(n_state, n_thr, n_fin, n_strip):
             np.empty(n_fin), np.empty(6 + n_strip))
 
 
-@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+@nb.njit(cache=True, error_model='numpy')
 def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
                 K, thrust, nu_r, nu_dot, delta, ws):
     """One RK4 step (zero-order-hold u) into x_new; q renormalised, lag-free levels = duty.
@@ -220,7 +236,7 @@ def rk4_step_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, 
                   K, thrust, nu_r, nu_dot, delta, ws)
 
 
-@nb.njit(cache=True, error_model='numpy', fastmath=FASTMATH)
+@nb.njit(cache=True, error_model='numpy')
 def rk4_finish_nb(x, u, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, x_new,
                   K, thrust, nu_r, nu_dot, delta, ws):
     """rk4_step_nb with k1 = f(x, u) already in K[0] (simulate_nb logs it at each sample)."""

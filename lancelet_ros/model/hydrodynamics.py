@@ -34,7 +34,9 @@ from lancelet_ros.model.hull import HullGeometry
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.surface import FreeSurface
 
-FASTMATH = False
+# numba fast-math subset that keeps inf/nan semantics (the state checks rely on them):
+# reordered sums (so reductions vectorise), fused multiply-add, reciprocals
+FASTMATH = {'reassoc', 'contract', 'arcp'}
 
 # layout of packed[2] (scalars) and of the per-fin rows packed[3] (geometry), packed[4] (coefs)
 _S_KX, _S_KBL, _S_XCP, _S_XCPR, _S_KPP = range(5)
@@ -327,13 +329,13 @@ def surface_nb(z, up0, up1, up2, nu_r, surf, f):
         x = surf[0, i]
         a = np.sqrt(surf[1, i] * (1.0 - ux2) + surf[2, i] * ux2)
         t = min(max(-(z + up0 * x) / a, -1.0), 1.0)
-        s = np.sqrt(1.0 - t * t)
-        fi = 0.5 + (math.asin(t) + t * s) / math.pi
+        s2 = 1.0 - t * t
+        fi = 0.5 + (math.asin(t) + t * np.sqrt(s2)) / math.pi
         f[i] = fi
         g = surf[3, i] * (1.0 - fi)
         dry += g
         arm -= g * surf[4, i]
-        b = surf[6, i] * np.sqrt(2.0 * a * s) * surf[5, i] * s / a
+        b = surf[6, i] * np.sqrt(2.0 * a) * surf[5, i] * s2 / a
         F = -b * (up0 * u + up1 * (v + r * x) + up2 * (w - q * x))
         Fs += F
         Fx += F * x

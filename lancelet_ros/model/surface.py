@@ -15,10 +15,12 @@ Per hull strip i (body x_i, radius R_i, width dx_i, volume V_i = pi R_i^2 dx_i):
   the submerged volume fraction (hydrodynamics.py);
 - wave radiation: a strip piercing the surface radiates waves when it moves vertically, a
   linear damping on its vertical velocity, dF = -b_i (up . V_i) along up, with
-  b_i = C_RAD rho sqrt(g c_i) A_i, A_i = dV_sub/dd = (2/pi) V_i sqrt(1 - t^2) / a_i the strip's
-  waterplane area and c_i = 2 a_i sqrt(1 - t^2) its waterline chord. C_RAD = 0.45 gives a
-  half-submerged circular section about 0.25 of critical damping in heave (with its added
-  mass equal to its displaced mass), the order of Ursell's (1949) semicircle at resonance.
+  b_i = C_RAD rho sqrt(2 g a_i) (2/pi) V_i (1 - t^2) / a_i: at half submergence the strip's
+  waterplane area (2/pi) V_i sqrt(1 - t^2) / a_i times sqrt(g chord); the waterplane factor is
+  squared, (1 - t^2) instead of sqrt(1 - t^2), so that b is smooth (Lipschitz) in depth where
+  the strip just leaves or enters the water. C_RAD = 0.45 gives a half-submerged circular
+  section about 0.25 of critical damping in heave (with its added mass equal to its
+  displaced mass), the order of Ursell's (1949) semicircle at resonance.
   Without it only the quadratic crossflow drag damps a floating hull, so it bobs for minutes.
 
 Not modelled: added mass and C_A near the surface (kept at their deep-water values), the
@@ -73,7 +75,7 @@ class FreeSurface:
         dry = self.w * (1.0 - f)
         wet = 1.0 - float(dry.sum())
         x_B = -float(dry @ self.lever) / wet if wet > 0.0 else 0.0
-        b = self.k_rad * np.sqrt(2.0 * a * s) * self.k_area * s / a
+        b = self.k_rad * np.sqrt(2.0 * a) * self.k_area * (1.0 - t * t) / a
         return f, wet, x_B, b
 
     def radiation(self, nu_r: np.ndarray, up: np.ndarray, b: np.ndarray) -> np.ndarray:
