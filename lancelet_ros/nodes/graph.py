@@ -102,9 +102,9 @@ class _GraphExecutor(SingleThreadedExecutor):
 class _Lockstep:
     """Takes messages and fires timers of the graph's nodes without a wait set.
 
-    `pending` is the FIFO of topics published to since the last delivery; `deliver` takes
-    from the in-graph subscriptions of each (until empty) and runs their callbacks, which may
-    publish again. `fire_timers` runs the ready timers of all nodes in node order.
+    `pending` is the FIFO of topics, one entry per publication since the last delivery;
+    `deliver` takes one message from each in-graph subscription of each entry and runs its
+    callback, which may publish again. `fire_timers` runs the ready timers in node order.
     """
 
     def __init__(self, graph: Graph):
