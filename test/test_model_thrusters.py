@@ -143,3 +143,71 @@ def test_bad_thruster_values_are_named(key, value, words):
     with pytest.raises(VehicleFileError, match=words) as e:
         vehicle_from_dict(bad, source='test.yaml')
     assert 'thrusters.units[2]' in str(e.value) and 'test.yaml' in str(e.value)
+
+
+REMUS = load_vehicle('remus100')
+
+
+def test_propeller_thrust_falls_linearly_with_advance_speed():
+    """K_T linear in J: at full duty T = F_max (1 - u / V_max), by hand from the file's numbers
+    (20 N static, zero_thrust_speed V_max); at a level giving F0, zero thrust at
+    V_max sqrt(F0 / F_max) (the propeller turns at sqrt(F0 / F_max) of full speed)."""
+    prop = REMUS.thrusters[0]
+    F_max, V_max = prop.max_thrust, prop.zero_thrust_speed
+    for u in (0.0, 0.5, 1.0, 1.5):
+        assert thrust(REMUS, 1.0, np.array([u, 0, 0, 0, 0, 0])) == pytest.approx(
+            F_max * (1.0 - u / V_max), rel=1e-12)
+    assert thrust(REMUS, 1.0, np.array([V_max + 0.3, 0, 0, 0, 0, 0])) == 0.0  # never reverses
+    F0 = thrust(REMUS, 0.6)
+    V0 = V_max * math.sqrt(F0 / F_max)
+    assert thrust(REMUS, 0.6, np.array([0.5 * V0, 0, 0, 0, 0, 0])) == pytest.approx(0.5 * F0)
+    # the inverse law returns the duty that gives a thrust at a given inflow
+    ts = ThrusterSet(REMUS)
+    d = ts.duty_for_thrust(np.array([2.0]), u_in=1.0)
+    assert ts.thrust(d, np.array([1.0, 0, 0, 0, 0, 0]))[0] == pytest.approx(2.0, rel=1e-9)
+    # jets keep the momentum law: the lancelet's jet at 1 m/s, by hand from its nozzle area
+    jet = P.thrusters[0]
+    Vj = math.sqrt(jet.max_thrust / (P.fluid.density * jet.nozzle_area))
+    assert thrust(P, 1.0, np.array([1.0, 0, 0, 0, 0, 0])) == pytest.approx(
+        P.fluid.density * jet.nozzle_area * Vj * (Vj - 1.0), rel=1e-12)
+
+
+def test_remus_cruises_at_prestero_speed_at_full_duty():
+    """Full duty, level and neutral: the steady speed is Prestero's 1.5 m/s cruise (5 %), and
+    the thrust there is the axial drag from Myring's formula and the fins' profile drag.
+
+    (Prestero's X_prop = 9.25 N cannot be the thrust at a 1.5 m/s steady state with his own
+    X_uu = -1.62 kg/m, which is 3.65 N of drag; the drag balance is what a steady state is.)
+    """
+    from test_model_physics import myring_X_uu
+    p = REMUS.replace(mass=dataclasses.replace(REMUS.mass, buoyancy=REMUS.mass.m * 9.81,
+                                               buoyancy_offset=0.0))
+    v = Vehicle(p)
+    U = np.zeros((6000, v.n_u))
+    U[:, 0] = 1.0
+    tr = v.simulate(v.initial_state(position=(0.0, 0.0, -50.0)), U, 0.01)       # 60 s
+    u = tr.x[-1, 7]
+    assert abs(tr.nu_dot[-1, 0]) < 1e-5
+    assert u == pytest.approx(1.5, rel=0.05)
+    C_ss = p.hydro.C_ss
+    drag = -(myring_X_uu(p, C_ss) - sum(0.5 * p.fluid.density * f.area * f.C_D0
+                                         for f in p.appendages)) * u * u
+    assert tr.thrust[-1, 0] == pytest.approx(drag, rel=0.01)
+    assert tr.thrust[-1, 0] == pytest.approx(3.65, rel=0.10)
+
+
+def test_propeller_needs_its_zero_thrust_speed_and_jets_refuse_it():
+    with open(vehicle_path('remus100')) as f:
+        doc = yaml.safe_load(f)
+    bad = copy.deepcopy(doc)
+    del bad['thrusters']['units'][0]['zero_thrust_speed']
+    with pytest.raises(VehicleFileError, match=r'units\[0\].zero_thrust_speed. is missing'):
+        vehicle_from_dict(bad, source='test.yaml')
+    bad['thrusters']['units'][0]['zero_thrust_speed'] = -1.0
+    with pytest.raises(VehicleFileError, match='zero_thrust_speed'):
+        vehicle_from_dict(bad, source='test.yaml')
+    with open(vehicle_path('lancelet_4jet')) as f:
+        doc = yaml.safe_load(f)
+    doc['thrusters']['units'][1]['zero_thrust_speed'] = 2.0
+    with pytest.raises(VehicleFileError, match='propellers only'):
+        vehicle_from_dict(doc, source='test.yaml')

@@ -74,7 +74,11 @@ thrusters:
       type: propeller
       position: [-0.73, 0.0, 0.0]      # just aft of the tail cone                  # assumed
       direction: [1.0, 0.0, 0.0]
-      nozzle_area: 1.53e-2    # m^2, 5.5 in propeller disc                          # assumed
+      nozzle_area: 1.53e-2    # m^2, 5.5 in propeller disc (pump power only)           # assumed
+      # inflow law K_T(J) linear: T = F0 (1 - u_in / V0), V0 = zero_thrust_speed sqrt(F0 / 20 N).
+      # One point sets it: full duty (20 N static) cruises at Prestero's 1.5 m/s, where the
+      # thrust equals the axial drag, 1.62 kg/m * 1.5^2 = 3.65 N: 20 (1 - 1.5 / V0) = 3.65.
+      zero_thrust_speed: 1.84 # m/s                                                 # assumed
       time_constant: 0.1      # s                                                   # assumed
       deadband: 0.03          # duty fraction                                       # assumed
       gain: 1.0

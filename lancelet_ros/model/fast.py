@@ -8,7 +8,8 @@ vehicle and, per vehicle, the batch path (lancelet_ros.model.batch):
   M_A (6, 6)       added mass (for C_A, inside the hydrodynamic kernel, and the current term)
   rb (RB_N,)       m, r_G, I_o (row major), W, B, drag_scale, current (ENU), see RB_* below
   thr (n, TH_N)    per thruster: position, direction, reaction torque, deadband, time constant,
-                   gain, (V/V_nom)^2, rho * nozzle area, and per curve the duty remap factor
+                   gain, (V/V_nom)^2, rho A of the inflow law (thrusters.inflow_coefficient),
+                   and per curve the duty remap factor
                    (1 - d0) / (1 - deadband)
   fin_max (n_fin,) saturation of the fin deflection inputs, rad
   curves (n, 2, K, 3) forward [0] and reverse [1] curves: duty, thrust, slope to the next

@@ -7,8 +7,8 @@ Units are SI; body frame FLU with the origin at the centre of buoyancy (DESIGN.m
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -101,6 +101,9 @@ class Thruster:
     nominal_voltage: float           # V; thrust scales with (V / V_nom)^2
     nozzle_area: float               # m^2, outlet area for the momentum inflow correction
     reaction_torque: float           # N m of torque about `direction` per N of thrust
+    # propellers only: the axial inflow (m/s) at which the propeller at full duty makes no
+    # thrust (K_T(J) linear, zero at J0); None for jets, which follow the momentum law
+    zero_thrust_speed: float | None = None
 
     @property
     def max_thrust(self) -> float:
@@ -237,7 +240,15 @@ def _thruster(sec: _Section, defaults: dict) -> Thruster:
         nominal_voltage=merged.number('nominal_voltage', lo=0.0, lo_open=True),
         nozzle_area=merged.number('nozzle_area', lo=0.0, lo_open=True),
         reaction_torque=merged.number('reaction_torque', 0.0),
+        zero_thrust_speed=merged.number('zero_thrust_speed', lo=0.0, lo_open=True,
+                                        optional=True),
     )
+    if t.type == 'propeller' and t.zero_thrust_speed is None:
+        raise merged.fail('zero_thrust_speed', 'is missing: a propeller needs the inflow speed '
+                          '(m/s) at which it makes no thrust at full duty')
+    if t.type == 'jet' and t.zero_thrust_speed is not None:
+        raise merged.fail('zero_thrust_speed', 'is for propellers only (a jet follows the '
+                          'momentum law through nozzle_area)')
     return t
 
 

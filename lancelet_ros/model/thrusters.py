@@ -5,8 +5,13 @@ The law (agreed in the model API, DESIGN.md 3.1.2 and appendix A):
   F0(s) = 0 for |s| <= deadband, else the measured curve (forward for s > 0, reverse for s < 0,
           negative thrust) with its duty axis [d0, 1] remapped onto [deadband, 1],
           times gain, times (V_supply / V_nom)^2
-  inflow by momentum: F0 = rho A_n V_j^2 at rest; T = rho A_n V_j (V_j - u_in), u_in the axial
-          inflow along the thrust, floored at 0; the reduction never reverses the thrust.
+  inflow, jets, by momentum: F0 = rho A_n V_j^2 at rest; T = rho A_n V_j (V_j - u_in), u_in
+          the axial inflow along the thrust, floored at 0; the reduction never reverses it.
+  inflow, propellers: K_T linear in the advance ratio J = u_in / (n D), zero at J0. At a fixed
+          level n ~ sqrt(F0), so T = F0 (1 - u_in / V0) with V0 = V_max sqrt(|F0| / F_max):
+          V_max = `zero_thrust_speed` (full duty, F_max = the forward curve's last thrust).
+          That is T = F0 - sqrt(F0 F_max) u_in / V_max, the momentum law's form with
+          rho A -> F_max / V_max^2 (`inflow_coefficient`), so both share one code path.
 The thruster pushes T * direction at position, plus reaction_torque * T about direction.
 """
 from __future__ import annotations
@@ -59,6 +64,17 @@ def inflow_thrust(F0: float, u_in: float, rho: float, nozzle_area: float) -> flo
     return sign * rho * nozzle_area * Vj * max(Vj - u, 0.0)
 
 
+def inflow_coefficient(t: Thruster, rho: float) -> float:
+    """rho A (kg/m) of the inflow law T = F0 - sqrt(rho A |F0|) u_in (for |F0| >= that loss).
+
+    Jets: rho times the nozzle area (momentum theory); propellers: F_max / V_max^2 with
+    V_max = zero_thrust_speed (K_T linear in J, see the module docstring).
+    """
+    if t.type == 'propeller':
+        return t.max_thrust / t.zero_thrust_speed**2
+    return rho * t.nozzle_area
+
+
 def axial_inflow(t: Thruster, nu_r: np.ndarray) -> float:
     """Water velocity relative to the thruster along its direction (m/s), from nu_r (6,)."""
     v = nu_r[:3] + np.cross(nu_r[3:], t.position)
@@ -75,6 +91,7 @@ class ThrusterSet:
         self.supply_voltage = params.environment.supply_voltage
         self.B = allocation_matrix(self.thrusters)
         self.time_constant = np.array([t.time_constant for t in self.thrusters])
+        self.rA = np.array([inflow_coefficient(t, self.rho) for t in self.thrusters])
 
     def level_rate(self, duty: np.ndarray, s: np.ndarray) -> np.ndarray:
         """s_dot (n,), 1/s; zero for a thruster without lag (its level is the duty itself)."""
@@ -93,7 +110,7 @@ class ThrusterSet:
         out = np.zeros(self.n)
         for i, t in enumerate(self.thrusters):
             F0 = static_thrust(t, level[i], self.supply_voltage)
-            out[i] = inflow_thrust(F0, axial_inflow(t, nu_r), self.rho, t.nozzle_area)
+            out[i] = inflow_thrust(F0, axial_inflow(t, nu_r), 1.0, self.rA[i])
         return out
 
     def wrench(self, T: np.ndarray) -> np.ndarray:
@@ -116,7 +133,7 @@ class ThrusterSet:
                 continue
             sign = 1.0 if T[i] > 0.0 else -1.0
             # invert T = rho A V_j (V_j - u) for V_j, then F0 = rho A V_j^2
-            rA = self.rho * t.nozzle_area
+            rA = self.rA[i]
             u = max(sign * u_in[i], 0.0)
             Vj = 0.5 * (u + np.sqrt(u * u + 4.0 * abs(T[i]) / rA))
             F0 = rA * Vj * Vj

@@ -27,7 +27,7 @@ from lancelet_ros.model.hydrodynamics import HydroModel
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
 from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
-from lancelet_ros.model.thrusters import ThrusterSet
+from lancelet_ros.model.thrusters import ThrusterSet, inflow_coefficient
 
 
 class SimulationError(ValueError):
@@ -210,7 +210,7 @@ def pack(vehicle: Vehicle) -> tuple:
         thr[i, fast.TH_TAU] = t.time_constant
         thr[i, fast.TH_GAIN] = t.gain
         thr[i, fast.TH_VS] = (V / t.nominal_voltage) ** 2
-        thr[i, fast.TH_RA] = p.fluid.density * t.nozzle_area
+        thr[i, fast.TH_RA] = inflow_coefficient(t, p.fluid.density)
         for side, c in enumerate((t.curve_forward, t.curve_reverse)):
             n = len(c)
             n_curve[i, side] = n
