@@ -16,6 +16,7 @@ The thruster pushes T * direction at position, plus reaction_torque * T about di
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -146,6 +147,31 @@ class ThrusterSet:
             d0 = curve[0, 0]
             out[i] = sign * (t.deadband + (c - d0) * (1.0 - t.deadband) / (1.0 - d0))
         return out
+
+
+def pump_readings(params: VehicleParams, level: np.ndarray, max_speed_rpm: float,
+                  efficiency: float) -> tuple[np.ndarray, np.ndarray]:
+    """(speed [rpm], current [A]) per jet at the lagged thruster levels (duty fractions).
+
+    DC motor: speed proportional to the applied voltage level * V_supply, zero inside the
+    deadband (the pump does not turn); scaled so that full duty at the nominal voltage gives
+    `max_speed_rpm` (the model's (V / V_nom)^2 thrust law is this speed squared). Current:
+    the jet's kinetic power flux 0.5 F0 V_j (F0 = rho A_n V_j^2, the static thrust) divided by
+    `efficiency` and the supply voltage; both signed with the level (reverse runs backwards).
+    """
+    V = params.environment.supply_voltage
+    rho = params.fluid.density
+    speed = np.zeros(len(params.thrusters))
+    current = np.zeros(len(params.thrusters))
+    for i, t in enumerate(params.thrusters):
+        s = float(np.clip(level[i], -1.0, 1.0))
+        if abs(s) <= t.deadband:
+            continue
+        speed[i] = max_speed_rpm * s * V / t.nominal_voltage
+        F0 = abs(static_thrust(t, s, V))
+        Vj = math.sqrt(F0 / (rho * t.nozzle_area))
+        current[i] = math.copysign(0.5 * F0 * Vj / (efficiency * V), s)
+    return speed, current
 
 
 def _invert_monotone(curve: np.ndarray, F: float) -> float:

@@ -51,8 +51,8 @@ from lancelet_ros.canbus import Fault, MotorBoardEmulator
 from lancelet_ros.canbus.protocol import FAULT_SIGNALS
 from lancelet_ros.gap.effects import apply_to_params, parse_effects, plant_effects
 from lancelet_ros.model import quaternion as quat
-from lancelet_ros.model.params import VehicleParams, load_vehicle
-from lancelet_ros.model.thrusters import static_thrust
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.model.thrusters import pump_readings
 from lancelet_ros.model.vehicle import SimulationError, Vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
@@ -115,31 +115,6 @@ PARAMS = [
 ]
 
 _HARD_FAULTS = int(Fault.OVERCURRENT | Fault.UNDERVOLTAGE | Fault.OVERTEMPERATURE | Fault.STALL)
-
-
-def pump_readings(params: VehicleParams, level: np.ndarray, max_speed_rpm: float,
-                  efficiency: float) -> tuple[np.ndarray, np.ndarray]:
-    """(speed [rpm], current [A]) per jet at the lagged thruster levels (duty fractions).
-
-    DC motor: speed proportional to the applied voltage level * V_supply, zero inside the
-    deadband (the pump does not turn); scaled so that full duty at the nominal voltage gives
-    `max_speed_rpm` (the model's (V / V_nom)^2 thrust law is this speed squared). Current:
-    the jet's kinetic power flux 0.5 F0 V_j (F0 = rho A_n V_j^2, the static thrust) divided by
-    `efficiency` and the supply voltage; both signed with the level (reverse runs backwards).
-    """
-    V = params.environment.supply_voltage
-    rho = params.fluid.density
-    speed = np.zeros(len(params.thrusters))
-    current = np.zeros(len(params.thrusters))
-    for i, t in enumerate(params.thrusters):
-        s = float(np.clip(level[i], -1.0, 1.0))
-        if abs(s) <= t.deadband:
-            continue
-        speed[i] = max_speed_rpm * s * V / t.nominal_voltage
-        F0 = abs(static_thrust(t, s, V))
-        Vj = math.sqrt(F0 / (rho * t.nozzle_area))
-        current[i] = math.copysign(0.5 * F0 * Vj / (efficiency * V), s)
-    return speed, current
 
 
 def _fill(twist_or_accel: Any, v6: list[float]) -> None:
