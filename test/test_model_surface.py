@@ -10,12 +10,14 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from lancelet_ros.model import quaternion as quat
 from lancelet_ros.model.batch import simulate_batch
 from lancelet_ros.model.integrators import reference_rk4
-from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.model.params import VehicleFileError, load_vehicle, vehicle_from_dict
 from lancelet_ros.model.vehicle import Vehicle
+from lancelet_ros.paths import vehicle_path
 
 P4 = load_vehicle('lancelet_4jet')
 REMUS = load_vehicle('remus100')
@@ -168,3 +170,23 @@ def test_surfacing_trajectory_fast_equals_reference_and_batch():
     X = simulate_batch(plist, x0, U, dt)
     assert np.max(np.abs(X[0] - tr.x)) <= 1e-12
     assert np.max(np.abs(X[1] - Vehicle(plist[1]).simulate(x0, U, dt).x)) <= 1e-12
+
+
+def test_appendage_volume_adds_to_the_buoyancy_when_the_file_gives_none():
+    """Each appendage's optional `volume` displaces water: B = rho g (V_hull + sum volumes);
+    a file that states its buoyancy keeps it."""
+    fins = tuple(dataclasses.replace(a, volume=2.0e-5) for a in REMUS.appendages)
+    free = REMUS.replace(mass=dataclasses.replace(REMUS.mass, buoyancy=None))
+    V_hull = Vehicle(free).hydro.geometry.volume
+    rho_g = REMUS.fluid.density * REMUS.fluid.gravity
+    assert Vehicle(free).B == pytest.approx(rho_g * V_hull, rel=1e-12)
+    assert Vehicle(free.replace(appendages=fins)).B == pytest.approx(
+        rho_g * (V_hull + 4 * 2.0e-5), rel=1e-12)
+    assert Vehicle(REMUS.replace(appendages=fins)).B == REMUS.mass.buoyancy
+    with open(vehicle_path('remus100')) as f:
+        doc = yaml.safe_load(f)
+    doc['appendages'][0]['volume'] = 1.0e-5
+    assert vehicle_from_dict(doc).appendages[0].volume == 1.0e-5
+    doc['appendages'][0]['volume'] = -1.0e-5
+    with pytest.raises(VehicleFileError, match=r'appendages\[0\].volume'):
+        vehicle_from_dict(doc)

@@ -27,7 +27,8 @@ import numpy as np
 from lancelet_ros.model.hydrodynamics import hydro_wrench_into_nb, surface_nb
 
 RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR, RB_N = 0, 1, 4, 13, 14, 15, 16, 19
-TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA, TH_KF = 0, 3, 6, 7, 8, 9, 10, 11, 12
+TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA = 0, 3, 6, 7, 8, 9, 10, 11
+TH_KF = 12
 TH_N = 14                         # TH_KF + 1 is the reverse curve's factor
 N_BASE = 13                       # position 3, quaternion 4, nu 6
 

@@ -84,6 +84,7 @@ class Appendage:
     actuator: str | None             # deflection input that turns it about span_axis, or None
     deflection_sign: float           # +1 or -1: how the input maps to a rotation about span_axis
     max_deflection: float            # rad
+    volume: float = 0.0              # m^3 displaced (adds to the buoyancy when it is not given)
 
 
 @dataclass(frozen=True)
@@ -274,6 +275,7 @@ def _appendage(sec: _Section) -> Appendage:
         actuator=sec.text('actuator', None),
         deflection_sign=sec.number('deflection_sign', 1.0, lo=-1.0, hi=1.0),
         max_deflection=sec.number('max_deflection', 0.0, lo=0.0, hi=math.pi / 2),
+        volume=sec.number('volume', 0.0, lo=0.0),
     )
 
 

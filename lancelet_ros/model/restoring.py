@@ -22,7 +22,8 @@ def displaced_volume(params: VehicleParams) -> float | None:
 
 
 def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:
-    """(W, B) in N: W = m g; B = the file's buoyancy, else rho V g; plus buoyancy_offset."""
+    """(W, B) in N: W = m g; B = the file's buoyancy, else rho (V_hull + the appendages'
+    volumes) g; plus buoyancy_offset."""
     g = params.fluid.gravity
     W = params.mass.m * g
     if params.mass.buoyancy is not None:
@@ -30,7 +31,8 @@ def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:
     else:
         V = displaced_volume(params)
         # until the hull volume is known the vehicle is taken as neutrally buoyant
-        B = W if V is None else params.fluid.density * V * g
+        V_app = sum(a.volume for a in params.appendages)
+        B = W if V is None else params.fluid.density * (V + V_app) * g
     return W, B + params.mass.buoyancy_offset
 
 

@@ -35,7 +35,7 @@ def allocation_matrix(thrusters: Sequence[Thruster]) -> np.ndarray:
 
 
 def curve_duty(s_abs: float, deadband: float, d0: float) -> float:
-    """The curve's duty for a commanded |s| > deadband: [deadband, 1] maps linearly onto [d0, 1]."""
+    """The curve's duty for a commanded |s| > deadband: [deadband, 1] maps onto [d0, 1]."""
     return d0 + (s_abs - deadband) * (1.0 - d0) / (1.0 - deadband)
 
 
