@@ -167,3 +167,31 @@ def test_observer_refuses_bad_parameters(bad):
     kw = {'mass': 1.0, 'drag': 0.3, **bad}
     with pytest.raises(ValueError):
         SurgeObserver(**kw)
+
+
+# ---- 2. a smooth hold on noisy estimates ----------------------------------------------------
+
+def test_depth_and_heading_hold_is_smooth_on_sensor_noise(params, vehicle):
+    """Dive from 0.2 m to 1 m at 0.3 m/s, heading 30 degrees, on the sensor chain's estimates
+    (2 mm of static-pressure depth noise, the depth filter's ~6 mm/s rate noise, 0.02 m/s
+    pitot noise, gyro quantisation). From 45 s on the hold is as good as on truth (within 3 cm,
+    heading within 1 degree) and the pumps are not chattering: each jet's duty standard
+    deviation stays under 0.1 (it was 0.12 to 0.27 with the derivative on the raw depth rate
+    and a 4 N/(m/s) speed loop), and the top and bottom jets, which carry the pitch couple,
+    reverse less than once every two seconds (they reversed about twice a second)."""
+    mc = MainControl(params)
+    x = vehicle.initial_state(position=(0.0, 0.0, -0.2))
+    target = math.radians(30.0)
+    rows = _run(vehicle, mc, x, lambda t: Setpoint(depth=1.0, heading=target, speed=0.3),
+                70.0, Sensed(params, vehicle, seed=0))
+    hold = [r for r in rows if r[0] >= 45.0]
+    depth = np.array([-r[1][2] for r in hold])
+    heading = np.array([heading_pitch(quat.to_rotation_matrix(r[1][3:7]))[0] for r in hold])
+    duty = np.array([r[2] for r in hold])
+    seconds = hold[-1][0] - hold[0][0]
+    assert np.all(np.abs(depth - 1.0) < 0.03)
+    assert np.all(np.abs(wrap_angle(heading - target)) < math.radians(1.0))
+    assert np.all(duty.std(axis=0) < 0.1), duty.std(axis=0)
+    reversals = (np.diff(np.sign(duty), axis=0) != 0).sum(axis=0) / seconds
+    top, bottom = (params.actuators.index(n) for n in ('jet1', 'jet3'))
+    assert reversals[top] < 0.5 and reversals[bottom] < 0.5, reversals

@@ -116,6 +116,12 @@ class ControllerConfig:
     depth_pitch_limit: float = math.radians(30.0)
     depth_i_limit: float = math.radians(30.0)
     depth_min_speed: float = 0.05        # m/s: below it the depth integral is frozen
+    # low-passes of the derivative terms' measurements (0: none). The depth filter's rate has
+    # ~6 mm/s of noise from 2 mm of static-pressure noise: times depth_kd and pitch_kp it was
+    # most of the pitch-moment noise (top/bottom duty std 0.15 in a 1 m hold); the gyro's
+    # 1e-3 rad/s resolution steps drive the heading D term
+    depth_rate_tau: float = 0.5          # s, depth rate in the depth loop
+    rate_tau: float = 0.05               # s, body rates in the pitch, heading and roll loops
     # heading loop
     heading_kp: float = 0.437
     heading_ki: float = 0.262
@@ -123,9 +129,12 @@ class ControllerConfig:
     heading_i_limit: float = 0.02        # N m
     heading_fade_start: float = math.radians(60.0)   # |pitch| where the heading loop fades out
     heading_fade_end: float = math.radians(80.0)     # |pitch| beyond which only damping is left
-    # speed loop: force per m/s of speed error
-    speed_kp: float = 4.0
-    speed_ki: float = 1.0
+    # speed loop: force per m/s of speed error. Gentle on purpose: the pitot speed has 0.02 m/s
+    # of noise at cruise and the 4-jet's drag is 0.09 N at 0.5 m/s, so 4 N/(m/s) made 0.1 N of
+    # surge noise that flipped the side jets through their dead band several times a second;
+    # the drag feedforward (main_control.surge_config: the model's -X_uu) does the steady part
+    speed_kp: float = 1.0
+    speed_ki: float = 0.3
     speed_i_limit: float = 2.0           # N
     drag_feedforward: float = 0.0        # N/(m/s)^2: X = c u_ref |u_ref| (0: integral does it)
     # signed speed (SurgeObserver): surge model and where the pitot stops meaning anything
@@ -136,6 +145,7 @@ class ControllerConfig:
     #                                      26 Pa, 0.23 m/s), not speed
     speed_correction_tau: float = 0.3    # s: the model follows the pitot's magnitude
     brake_margin: float = 1.2            # braking impulse at speed 0: this times m |u|
+    brake_kp: float = 4.0                # N/(m/s): braking force at speed 0
     stop_speed: float = 0.03             # m/s: at speed 0, braking ends below it (the model's
     #                                      speed: the pitot cannot see it)
     # roll damping (used only where the layout makes a roll moment)
@@ -281,6 +291,8 @@ class Autopilot:
                                             c.speed_correction_tau)
         self._X_next = 0.0                 # N, the surge force acting over the coming step
         self._brake: float | None = None   # N s of braking left at speed 0 (None: not braking)
+        self._depth_rate: float | None = None   # m/s, low-passed for the depth derivative
+        self._rates: np.ndarray | None = None     # rad/s, low-passed body rates (D terms)
 
     def _pitch_error(self, R: np.ndarray, pitch_cmd: float) -> float:
         """Angle (rad) about body y from the nose to the commanded nose direction.
@@ -314,6 +326,8 @@ class Autopilot:
         """Forget the loops' states (integrals, ramps); the speed observer keeps tracking."""
         self._heading_memory = None
         self._brake = None
+        self._depth_rate = None
+        self._rates = None
         for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):
             p.reset()
         for r in (self.pitch_ref, self.heading_ref, self.depth_ref):
@@ -342,7 +356,7 @@ class Autopilot:
         u_hat = self.track_speed(est.speed, dt)
         R = est.R
         heading, pitch, horizontal = heading_pitch(R)
-        p_rate, q_rate, r_rate = (float(v) for v in est.omega)
+        p_rate, q_rate, r_rate = self._filtered_rates(est.omega, dt)
         tau = np.zeros(6)
         errors = {}
         lo, hi = math.cos(c.heading_fade_end), math.cos(c.heading_fade_start)
@@ -362,12 +376,13 @@ class Autopilot:
             # flying backwards reverses the pitch-to-depth-rate sign
             sign = -1.0 if u_hat < -c.depth_min_speed else 1.0
             pitch_cmd = sign * self.depth_pid.update(
-                e_d, dt, error_rate=d_ref_rate - est.depth_rate,
+                e_d, dt, error_rate=d_ref_rate - self._filtered_depth_rate(est.depth_rate, dt),
                 integrate=abs(u_hat) >= c.depth_min_speed)
             self.pitch_ref.reset(pitch_cmd)
         else:
             self.depth_pid.reset()
             self.depth_ref.reset()
+            self._depth_rate = None
             if setpoint.pitch is not None:
                 if self.pitch_ref.value is None:
                     self.pitch_ref.reset(pitch)
@@ -426,6 +441,23 @@ class Autopilot:
         return ControlOutput(tau=tau, pitch_command=pitch_cmd, heading_command=heading_cmd,
                              heading_weight=weight, errors=errors)
 
+    def _filtered_rates(self, omega: np.ndarray, dt: float) -> tuple[float, float, float]:
+        tau = self.config.rate_tau
+        w = np.asarray(omega, dtype=float)
+        if self._rates is None or tau <= 0.0 or not np.all(np.isfinite(self._rates)):
+            self._rates = w.copy()
+        else:
+            self._rates = self._rates + (1.0 - math.exp(-dt / tau)) * (w - self._rates)
+        return float(self._rates[0]), float(self._rates[1]), float(self._rates[2])
+
+    def _filtered_depth_rate(self, rate: float, dt: float) -> float:
+        tau = self.config.depth_rate_tau
+        if self._depth_rate is None or tau <= 0.0:
+            self._depth_rate = float(rate)
+        else:
+            self._depth_rate += (1.0 - math.exp(-dt / tau)) * (float(rate) - self._depth_rate)
+        return self._depth_rate
+
     def _stop(self, u_hat: float, dt: float) -> float:
         """Surge force (N) for speed 0: no demand, except a braking impulse against the
         speed the observer has, at most brake_margin times the momentum m |u| it had when
@@ -436,7 +468,7 @@ class Autopilot:
         if abs(u_hat) <= c.stop_speed or self._brake <= 0.0:
             self._brake = 0.0          # done: it does not start again until a speed is asked
             return 0.0
-        X = -c.speed_kp * u_hat
+        X = -c.brake_kp * u_hat
         X = min(max(X, self.speed_pid.out_min), self.speed_pid.out_max)
         X = math.copysign(min(abs(X), self._brake / dt), X)
         self._brake -= abs(X) * dt

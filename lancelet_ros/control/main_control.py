@@ -300,11 +300,14 @@ class MainControl:
 
 def surge_config(params, speed: float = 0.5) -> ControllerConfig:
     """ControllerConfig with the surge observer's mass (m - X_udot) and quadratic drag
-    (-X(u) / u^2 at `speed`, m/s) from the vehicle's model; the loop gains are the defaults."""
+    (-X(u) / u^2 at `speed`, m/s) from the vehicle's model, the same drag as the speed loop's
+    feedforward; the loop gains are the defaults."""
     import dataclasses
 
     from lancelet_ros.model.hydrodynamics import HydroModel
     hydro = HydroModel(params)
     mass = float(params.mass.m + hydro.M_A[0, 0])
     drag = -float(hydro.wrench(np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0]))[0]) / speed ** 2
-    return dataclasses.replace(ControllerConfig(), surge_mass=mass, surge_drag=max(drag, 0.0))
+    drag = max(drag, 0.0)
+    return dataclasses.replace(ControllerConfig(), surge_mass=mass, surge_drag=drag,
+                               drag_feedforward=drag)
