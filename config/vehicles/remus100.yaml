@@ -83,7 +83,7 @@ thrusters:
       deadband: 0.03          # duty fraction                                       # assumed
       gain: 1.0
       nominal_voltage: 30.0   # V                                                   # assumed
-      reaction_torque: -0.0587   # N m per N: Prestero K_prop / X_prop = -0.543 / 9.25
+      reaction_torque: -0.1407   # N m per N: Prestero K_prop / X_prop = -0.543 / 3.86
       curve:                  # duty -> static thrust, N                           # assumed
         forward: [[0.03, 0.0], [0.2, 1.0], [0.4, 3.6], [0.6, 7.8], [0.8, 13.5], [1.0, 20.0]]  # assumed
         reverse: [[0.03, 0.0], [0.2, 0.5], [0.4, 1.8], [0.6, 3.9], [0.8, 6.8], [1.0, 10.0]]   # assumed
