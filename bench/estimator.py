@@ -1,11 +1,22 @@
 """Attitude estimators on identical synthetic IMU data from the thesis manoeuvres.
 
-`lancelet bench estimator [--seed N] [--repeats K] [--rate HZ]` runs this project's
-complementary filter (`lancelet`), ahrs' Complementary and Madgwick filters and imufusion's Ahrs
-on the same readings, made by lancelet_ros.sensors with the default MEMS noise of
-lancelet_4jet.yaml from a kinematic trajectory (`synthetic_trajectory`: rest, surge accelerate
-and decelerate, turn in place 180 degrees, pitch in place to vertical and back, a dive, with a
-small roll and pitch sway throughout). Swap that one function for plant trajectories later.
+`lancelet bench estimator [--seed N] [--repeats K] [--trajectories A,B,..]` runs this
+project's complementary filter (`lancelet`), ahrs' Complementary and Madgwick filters and
+imufusion's Ahrs on the same readings, made by lancelet_ros.sensors with the default MEMS noise
+of lancelet_4jet.yaml from several true trajectories (TRAJECTORIES):
+- `synthetic`: kinematic (`synthetic_trajectory`): rest, surge accelerate and decelerate, turn
+  in place 180 degrees, pitch in place to vertical and back, a dive, with a small roll and
+  pitch sway throughout. Smooth, single-axis, starts with 5 s at rest;
+- `mission`: the plant (`lancelet_ros.trials.runner.run_trial`) flying the default mission
+  (config/missions/default.yaml) through the main control loop (control.main_control), closed
+  over the true state: what `lancelet sim` flies, from the surface, moving from the first
+  second (sustained pitch while diving, sustained accelerations, long turns, thrust lag);
+- `surge`, `turn_in_place`, `pitch_in_place`, `dive`, `zigzag`: the plant on the built-in
+  open-loop field-trial manoeuvres (control.maneuvers), each starting under way at 2 m.
+The plant trajectories come from the 100 Hz truth log; their body accelerations nu_dot are
+central differences of nu (the thrust lags make nu smooth, so this is exact to ~1e-4 m/s^2).
+The headline RMS pools every sample of every trajectory (and repeat); `by_trajectory` breaks
+it down.
 
 Frames, so that the comparison is fair: body FLU, earth ENU here. ahrs' filters work in an
 earth frame with z up and x along the horizontal magnetic field, i.e. NWU for this field (their
@@ -18,7 +29,7 @@ initial attitude from the first accelerometer and magnetometer sample as ours (T
 Errors: the error rotation q_true^-1 (x) q_est. Where |pitch| < 60 degrees it is reported as
 wrapped ZYX Euler differences; near vertical, where Euler angles are singular, as the error
 rotation's components in body axes (x for roll, y for pitch, z for yaw). RMS over every sample
-after the first `settle` seconds (all filters initialise there). `us_per_update` is wall time per
+after the first `settle` seconds of each trajectory (all filters initialise there). `us_per_update` is wall time per
 sample through each filter's per-sample Python API (ahrs' Complementary has only a batch API).
 """
 from __future__ import annotations
@@ -29,6 +40,7 @@ import time
 import numpy as np
 import yaml
 
+from lancelet_ros.control.maneuvers import Maneuver
 from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_attitude
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.paths import vehicle_path
@@ -51,7 +63,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--repeats', type=int, default=3,
                         help='noise realisations averaged (RMS over all), default 3')
     parser.add_argument('--vehicle', default='lancelet_4jet', help='vehicle file for the '
-                        'sensor specs (default lancelet_4jet)')
+                        'sensor specs and the plant (default lancelet_4jet)')
+    parser.add_argument('--trajectories', default=','.join(TRAJECTORIES),
+                        help=f'comma-separated subset of {", ".join(TRAJECTORIES)} '
+                        '(default: all)')
 
 
 def _smooth(t: np.ndarray, t0: float, t1: float):
@@ -124,6 +139,59 @@ def synthetic_trajectory(rate: float = 100.0, yaw0: float = 0.3) -> dict:
     alpha = np.gradient(omega, t, axis=0)
     nu_dot = np.column_stack([du, 0 * t, 0 * t, alpha])
     return {'t': t, 'eta': eta, 'nu': nu, 'nu_r': nu.copy(), 'nu_dot': nu_dot}
+
+
+class _MissionManeuver(Maneuver):
+    """The main control loop flying a mission, as a run_trial manoeuvre (closed over the true
+    state, which run_trial hands it as the estimate)."""
+
+    name = 'mission'
+    initial_depth = 0.0            # lancelet sim starts at the surface
+
+    def __init__(self, params, mission: str = 'default', duration: float = 400.0):
+        from lancelet_ros.control.main_control import MainControl
+        from lancelet_ros.control.mission import load_mission
+        self.control = MainControl(params, load_mission(mission, params=params))
+        super().__init__(params, duration)
+
+    def __call__(self, t: float, est) -> np.ndarray:
+        from lancelet_ros.control.setpoint import Estimate
+        e = Estimate(stamp=t, depth=est.depth, depth_rate=est.depth_rate, q=est.q,
+                     omega=est.nu[3:6], speed=float(est.nu[0]))
+        duty, _, status = self.control.update(t, e)
+        self._enter(t, status.segment or status.mode)
+        self.done = status.mode in ('done', 'aborted', 'failsafe')
+        return duty
+
+
+def plant_trajectory(name: str, vehicle: str = 'lancelet_4jet', seed: int = 0) -> dict:
+    """True motion of the plant (run_trial, 100 Hz) on a built-in manoeuvre or 'mission' (the
+    default mission through the main control loop): same keys as synthetic_trajectory."""
+    from lancelet_ros.model.params import load_vehicle
+    from lancelet_ros.trials.runner import run_trial
+    params = load_vehicle(vehicle)
+    man = _MissionManeuver(params) if name == 'mission' else name
+    tr = run_trial(params, man, seed=seed, rate=100.0).truth
+    t = tr['t']
+    q = Q.normalize(np.column_stack([tr['qw'], tr['qx'], tr['qy'], tr['qz']]))
+    eta = np.column_stack([tr['x'], tr['y'], tr['z'], q])
+    nu = np.column_stack([tr[c] for c in ('u', 'v', 'w', 'p', 'q', 'r')])
+    nu_dot = np.gradient(nu, t, axis=0)
+    return {'t': t, 'eta': eta, 'nu': nu, 'nu_r': nu.copy(), 'nu_dot': nu_dot}
+
+
+PLANT_TRAJECTORIES = ('mission', 'surge', 'turn_in_place', 'pitch_in_place', 'dive', 'zigzag')
+TRAJECTORIES = ('synthetic',) + PLANT_TRAJECTORIES
+
+
+def trajectory(name: str, vehicle: str = 'lancelet_4jet') -> dict:
+    """One of TRAJECTORIES by name."""
+    if name == 'synthetic':
+        return synthetic_trajectory()
+    if name in PLANT_TRAJECTORIES:
+        return plant_trajectory(name, vehicle)
+    raise ValueError(f'--trajectories: unknown trajectory {name!r}; known: '
+                     f'{", ".join(TRAJECTORIES)}')
 
 
 def imu_readings(traj: dict, vehicle: dict, seed: int) -> dict:
@@ -239,39 +307,62 @@ def load_vehicle_dict(name: str) -> dict:
         return yaml.safe_load(f)
 
 
+def _rms(e: np.ndarray) -> list[float]:
+    return [float(x) for x in np.sqrt(np.mean(e * e, axis=0))]
+
+
 def run(args) -> dict:
-    vehicle = load_vehicle_dict(getattr(args, 'vehicle', 'lancelet_4jet'))
+    vname = getattr(args, 'vehicle', 'lancelet_4jet')
+    vehicle = load_vehicle_dict(vname)
     repeats = int(getattr(args, 'repeats', 3))
     if repeats < 1:
         raise ValueError(f'--repeats must be >= 1, got {repeats}')
-    traj = synthetic_trajectory()
-    errs: dict[str, list] = {k: [] for k in FILTERS}
+    names = [n.strip() for n in str(getattr(args, 'trajectories', 'synthetic')).split(',')
+             if n.strip()]
+    if not names:
+        raise ValueError('--trajectories: give at least one trajectory')
+    trajs = {n: trajectory(n, vname) for n in names}
+    errs: dict[str, dict[str, list]] = {k: {n: [] for n in names} for k in FILTERS}
     us: dict[str, list] = {k: [] for k in FILTERS}
-    for k in range(repeats):
-        data = imu_readings(traj, vehicle, int(args.seed) + k)
-        keep = data['t'] >= SETTLE
-        for name, fn in FILTERS.items():
-            q, t_us = fn(data)
-            errs[name].append(attitude_errors(data['q_true'][keep], q[keep]))
-            us[name].append(t_us)
-        seg_t = data['t'][keep]
+    seg_t = None
+    for tname, traj in trajs.items():
+        for k in range(repeats):
+            data = imu_readings(traj, vehicle, int(args.seed) + k)
+            keep = data['t'] - data['t'][0] >= SETTLE
+            for name, fn in FILTERS.items():
+                q, t_us = fn(data)
+                errs[name][tname].append(attitude_errors(data['q_true'][keep], q[keep]))
+                us[name].append(t_us)
+            if tname == 'synthetic':
+                seg_t = data['t'][keep]
     out = {}
     for name in FILTERS:
-        e = np.degrees(np.concatenate(errs[name]))
-        rms = np.sqrt(np.mean(e * e, axis=0))
-        tt = np.tile(seg_t, repeats)
-        per = {}
-        for seg, (a, b) in SEGMENTS.items():
-            sel = (tt >= a) & (tt < b)
-            if np.any(sel):
-                per[seg] = [round(float(x), 3) for x in np.sqrt(np.mean(e[sel] ** 2, axis=0))]
-        out[name] = {'rms_roll_deg': round(float(rms[0]), 4),
-                     'rms_pitch_deg': round(float(rms[1]), 4),
-                     'rms_yaw_deg': round(float(rms[2]), 4),
-                     'max_abs_error_deg': round(float(np.abs(e).max()), 3),
-                     'rms_by_manoeuvre_deg': per,
+        e_all = np.degrees(np.concatenate([x for n in names for x in errs[name][n]]))
+        rms = _rms(e_all)
+        by = {}
+        for n in names:
+            r = _rms(np.degrees(np.concatenate(errs[name][n])))
+            by[n] = {'rms_roll_deg': round(r[0], 4), 'rms_pitch_deg': round(r[1], 4),
+                     'rms_yaw_deg': round(r[2], 4)}
+        out[name] = {'rms_roll_deg': round(rms[0], 4),
+                     'rms_pitch_deg': round(rms[1], 4),
+                     'rms_yaw_deg': round(rms[2], 4),
+                     'max_abs_error_deg': round(float(np.abs(e_all).max()), 3),
+                     'by_trajectory': by,
                      'us_per_update': round(float(np.median(us[name])), 2)}
+        if seg_t is not None:
+            # the synthetic trajectory's manoeuvres, one by one
+            e = np.degrees(np.concatenate(errs[name]['synthetic']))
+            tt = np.tile(seg_t, repeats)
+            per = {}
+            for seg, (a, b) in SEGMENTS.items():
+                sel = (tt >= a) & (tt < b)
+                if np.any(sel):
+                    per[seg] = [round(x, 3) for x in _rms(e[sel])]
+            out[name]['rms_by_manoeuvre_deg'] = per
     return {'filters': out,
-            'data': {'duration_s': DURATION, 'imu_rate_hz': 1.0 / data['dt'],
-                     'repeats': repeats, 'seed': int(args.seed), 'settle_s': SETTLE,
+            'data': {'trajectories': {n: round(float(tr['t'][-1] - tr['t'][0]), 2)
+                                      for n, tr in trajs.items()},
+                     'imu_rate_hz': 1.0 / data['dt'], 'repeats': repeats,
+                     'seed': int(args.seed), 'settle_s': SETTLE,
                      'vehicle': vehicle.get('name', '?')}}
