@@ -191,3 +191,49 @@ def test_initial_attitude_from_one_sample_at_any_attitude():
         assert error_deg(q_true, initial_attitude(a, m, B_ENU)) < 1e-6
     with pytest.raises(ValueError, match='accel'):
         initial_attitude([0.0, 0.0, 0.0], None)
+
+
+@pytest.fixture(scope='module')
+def mission_trajectory():
+    # the default mission as `lancelet sim` flies it (main control loop on the offline plant,
+    # from the surface, moving from the first second)
+    from lancelet_ros.bench.estimator import plant_trajectory
+    return plant_trajectory('mission')
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_closed_loop_mission_learns_the_true_bias_and_meets_the_bounds(vehicle,
+                                                                       mission_trajectory,
+                                                                       seed):
+    from lancelet_ros.bench.estimator import SETTLE, attitude_errors, imu_readings
+    d = imu_readings(mission_trajectory, vehicle, seed)
+    q, b = complementary_batch(d['gyro'], d['accel'], d['mag'], d['dt'], gravity=d['g'],
+                               mag_reference=d['B'])
+    keep = d['t'] >= SETTLE
+    rms = np.degrees(np.sqrt(np.mean(attitude_errors(d['q_true'][keep], q[keep]) ** 2,
+                                     axis=0)))
+    # the bounds: 1 degree RMS roll and pitch, 3 degrees yaw
+    assert rms[0] < 1.0 and rms[1] < 1.0 and rms[2] < 3.0, rms
+    # vehicle file turn-on bias 2, -1, 1.5 mrad/s (its random walk adds ~0.2 mrad/s in 90 s);
+    # a start-up that stores the dive as a bias ends 5 to 10 mrad/s off
+    b_true = np.array(vehicle['sensors']['gyro']['bias'])
+    assert np.all(np.abs(b[-1] - b_true) < 1.0e-3), b[-1]
+
+
+def test_start_up_boost_ends_when_the_vehicle_moves(vehicle):
+    # at rest the boost runs for startup_time; a hull that pitches from the first sample
+    # gets none (the boosted integral would store the motion as a bias)
+    n = int(5 * RATE)
+    q_rest = np.tile(Q.from_euler(0.0, 0.0, 0.5), (n, 1))
+    g, a, m = imu(vehicle, q_rest, np.zeros((n, 3)), seed=7)
+    f = new_filter()
+    f.update_batch(g[:100], a[:100], m[:100], DT)
+    assert f.startup_active
+    f.update_batch(g[100:], a[100:], m[100:], DT)
+    assert not f.startup_active                    # startup_time (3 s) is over
+    w = np.tile([0.0, 0.3, 0.0], (n, 1))
+    q_pitch = constant_rate(q_rest[0], [0.0, 0.3, 0.0], n)
+    g, a, m = imu(vehicle, q_pitch, w, seed=8)
+    f = new_filter()
+    f.update_batch(g[:50], a[:50], m[:50], DT)
+    assert not f.startup_active

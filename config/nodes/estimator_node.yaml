@@ -20,6 +20,8 @@ estimator_node:
     startup_time: 3.0
     # gain boost factor during start-up (1)
     startup_gain: 10.0
+    # start-up boost only at rest: body rate above this (rad/s) ends it
+    rest_rate: 0.2
     # largest gyro bias estimate (rad/s)
     bias_limit: 0.1
     # depth filter: white vertical acceleration spectral density ((m/s^2)^2/Hz)

@@ -17,11 +17,23 @@ tilts the estimate. What is better than imu_tools' filter:
   |a| - g alone this sees accelerations at right angles to gravity (a surge when level), which
   barely change |a|. If the gate keeps rejecting for `recovery_time` s (the estimate itself may
   be wrong) it is overridden until the two agree again, as in Madgwick's revised AHRS;
-- gyro bias: integral action (`ki`, with anti-windup: learnt only while the correction error
-  is under 0.05 rad), boosted with the gains during start-up, which therefore expects the
-  vehicle not to manoeuvre hard in its first `startup_time` seconds (switched on at rest);
+- gyro bias: integral action (`ki`). Anti-windup: nothing is learnt until the estimate has
+  first come within 0.05 rad of the references, its tilt within the gate's lower bound
+  (a large initial error is removed by the
+  proportional term, not stored as a false bias); after that the error fed to the integral is
+  saturated at 0.05 rad, so learning never stops (a plain "learn only while the error is
+  small" gate locks a wrong bias in as soon as the error it causes, b_err / k, exceeds the
+  gate: 5 mrad/s through kp_mag = 0.1 1/s);
 - start-up: initial attitude from one accelerometer + magnetometer sample (TRIAD, valid at any
-  attitude), then `startup_gain` times the gains for `startup_time` s.
+  attitude), then `startup_gain` times the gains (ki by its square) for `startup_time` s, but
+  only while the vehicle is at rest: the low-passed (0.2 s) gyro rate |omega - b| under
+  `rest_rate` and the low-passed apparent linear acceleration under the gate's lower bound
+  (until the estimate has first been level to within that bound, | |a| - g | instead). The first sign of
+  motion ends the start-up for good. Why: the boosted integral (100 ki) learns within a
+  second whatever the references say; a vehicle that starts its mission at once (dive from
+  the surface, pitching at 0.3 rad/s while the hull settles in the water) would store that
+  motion as a bias of ~10 mrad/s, several times the true one, and the proportional loop would
+  then hold a 1-6 degree error for a minute.
 Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate.
 
 `ComplementaryFilter.update` is the per-sample API (nodes); `update_batch` and
@@ -40,10 +52,14 @@ except ImportError:          # pragma: no cover - numba is pinned in requirement
     numba = None
 
 # parameter tuple layout (floats, so one compiled kernel serves every setting)
-_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY = range(12)
-_BIAS_ERROR_MAX = 0.05      # rad: above this correction error the bias is not integrated
-# state tuple: qw qx qy qz bx by bz t_run t_rejected initialised
-_N_STATE = 10
+(_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY,
+ _P_RR) = range(13)
+_N_P = 13
+_BIAS_ERROR_MAX = 0.05      # rad: alignment threshold, and saturation of the integrated error
+_REST_TAU = 0.2             # s: low-pass of the rest detector's rate and |a| - g
+# state tuple: qw qx qy qz bx by bz t_run t_rejected initialised,
+#              rate_lp (rad/s) lin_lp (g) startup_over (0/1) aligned (0/1) levelled (0/1)
+_N_STATE = 15
 
 
 def _quat_from_matrix(r00, r01, r02, r10, r11, r12, r20, r21, r22):
@@ -99,7 +115,7 @@ def _triad(ax, ay, az, mx, my, mz, hx, hy, use_mag):
 
 def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     """One filter step: state tuple s, measurements (rad/s, m/s^2, any field unit), dt (s)."""
-    qw, qx, qy, qz, bx, by, bz, t_run, t_rej, init = s
+    qw, qx, qy, qz, bx, by, bz, t_run, t_rej, init, w_lp, a_lp, st_over, aligned, levelled = s
     acc_ok = (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
               and ax * ax + ay * ay + az * az > 0.0)
     mag_ok = (math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz)
@@ -108,24 +124,39 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
         if not acc_ok:
             return s
         qw, qx, qy, qz = _triad(ax, ay, az, mx, my, mz, p[_P_HX], p[_P_HY], mag_ok)
-        return (qw, qx, qy, qz, bx, by, bz, 0.0, 0.0, 1.0)
+        return (qw, qx, qy, qz, bx, by, bz, 0.0, 0.0, 1.0, w_lp, a_lp, st_over, aligned,
+                levelled)
     if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
         gx, gy, gz = bx, by, bz                  # no gyro sample: hold the attitude
     if not (dt > 0.0):
         return s
-    startup = t_run < p[_P_ST]
-    boost = p[_P_SG] if startup else 1.0
     # estimated up in body axes: third row of R
     vx = 2.0 * (qx * qz - qw * qy)
     vy = 2.0 * (qy * qz + qw * qx)
     vz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    g = p[_P_G]
+    lin, an = 0.0, 1.0
+    if acc_ok:
+        an = math.sqrt(ax * ax + ay * ay + az * az)
+        lx, ly, lz = ax - g * vx, ay - g * vy, az - g * vz
+        lin = math.sqrt(lx * lx + ly * ly + lz * lz) / g      # apparent linear acceleration, g
+    # rest detector (start-up only, module doc): low-passed |omega - b| and linear acceleration;
+    # until the estimate has been levelled (tilt error under the gate's lower bound) it cannot
+    # say what is linear acceleration, so | |a| - g | stands in for it
+    k_lp = min(1.0, dt / _REST_TAU)
+    rx_, ry_, rz_ = gx - bx, gy - by, gz - bz
+    w_lp += k_lp * (math.sqrt(rx_ * rx_ + ry_ * ry_ + rz_ * rz_) - w_lp)
+    if acc_ok:
+        if levelled == 0.0 and lin < p[_P_LO]:
+            levelled = 1.0
+        a_lp += k_lp * ((lin if levelled != 0.0 else abs(an / g - 1.0)) - a_lp)
+    if t_run >= p[_P_ST] or w_lp > p[_P_RR] or a_lp > p[_P_LO]:
+        st_over = 1.0
+    startup = st_over == 0.0
+    boost = p[_P_SG] if startup else 1.0
     eax = eay = eaz = 0.0
     wa = 0.0
     if acc_ok:
-        an = math.sqrt(ax * ax + ay * ay + az * az)
-        g = p[_P_G]
-        lx, ly, lz = ax - g * vx, ay - g * vy, az - g * vz
-        lin = math.sqrt(lx * lx + ly * ly + lz * lz) / g      # apparent linear acceleration, g
         lo, hi = p[_P_LO], p[_P_HI]
         if lin <= lo:
             wa = 1.0
@@ -159,13 +190,16 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     ex = wa * eax + wm * emx
     ey = wa * eay + wm * emy
     ez = wa * eaz + wm * emz
-    # anti-windup: learn the bias only in the small-error (linear) regime, so a large initial
-    # error is removed by the proportional term and not stored as a false bias
-    if ex * ex + ey * ey + ez * ez < _BIAS_ERROR_MAX * _BIAS_ERROR_MAX:
+    # anti-windup (module doc): wait for the first alignment, then saturate the error
+    en = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if en < _BIAS_ERROR_MAX and levelled != 0.0:
+        aligned = 1.0
+    if aligned != 0.0:
+        sat = 1.0 if en <= _BIAS_ERROR_MAX else _BIAS_ERROR_MAX / en
         bl = p[_P_BL]
-        bx = min(bl, max(-bl, bx - ki * ex * dt))
-        by = min(bl, max(-bl, by - ki * ey * dt))
-        bz = min(bl, max(-bl, bz - ki * ez * dt))
+        bx = min(bl, max(-bl, bx - ki * sat * ex * dt))
+        by = min(bl, max(-bl, by - ki * sat * ey * dt))
+        bz = min(bl, max(-bl, bz - ki * sat * ez * dt))
     wx = gx - bx + ka * eax + km * emx
     wy = gy - by + ka * eay + km * emy
     wz = gz - bz + ka * eaz + km * emz
@@ -182,7 +216,11 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     ny = qw * dy - qx * dz + qy * dw + qz * dx
     nz = qw * dz + qx * dy - qy * dx + qz * dw
     n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    return (nw / n, nx / n, ny / n, nz / n, bx, by, bz, t_run + dt, t_rej, 1.0)
+    # the start-up time counts from the first alignment, so a boosted integral that learnt
+    # during a large initial transient has the whole start-up to unlearn it
+    t_run = t_run + dt if aligned != 0.0 else 0.0
+    return (nw / n, nx / n, ny / n, nz / n, bx, by, bz, t_run, t_rej, 1.0, w_lp, a_lp,
+            st_over, aligned, levelled)
 
 
 def _batch_py(s, gyro, accel, mag, dt, p):
@@ -238,7 +276,8 @@ class ComplementaryFilter:
     """Attitude (body FLU -> ENU quaternion, scalar first) from gyro, accelerometer, magnetometer.
 
     Gains: `kp_acc`, `kp_mag` (1/s), `ki` (1/s^2, bias); `acc_gate` = (lo, hi) in g;
-    `recovery_time`, `startup_time` (s); `startup_gain` (factor); `bias_limit` (rad/s);
+    `recovery_time`, `startup_time` (s); `startup_gain` (factor); `rest_rate` (rad/s: above
+    it the vehicle is moving and the start-up boost ends); `bias_limit` (rad/s);
     `gravity` (m/s^2); `mag_reference`: the earth field (ENU), of which only the horizontal
     direction is used (default north).
     """
@@ -246,14 +285,14 @@ class ComplementaryFilter:
     def __init__(self, kp_acc: float = 0.25, kp_mag: float = 0.1, ki: float = 0.01,
                  acc_gate: tuple[float, float] = (0.01, 0.03), recovery_time: float = 10.0,
                  startup_time: float = 3.0, startup_gain: float = 10.0,
-                 bias_limit: float = 0.1, gravity: float = 9.81,
+                 rest_rate: float = 0.2, bias_limit: float = 0.1, gravity: float = 9.81,
                  mag_reference: np.ndarray | None = None, q0: np.ndarray | None = None,
                  jit: bool = True):
-        self._p = [0.0] * 12
+        self._p = [0.0] * _N_P
         self.set_gains(kp_acc, kp_mag, ki)
         self.set_acc_gate(*acc_gate)
         self.recovery_time = recovery_time
-        self.set_startup(startup_time, startup_gain)
+        self.set_startup(startup_time, startup_gain, rest_rate)
         self.bias_limit = bias_limit
         self.gravity = gravity
         self.set_mag_reference([0.0, 1.0, 0.0] if mag_reference is None else mag_reference)
@@ -271,9 +310,12 @@ class ComplementaryFilter:
         hi = _check('acc_gate upper bound', hi, lo=lo, lo_open=True)
         self._p[_P_LO], self._p[_P_HI] = lo, hi
 
-    def set_startup(self, startup_time: float, startup_gain: float) -> None:
-        self._p[_P_ST] = _check('startup_time', startup_time)
-        self._p[_P_SG] = _check('startup_gain', startup_gain, lo=1.0)
+    def set_startup(self, startup_time: float, startup_gain: float,
+                    rest_rate: float | None = None) -> None:
+        st, sg = _check('startup_time', startup_time), _check('startup_gain', startup_gain, lo=1.0)
+        rr = self._p[_P_RR] if rest_rate is None else _check('rest_rate', rest_rate,
+                                                              lo_open=True)
+        self._p[_P_ST], self._p[_P_SG], self._p[_P_RR] = st, sg, rr
 
     def set_mag_reference(self, B_enu: np.ndarray) -> None:
         B = np.asarray(B_enu, dtype=float)
@@ -298,6 +340,15 @@ class ComplementaryFilter:
     @property
     def acc_gate(self) -> tuple[float, float]:
         return self._p[_P_LO], self._p[_P_HI]
+
+    @property
+    def rest_rate(self) -> float:
+        return self._p[_P_RR]
+
+    @property
+    def startup_active(self) -> bool:
+        """True while the start-up boost is on (initialised, at rest, within startup_time)."""
+        return self.initialised and self._s[12] == 0.0
 
     @property
     def recovery_time(self) -> float:
@@ -330,12 +381,13 @@ class ComplementaryFilter:
         if b.shape != (3,) or not np.all(np.isfinite(b)):
             raise ValueError(f'bias must be 3 finite rad/s values, got {bias!r}')
         if q0 is None:
-            self._s = (1.0, 0.0, 0.0, 0.0, *map(float, b), 0.0, 0.0, 0.0)
+            self._s = (1.0, 0.0, 0.0, 0.0, *map(float, b), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                       0.0)
             return
         q = np.asarray(q0, dtype=float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1) > 1e-6:
             raise ValueError(f'q0 must be a unit quaternion [w, x, y, z], got {q0!r}')
-        self._s = (*map(float, q), *map(float, b), 0.0, 0.0, 1.0)
+        self._s = (*map(float, q), *map(float, b), 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     @property
     def initialised(self) -> bool:

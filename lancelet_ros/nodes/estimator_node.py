@@ -96,6 +96,9 @@ PARAMS = [
               read_only=True),
     ParamSpec('startup_gain', _default(ComplementaryFilter, 'startup_gain'),
               'gain boost factor during start-up (1)', range=(1.0, 1000.0), read_only=True),
+    ParamSpec('rest_rate', _default(ComplementaryFilter, 'rest_rate'),
+              'start-up boost only at rest: body rate above this (rad/s) ends it',
+              range=(1e-4, 10.0), read_only=True),
     ParamSpec('bias_limit', _default(ComplementaryFilter, 'bias_limit'),
               'largest gyro bias estimate (rad/s)', range=(1e-6, 10.0)),
     ParamSpec('depth_accel_psd', _default(DepthFilter, 'accel_psd'),
@@ -203,7 +206,8 @@ class EstimatorNode(Node):
                 kp_acc=p['kp_acc'], kp_mag=p['kp_mag'], ki=p['ki'],
                 acc_gate=(p['acc_gate_low'], p['acc_gate_high']),
                 recovery_time=p['recovery_time'], startup_time=p['startup_time'],
-                startup_gain=p['startup_gain'], bias_limit=p['bias_limit'],
+                startup_gain=p['startup_gain'], rest_rate=p['rest_rate'],
+                bias_limit=p['bias_limit'],
                 gravity=fluid.gravity, mag_reference=env.magnetic_field)
         except ValueError as e:
             raise ValueError(f'estimator_node: vehicle {vehicle.source}: {e}') from e
