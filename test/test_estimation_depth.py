@@ -114,3 +114,15 @@ def test_pitot_speed_with_port_heights_and_smoothing():
     assert s.update(np.nan, p_s, 0.02, q) == u                 # NaN holds the last value
     with pytest.raises(ValueError, match='tau'):
         PitotSpeed(RHO, G, r_pitot, r_static, tau=-1.0)
+
+
+def test_pitot_speed_uncertainty_grows_towards_zero_speed():
+    s = PitotSpeed(RHO, G, [0.23, 0.0, 0.0], [0.08, 0.0, 0.035])
+    sigma_dp = 26.0                    # Pa: 1 degree of tilt across the ports' 0.15 m
+    at_rest, slow, cruise = (s.stddev(sigma_dp, u) for u in (0.0, 0.3, 1.0))
+    # at rest the sqrt turns sigma_dp into V0 = sqrt(2 sigma_dp / rho) = 0.23 m/s: half of it
+    assert at_rest == pytest.approx(0.5 * np.sqrt(2 * sigma_dp / RHO), rel=1e-9)
+    assert at_rest > slow > cruise
+    # far from zero, dV = d(dp) / (rho V)
+    assert cruise == pytest.approx(sigma_dp / RHO, rel=1e-9)
+    assert s.stddev(sigma_dp) == np.inf          # no reading yet

@@ -36,7 +36,7 @@ estimator_node:
     tilt_stddev: 0.0175
     # orientation covariance: yaw standard deviation reported (rad; 3 degrees, the benchmark bound)
     yaw_stddev: 0.0524
-    # pitot surge speed standard deviation (m/s)
+    # pitot surge speed model error (m/s), combined with the pressure-noise and tilt part that grows near zero speed
     speed_stddev: 0.05
     # prior standard deviation of the body sway and heave speed (m/s)
     lateral_speed_stddev: 0.3

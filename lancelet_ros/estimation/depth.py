@@ -18,7 +18,6 @@ from filterpy.kalman import KalmanFilter
 
 from lancelet_ros.sensors.pressure import depth_from_static, speed_from_pitot
 
-
 INITIAL_RATE_STD = 0.02     # m/s, depth-rate prior at start-up (the vehicle starts at rest)
 
 
@@ -132,7 +131,9 @@ class PitotSpeed:
     """Speed through the water (m/s) from pitot and static pressure, low-passed.
 
     The ports' height difference is removed with the attitude; `tau` (s) is the time constant of
-    a first-order smoothing (0: none); NaN readings hold the last value.
+    a first-order smoothing (0: none); NaN readings hold the last value. The speed is UNSIGNED
+    (a sqrt: flow from behind reads 0), and `stddev` gives its uncertainty, which grows near
+    zero speed.
     """
 
     def __init__(self, rho: float, gravity: float, r_pitot: np.ndarray, r_static: np.ndarray,
@@ -143,6 +144,19 @@ class PitotSpeed:
         self.r_pitot = np.asarray(r_pitot, dtype=float)
         self.r_static = np.asarray(r_static, dtype=float)
         self.u = math.nan
+
+    def stddev(self, sigma_dp: float, u: float | None = None) -> float:
+        """Standard deviation (m/s) of the speed for a differential-pressure error sigma_dp (Pa).
+
+        dV = d(dp) / (rho V) far from zero; near zero the sqrt makes any dp error up to
+        sigma_dp read as V0 = sqrt(2 sigma_dp / rho), so V is floored at V0: the uncertainty
+        is sigma_dp / (rho max(V, V0)), largest (V0 / 2) at rest.
+        """
+        u = self.u if u is None else u
+        if not math.isfinite(u):
+            return math.inf
+        v0 = math.sqrt(2.0 * sigma_dp / self.rho)
+        return sigma_dp / (self.rho * max(abs(u), v0)) if sigma_dp > 0.0 else 0.0
 
     def update(self, p_total: float, p_static: float, dt: float,
                q: np.ndarray | None = None) -> float:

@@ -27,6 +27,12 @@ and static samples of the same stamp (`PitotSpeed`).
   [u_pitot, 0, -depth_rate]; nose up it is [-depth_rate, 0, 0]: the vertical surfacing
   is seen by the pressure filter, not by a pitot port that reads only forward flow.
   Hence `depth_rate = -(R twist.linear)_z` and `speed = twist.linear.x`: `decode_estimate`.
+- The pitot speed is UNSIGNED (sqrt of a pressure difference: going astern reads ~0), and its
+  variance in twist.covariance[0] is not fixed: speed_stddev (model error) combined with
+  `PitotSpeed.stddev` of the differential-pressure error, which is the two ports' smoothed
+  noise and the hydrostatic error of their height difference under the tilt uncertainty
+  (rho g |dx| tilt_stddev: 26 Pa, the dynamic pressure of 0.23 m/s on lancelet_4jet). It
+  grows as the speed falls (~0.1 m/s at rest, ~0.09 m/s at 0.3 m/s).
 - A stale input (older than its timeout relative to the IMU stamp) gives NaN in what it feeds
   (depth: position.z and twist.linear; pitot: twist.linear), so a consumer cannot mistake an
   old value for a current one.
@@ -118,7 +124,8 @@ PARAMS = [
               range=(1e-6, math.pi)),
     ParamSpec('yaw_stddev', 0.0524, 'orientation covariance: yaw standard deviation '
               'reported (rad; 3 degrees, the benchmark bound)', range=(1e-6, math.pi)),
-    ParamSpec('speed_stddev', 0.05, 'pitot surge speed standard deviation (m/s)',
+    ParamSpec('speed_stddev', 0.05, 'pitot surge speed model error (m/s), combined with the '
+              'pressure-noise and tilt part that grows near zero speed',
               range=(1e-4, 10.0)),
     ParamSpec('lateral_speed_stddev', 0.3, 'prior standard deviation of the body sway and heave '
               'speed (m/s)', range=(1e-4, 10.0)),
@@ -222,6 +229,18 @@ class EstimatorNode(Node):
                                     spec['pitot_port']['position'],
                                     spec['static_port']['position'], tau=p['speed_tau'])
         self.has_mag = 'magnetometer' in spec
+        self.sigma_dp = math.nan
+        if self.speed is not None:
+            # differential-pressure error (Pa): white noise of both ports through the
+            # first-order smoothing (equivalent bandwidth 1 / (4 tau)), and the port height
+            # difference mis-removed by a tilt error of tilt_stddev
+            ps, pp = spec['static_port'], spec['pitot_port']
+            white = math.hypot(float(ps['noise_density']), float(pp['noise_density']))
+            bw = 0.5 * float(pp['rate']) if p['speed_tau'] == 0.0 else \
+                min(0.5 * float(pp['rate']), 1.0 / (4.0 * p['speed_tau']))
+            dx = np.asarray(pp['position'], float) - np.asarray(ps['position'], float)
+            tilt = fluid.density * fluid.gravity * math.hypot(dx[0], dx[2]) * p['tilt_stddev']
+            self.sigma_dp = math.hypot(white * math.sqrt(bw), tilt)
 
         self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='main_board')
         self.rates = {t: self.diag.add_frequency(t, float(spec[_SENSOR_OF[t]]['rate']))
@@ -418,8 +437,9 @@ class EstimatorNode(Node):
             o.pose.pose.position.z = math.nan
             pose_cov[2, 2] = UNKNOWN_VARIANCE
         if depth_ok and speed_ok:
+            u_std = math.hypot(self.p['speed_stddev'], self.speed.stddev(self.sigma_dp))
             v, Pv = body_velocity(self.speed.u, self.depth.depth_rate, q, P[1, 1],
-                                  self.p['speed_stddev'], self.p['lateral_speed_stddev'])
+                                  u_std, self.p['lateral_speed_stddev'])
         else:
             v, Pv = np.full(3, math.nan), UNKNOWN_VARIANCE * np.eye(3)
         twist_cov[:3, :3] = Pv
