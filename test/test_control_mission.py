@@ -33,8 +33,13 @@ def test_default_mission_shows_the_lancelet(params):
     assert kinds[0] == ('dive', 'setpoint') and m.segments[0].setpoint.depth == 1.0
     turn = next(s for s in m.segments if s.name == 'turn_in_place')
     assert turn.heading_change == pytest.approx(math.pi) and turn.setpoint.speed == 0.0
-    assert [s.maneuver for s in m.segments if s.kind == 'maneuver'] == ['surge',
-                                                                         'pitch_in_place']
+    # the surge is closed loop (the open-loop field-trial surge dives the finless hull: it
+    # stays a manoeuvre for `lancelet trial`), faster than the cruise, depth and heading held
+    surge = next(s for s in m.segments if s.name == 'surge')
+    cruise = m.segments[0].setpoint.speed
+    assert surge.kind == 'setpoint' and surge.setpoint.speed > 2.0 * cruise
+    assert surge.setpoint.depth == 1.0 and surge.heading_change == 0.0
+    assert [s.maneuver for s in m.segments if s.kind == 'maneuver'] == ['pitch_in_place']
 
 
 def _one(seg, **extra):

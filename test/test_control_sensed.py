@@ -195,3 +195,31 @@ def test_depth_and_heading_hold_is_smooth_on_sensor_noise(params, vehicle):
     reversals = (np.diff(np.sign(duty), axis=0) != 0).sum(axis=0) / seconds
     top, bottom = (params.actuators.index(n) for n in ('jet1', 'jet3'))
     assert reversals[top] < 0.5 and reversals[bottom] < 0.5, reversals
+
+
+# ---- 3. the default mission's closed-loop surge ---------------------------------------------
+
+def test_default_mission_surge_holds_depth_and_heading(params, vehicle):
+    """The default mission's surge and slow-down setpoints after a cruise at 1 m, on the
+    sensor chain: the speed reaches its setpoint (within 0.05 m/s) and comes back to the
+    cruise, while the depth stays within 0.12 m of 1 m (the open-loop surge dived 1.5 m, the
+    Munk moment of the finless hull growing with u^2) and the heading within 2 degrees."""
+    from lancelet_ros.control.mission import load_mission
+    m = {s.name: s for s in load_mission('default', params=params).segments}
+    surge, slow = m['surge'], m['slow_down']
+    mc = MainControl(params)
+    x = vehicle.initial_state(position=(0.0, 0.0, -1.0), rpy=(0.0, 0.2, 0.0),
+                              nu=(0.3, 0, 0, 0, 0, 0))
+    t1 = 15.0 + surge.duration
+
+    def schedule(t):
+        seg = m['hold_heading'] if t < 15.0 else surge if t < t1 else slow
+        return Setpoint(depth=seg.setpoint.depth, heading=0.0, speed=seg.setpoint.speed)
+    rows = _run(vehicle, mc, x, schedule, t1 + 25.0, Sensed(params, vehicle, seed=1))
+    after = [r for r in rows if r[0] >= 15.0]
+    depth = np.array([-r[1][2] for r in after])
+    heading = np.array([heading_pitch(quat.to_rotation_matrix(r[1][3:7]))[0] for r in after])
+    assert np.all(np.abs(depth - 1.0) < 0.12), (depth.min(), depth.max())
+    assert np.all(np.abs(wrap_angle(heading)) < math.radians(2.0))
+    assert abs(rows[round(t1 / DT) - 1][1][7] - surge.setpoint.speed) < 0.05
+    assert abs(rows[-1][1][7] - slow.setpoint.speed) < 0.05

@@ -3,8 +3,10 @@
 # (REP-103 FLU/ENU), so -90 is nose up vertical; heading is ENU yaw, counter-clockwise from east.
 name: default
 description: >-
-  Dive to 1 m and hold it on a heading, turn in place 180 degrees, surge and brake, recover
-  the depth, then pitch in place nose up and climb vertically to the surface.
+  Dive to 1 m and hold it on a heading, turn in place 180 degrees, recover the depth, surge
+  to 0.65 m/s and back to 0.3 m/s with depth and heading held, then pitch in place nose up
+  and climb vertically to the surface. (The field trial's open-loop surge is
+  `lancelet trial --maneuver surge`.)
 segments:
   - name: dive                        # depth through pitch: the jets only push along the hull
     setpoint: {depth: 1.0, heading_deg: 0.0, speed: 0.3}
@@ -21,12 +23,13 @@ segments:
     setpoint: {depth: 1.0, heading_change_deg: 0.0, speed: 0.3}
     until: {depth_within: 0.1, for: 3.0}
     timeout: 60
-  - name: surge                       # the field trial's open-loop surge: accelerate, brake
-    maneuver: {name: surge, duration: 15}
-  - name: settle
+  - name: surge                       # closed loop: speed step up, depth and heading held
+    setpoint: {depth: 1.0, heading_change_deg: 0.0, speed: 0.65}
+    duration: 20                      # the reference ramps up in 5.5 s (Munk moment)
+  - name: slow_down                   # and back down to cruise (the speed loop brakes)
     setpoint: {depth: 1.0, heading_change_deg: 0.0, speed: 0.3}
-    until: {depth_within: 0.1, for: 3.0}
-    timeout: 60
+    until: {speed_within: 0.05, depth_within: 0.05, for: 3.0}
+    timeout: 30
   - name: pitch_in_place_and_surface  # nose up in place, then all jets forward to the surface
     maneuver: {name: pitch_in_place, duration: 60}
   - name: surfaced

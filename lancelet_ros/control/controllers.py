@@ -155,6 +155,11 @@ class ControllerConfig:
     max_pitch_rate: float = math.radians(30.0)       # rad/s
     max_heading_rate: float = math.radians(30.0)     # rad/s
     max_depth_rate: float = 0.1                      # m/s (0.3 m/s cruise at 20 degrees)
+    max_speed_sq_rate: float = 0.06                  # (m/s)^2/s on u_ref |u_ref|: a speed
+    #                                                  step ramps so the pitch loop keeps up
+    #                                                  with the Munk moment, which grows with
+    #                                                  u^2 (0.3 -> 0.65 m/s in 5.5 s; from
+    #                                                  rest to 0.3 m/s in 1.5 s)
     # output limits (N, N m); the allocator saturates anyway, these bound the integrators
     max_surge_force: float = 4.6
     min_surge_force: float = -2.76
@@ -285,6 +290,7 @@ class Autopilot:
         self.pitch_ref = RateLimiter(c.max_pitch_rate)
         self.heading_ref = RateLimiter(c.max_heading_rate, wrap=True)
         self.depth_ref = RateLimiter(c.max_depth_rate)
+        self.speed_ref = RateLimiter(c.max_speed_sq_rate)     # on u_ref |u_ref|
         self._heading_memory: float | None = None
         # the signed speed outlives a controller reset (it is the vehicle's, not the loop's)
         self.speed_observer = SurgeObserver(c.surge_mass, c.surge_drag, c.pitot_floor,
@@ -330,7 +336,7 @@ class Autopilot:
         self._rates = None
         for p in (self.pitch_pid, self.depth_pid, self.heading_pid, self.speed_pid):
             p.reset()
-        for r in (self.pitch_ref, self.heading_ref, self.depth_ref):
+        for r in (self.pitch_ref, self.heading_ref, self.depth_ref, self.speed_ref):
             r.reset()
 
     @property
@@ -422,12 +428,18 @@ class Autopilot:
         # speed through the water by common thrust, on the signed speed
         if setpoint.speed is not None and setpoint.speed != 0.0:
             self._brake = None
-            e_u = setpoint.speed - u_hat
-            errors['speed'] = e_u
-            ff = c.drag_feedforward * setpoint.speed * abs(setpoint.speed)
+            if self.speed_ref.value is None:
+                u0 = min(max(u_hat, min(setpoint.speed, 0.0)), max(setpoint.speed, 0.0))
+                self.speed_ref.reset(u0 * abs(u0))
+            q_ref = self.speed_ref.update(setpoint.speed * abs(setpoint.speed), dt)
+            u_ref = math.copysign(math.sqrt(abs(q_ref)), q_ref)
+            e_u = u_ref - u_hat
+            errors['speed'] = setpoint.speed - u_hat
+            ff = c.drag_feedforward * u_ref * abs(u_ref)
             tau[0] = self.speed_pid.update(e_u, dt, error_rate=0.0, feedforward=ff)
         else:
             self.speed_pid.reset()
+            self.speed_ref.reset()
             if setpoint.speed is not None:
                 errors['speed'] = -u_hat
                 tau[0] = self._stop(u_hat, dt)
