@@ -223,3 +223,21 @@ def test_default_mission_surge_holds_depth_and_heading(params, vehicle):
     assert np.all(np.abs(wrap_angle(heading)) < math.radians(2.0))
     assert abs(rows[round(t1 / DT) - 1][1][7] - surge.setpoint.speed) < 0.05
     assert abs(rows[-1][1][7] - slow.setpoint.speed) < 0.05
+
+
+# ---- 4. an open-loop manoeuvre inside a mission sees the signed speed -----------------------
+
+def test_surge_manoeuvre_in_a_mission_brakes_and_stops(params, vehicle):
+    """The field trial's open-loop surge inside a mission brakes until u is gone; on the
+    sensor chain's pitot speed (rectified noise keeps it above the 0.03 m/s it waits for) it
+    would brake for the rest of the manoeuvre and back away at 0.4 m/s. With the observer's
+    signed speed it stops braking at rest: the hull never backs up faster than 0.1 m/s."""
+    from lancelet_ros.control.mission import mission_from_dict
+    m = mission_from_dict({'name': 'surge_trial', 'segments': [
+        {'name': 'surge', 'maneuver': {'name': 'surge', 'duration': 20}}]}, params=params)
+    mc = MainControl(params, m)
+    x = vehicle.initial_state(position=(0.0, 0.0, -2.0))
+    rows = _run(vehicle, mc, x, lambda t: None, 20.0, Sensed(params, vehicle, seed=2))
+    u = np.array([r[1][7] for r in rows])
+    assert u.max() > 0.2                                 # it did surge
+    assert u.min() > -0.1, f'backed up at {-u.min():.2f} m/s'

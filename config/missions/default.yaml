@@ -32,6 +32,7 @@ segments:
     timeout: 30
   - name: pitch_in_place_and_surface  # nose up in place, then all jets forward to the surface
     maneuver: {name: pitch_in_place, duration: 60}
-  - name: surfaced
+  - name: surfaced                    # motors off; done once it floats at the surface
     setpoint: {}
-    duration: 2
+    until: {depth_above: 0.15, for: 3.0}
+    timeout: 30

@@ -198,6 +198,8 @@ class SurgeObserver:
     down to the floor if it is faster (the reading still bounds a forward speed). The
     correction never changes the sign: only the force can push the speed through zero, and a
     zero reading (the wake of a hull going backwards) is taken for what it is, no information.
+    While the force brakes a speed below twice the floor there is no correction at all: the
+    model alone carries the speed through zero.
     """
 
     def __init__(self, mass: float, drag: float, floor: float = 0.15, tau: float = 0.3):
@@ -222,6 +224,11 @@ class SurgeObserver:
         u = (u + dt * X / self.mass) / (1.0 + dt * self.drag * abs(u) / self.mass)
         a = 1.0 - math.exp(-dt / self.tau)
         V = abs(measured) if math.isfinite(measured) else math.nan
+        if X * u < 0.0 and abs(u) < 2.0 * self.floor:
+            # braking near zero: the reading is no guide through the sign change (a pitot
+            # backing up reads its bias, 0.2 m/s on the sensor chain), the force is
+            self.u_model = self.u = u
+            return u
         if V > self.floor:
             # a forward prior at exactly zero: a torpedo hull is normally going forward
             signed = math.copysign(V, u) if u != 0.0 else V

@@ -253,7 +253,7 @@ class MainControl:
             status.setpoint = self._external
             return self._external, None
         if self.mode == 'mission':
-            step = self.runner.update(now, est)
+            step = self.runner.update(now, est, speed=self.autopilot.speed)
             status.segment, status.segment_index = step.segment, step.index
             if step.kind in ('done', 'aborted'):
                 self.mode = step.kind

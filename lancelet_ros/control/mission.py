@@ -321,7 +321,10 @@ class MissionRunner:
                 return False
         return True
 
-    def update(self, now: float, est: Estimate) -> MissionStep:
+    def update(self, now: float, est: Estimate, speed: float | None = None) -> MissionStep:
+        """The step at `now`; `speed` (m/s, signed, e.g. the autopilot's SurgeObserver) is
+        what a manoeuvre sees as u: a pitot's est.speed cannot go negative, so the surge
+        trial's brake, which waits for u to reach zero, would reverse for ever on it."""
         segs = self.mission.segments
         if self.index < 0:
             self._start(0, now, est)
@@ -359,7 +362,8 @@ class MissionRunner:
         if seg.kind == 'maneuver':
             from lancelet_ros.control.maneuvers import Estimate as ManeuverEstimate
             from lancelet_ros.model import quaternion as quat
-            nu = np.array([est.speed, 0.0, 0.0, *est.omega])
+            u = est.speed if speed is None or not math.isfinite(speed) else float(speed)
+            nu = np.array([u, 0.0, 0.0, *est.omega])
             m_est = ManeuverEstimate(t=now, depth=est.depth, q=est.q, rpy=quat.to_euler(est.q),
                                      nu=nu)
             duty = np.asarray(self._maneuver(elapsed, m_est), dtype=float)
