@@ -51,16 +51,13 @@ at half the rate, when the estimator stops). Without it the timer alone runs the
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, UInt8MultiArray
@@ -76,6 +73,7 @@ from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.estimator_node import decode_estimate
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.paths import vehicle_path
 
 NODE_NAME = 'main_control_node'
@@ -135,10 +133,6 @@ PARAMS = [
 ]
 
 
-def _error(node: Node, name: str, value: Any, why: str) -> ValueError:
-    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
-
-
 class MainControlNode(Node):
     """The control loop; see the module docstring.
 
@@ -154,7 +148,7 @@ class MainControlNode(Node):
         self.params = vehicle if vehicle is not None else self._load_vehicle()
         self.mission = mission if mission is not None else self._load_mission()
         if p['max_depth'] <= p['setpoint_max_depth']:
-            raise _error(self, 'max_depth', p['max_depth'], 'must be deeper than '
+            raise param_error(self, 'max_depth', p['max_depth'], 'must be deeper than '
                          f'setpoint_max_depth ({p["setpoint_max_depth"]} m): a valid setpoint '
                          'would trip the depth limit')
         try:
@@ -229,7 +223,7 @@ class MainControlNode(Node):
         try:
             return load_vehicle(vehicle_path(self.p['vehicle']))
         except (OSError, ValueError) as e:
-            raise _error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') from e
+            raise param_error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') from e
 
     def _load_mission(self) -> Mission | None:
         if not self.p['mission']:
@@ -237,7 +231,7 @@ class MainControlNode(Node):
         try:
             return load_mission(self.p['mission'], params=self.params)
         except (OSError, ValueError) as e:
-            raise _error(self, 'mission', self.p['mission'], f'cannot be loaded: {e}') from e
+            raise param_error(self, 'mission', self.p['mission'], f'cannot be loaded: {e}') from e
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -413,22 +407,7 @@ class MainControlNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args)
-    try:
-        node = MainControlNode()
-    except ValueError as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(e))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(MainControlNode, args)
 
 
 if __name__ == '__main__':

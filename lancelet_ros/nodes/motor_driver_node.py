@@ -31,24 +31,21 @@ duty message the driver sends zero duty. All times are the node clock (sim time 
 """
 from __future__ import annotations
 
-import math
-import os
 import sys
 from typing import Any
 
-import can
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt8MultiArray
 
-from lancelet_ros.canbus import Fault, MotorDriver, Protocol, ReconnectingBus
+from lancelet_ros.canbus import Fault, MotorDriver
 from lancelet_ros.canbus.protocol import FRAME_ERROR_KINDS
 from lancelet_ros.model.params import load_vehicle
 from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.can_link import CAN_PARAMS, RPM_TO_RAD_S, load_protocol, open_can_bus
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.nodes.simtime import now_stamp
 from lancelet_ros.paths import vehicle_path
 
@@ -60,28 +57,6 @@ FAULTS_TOPIC = 'motor/faults'
 HARD_FAULTS = Fault.OVERCURRENT | Fault.UNDERVOLTAGE | Fault.OVERTEMPERATURE | Fault.STALL
 STATUS_LOST = 128
 """motor/faults bit set by this node (not a DBC bit): a jet's status frames stopped."""
-
-RPM_TO_RAD_S = 2.0 * math.pi / 60.0
-
-# python-can interface names a node may open (never udp_multicast: it leaves the machine).
-INTERFACES = ('socketcan', 'virtual', 'slcan', 'pcan', 'kvaser', 'vector', 'ixxat', 'gs_usb',
-              'socketcand', 'serial', 'neovi', 'cantact', 'usb2can', 'canalystii')
-
-CAN_PARAMS = [
-    ParamSpec('interface', 'socketcan', 'python-can interface: socketcan for vcan0/can0 '
-              '(hardware in the loop), virtual for in-process runs and tests',
-              choices=INTERFACES, read_only=True),
-    ParamSpec('channel', 'vcan0', 'CAN channel (vcan0, can0; any name for virtual)',
-              read_only=True),
-    ParamSpec('bitrate', 0, 'bit rate (bit/s); 0: leave it to the interface (SocketCAN: set '
-              'it with ip link, docs/can.md)', range=(0, 8_000_000), read_only=True),
-    ParamSpec('reopen_backoff', 1.0, 'first wait before reopening a failed bus (s), doubled '
-              'after each failed reopen', range=(0.01, 60.0)),
-    ParamSpec('reopen_backoff_max', 16.0, 'longest wait between reopen attempts (s)',
-              range=(0.01, 600.0)),
-    ParamSpec('dbc', '', "CAN database; '' = config/lancelet_motor.dbc", read_only=True),
-]
-"""Bus parameters shared by motor_driver_node and plant_node (the emulated board)."""
 
 PARAMS = [
     ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path): '
@@ -100,37 +75,6 @@ PARAMS = [
 ]
 
 
-def _param_error(node: Node, name: str, value: Any, why: str) -> ValueError:
-    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
-
-
-def open_can_bus(node: Node, p: dict[str, Any]) -> ReconnectingBus:
-    """The node's bus from CAN_PARAMS, opened now: a bus that cannot be opened refuses start-up
-    with the parameters named; later failures are retried with back-off (never raised)."""
-    if p['reopen_backoff_max'] < p['reopen_backoff']:
-        raise _param_error(node, 'reopen_backoff_max', p['reopen_backoff_max'],
-                           f'is less than reopen_backoff ({p["reopen_backoff"]})')
-    try:
-        return ReconnectingBus.from_params(
-            p['interface'], p['channel'], p['bitrate'] or None,
-            initial_backoff=p['reopen_backoff'], max_backoff=p['reopen_backoff_max'],
-            description=f'{p["interface"]}:{p["channel"]}')
-    except can.CanInterfaceNotImplementedError as e:
-        raise _param_error(node, 'interface', p['interface'], f'cannot be used here: {e}') \
-            from e
-    except (can.CanError, OSError, ValueError) as e:
-        raise ValueError(f'parameters interface={p["interface"]!r} channel={p["channel"]!r} '
-                         f'bitrate={p["bitrate"]} of node {node.get_name()!r}: cannot open the '
-                         f'CAN bus: {e} (docs/can.md: vcan0/can0 set-up)') from e
-
-
-def load_protocol(node: Node, p: dict[str, Any]) -> Protocol:
-    try:
-        return Protocol(p['dbc'] or None)
-    except ValueError as e:
-        raise _param_error(node, 'dbc', p['dbc'], f'is not a usable CAN database: {e}') from e
-
-
 def jet_names(node: Node, p: dict[str, Any]) -> list[str]:
     """Jet names from `jet_names`, else the vehicle file; checked against `n_jets`."""
     names = list(p['jet_names'])
@@ -138,15 +82,15 @@ def jet_names(node: Node, p: dict[str, Any]) -> list[str]:
         try:
             params = load_vehicle(vehicle_path(p['vehicle']))
         except (OSError, ValueError) as e:
-            raise _param_error(node, 'vehicle', p['vehicle'], f'cannot be loaded: {e}') from e
+            raise param_error(node, 'vehicle', p['vehicle'], f'cannot be loaded: {e}') from e
         names = [t.name for t in params.thrusters]
     if len(set(names)) != len(names) or not all(names):
-        raise _param_error(node, 'jet_names', names, 'must be distinct non-empty names')
+        raise param_error(node, 'jet_names', names, 'must be distinct non-empty names')
     if len(names) not in (3, 4):
-        raise _param_error(node, 'jet_names' if p['jet_names'] else 'vehicle', names,
+        raise param_error(node, 'jet_names' if p['jet_names'] else 'vehicle', names,
                            f'gives {len(names)} jets; the motor board drives 3 or 4')
     if p['n_jets'] not in (0, len(names)):
-        raise _param_error(node, 'n_jets', p['n_jets'], f'differs from the {len(names)} jets '
+        raise param_error(node, 'n_jets', p['n_jets'], f'differs from the {len(names)} jets '
                            f'{names}')
     return names
 
@@ -350,30 +294,10 @@ class MotorDriverNode(Node):
         super().destroy_node()
 
 
-def run_node(factory: type[Node], args: list[str] | None = None) -> None:
-    """The Jazzy main(): spin until SIGINT/SIGTERM; a bad parameter exits 2 with its name."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as e:
-        if node is not None:
-            raise
-        print(f'{factory.__name__}: {e}', file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-
-
-def main(args: list[str] | None = None) -> None:
-    run_node(MotorDriverNode, args)
+def main(args: list[str] | None = None) -> int:
+    """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
+    return run_node(MotorDriverNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -35,6 +35,7 @@ Topics (truth, sensor QoS, stamped with the plant time t of the state they descr
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import Any
 
@@ -55,15 +56,10 @@ from lancelet_ros.model.params import load_vehicle
 from lancelet_ros.model.thrusters import pump_readings
 from lancelet_ros.model.vehicle import SimulationError, Vehicle
 from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.can_link import CAN_PARAMS, RPM_TO_RAD_S, load_protocol, open_can_bus
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
-from lancelet_ros.nodes.motor_driver_node import (
-    CAN_PARAMS,
-    RPM_TO_RAD_S,
-    load_protocol,
-    open_can_bus,
-    run_node,
-)
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.nodes.simtime import ClockPublisher
 from lancelet_ros.paths import vehicle_path
 
@@ -123,10 +119,6 @@ def _fill(twist_or_accel: Any, v6: list[float]) -> None:
     lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = v6
 
 
-def _error(node: Node, name: str, value: Any, why: str) -> ValueError:
-    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
-
-
 class PlantNode(Node):
     """The simulated vehicle: CAN commands in, truth and (drive = sim) /clock out."""
 
@@ -139,18 +131,18 @@ class PlantNode(Node):
         self.jets = [t.name for t in truth.thrusters]
         self.n_jets = len(self.jets)
         if self.n_jets not in (3, 4):
-            raise _error(self, 'vehicle', p['vehicle'], f'has {self.n_jets} thrusters; the '
+            raise param_error(self, 'vehicle', p['vehicle'], f'has {self.n_jets} thrusters; the '
                          'motor board drives 3 or 4')
         self.dt = p['step']
         self.dt_ns = round(self.dt * 1e9)
         per_truth = 1.0 / (p['truth_rate'] * self.dt)
         self._truth_every = round(per_truth)
         if self._truth_every < 1 or abs(per_truth - self._truth_every) > 1e-6:
-            raise _error(self, 'truth_rate', p['truth_rate'], f'Hz is not a whole number of '
+            raise param_error(self, 'truth_rate', p['truth_rate'], f'Hz is not a whole number of '
                          f'{self.dt:g} s steps per message (at most {1.0 / self.dt:g} Hz)')
         rpy = p['initial_rpy']
         if len(rpy) != 3:
-            raise _error(self, 'initial_rpy', rpy, 'needs 3 angles (roll, pitch, yaw)')
+            raise param_error(self, 'initial_rpy', rpy, 'needs 3 angles (roll, pitch, yaw)')
         self._check_motor_faults(p['motor_faults'])
         self.add_on_set_parameters_callback(self._on_set)
 
@@ -202,11 +194,11 @@ class PlantNode(Node):
         try:
             nominal = load_vehicle(vehicle_path(self.p['vehicle']))
         except (OSError, ValueError) as e:
-            raise _error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') from e
+            raise param_error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') from e
         try:
             effects = parse_effects(self.p['inject'], nominal)
         except ValueError as e:
-            raise _error(self, 'inject', self.p['inject'], f'is refused: {e}') from e
+            raise param_error(self, 'inject', self.p['inject'], f'is refused: {e}') from e
         ignored = [str(e) for e in effects if e.is_sensor]
         if ignored:
             self.get_logger().info(f'sensor effects {ignored} are for sensor_board_node')
@@ -214,7 +206,7 @@ class PlantNode(Node):
 
     def _check_motor_faults(self, faults: list[int]) -> None:
         if faults and len(faults) != self.n_jets:
-            raise _error(self, 'motor_faults', faults, f'needs {self.n_jets} values (one per '
+            raise param_error(self, 'motor_faults', faults, f'needs {self.n_jets} values (one per '
                          f'jet {self.jets}) or []')
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
@@ -377,9 +369,10 @@ def add_to_graph(graph: Any, period: float | None = None, **kwargs: Any) -> Plan
     return plant
 
 
-def main(args: list[str] | None = None) -> None:
-    run_node(PlantNode, args)
+def main(args: list[str] | None = None) -> int:
+    """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
+    return run_node(PlantNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

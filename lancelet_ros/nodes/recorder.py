@@ -14,14 +14,13 @@ import os
 import re
 import sys
 
-import rclpy
 from mcap.writer import CompressionType, Writer
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from lancelet_ros.nodes.params import ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import run_node
 
 _SEPARATOR = '=' * 80
 _BUILTINS = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -237,18 +236,11 @@ def _import_type(type_name: str):
     return getattr(module, name)
 
 
-def main(args=None) -> None:
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args)
-    node = RecorderNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()  # finishes the MCAP file
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Console script: records until SIGINT/SIGTERM (destroy_node finishes the file), 0; 2 when
+    a parameter is refused at start-up."""
+    return run_node(RecorderNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

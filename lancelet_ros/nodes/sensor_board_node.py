@@ -30,14 +30,11 @@ rate, the truth input's age, and counters (non-finite truth, truth unpaired or o
 from __future__ import annotations
 
 import collections
-import os
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import AccelStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
 
@@ -53,6 +50,7 @@ from lancelet_ros.nodes.conversions import (
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.sensors import SensorSuite
 
 NODE_NAME = 'sensor_board_node'
@@ -108,14 +106,6 @@ def truth_from_msgs(odom: Odometry, accel: AccelStamped) -> tuple[np.ndarray, ..
     return eta, _six(odom.twist.twist), _six(accel.accel)
 
 
-def load_vehicle_param(value: str) -> VehicleParams:
-    """The `vehicle` parameter -> VehicleParams; ValueError naming the parameter."""
-    try:
-        return load_vehicle(value)
-    except (OSError, ValueError) as e:
-        raise ValueError(f"parameter 'vehicle': {value!r}: {e}") from e
-
-
 class SensorBoardNode(Node):
     """The step 1 sensor models on the plant's true state; see the module docstring.
 
@@ -127,20 +117,27 @@ class SensorBoardNode(Node):
                  **kwargs):
         super().__init__(node_name, **kwargs)
         self.p = declare_parameters(self, PARAMS + COMMON_PARAMS)
-        self.vehicle = vehicle if vehicle is not None else load_vehicle_param(self.p['vehicle'])
+        if vehicle is None:
+            try:
+                vehicle = load_vehicle(self.p['vehicle'])
+            except (OSError, ValueError) as e:
+                raise param_error(self, 'vehicle', self.p['vehicle'], f'cannot be loaded: {e}') \
+                    from e
+        self.vehicle = vehicle
         try:
             self.suite = SensorSuite.from_vehicle(self.vehicle, self.p['seed'])
         except ValueError as e:
-            raise ValueError(f"parameter 'vehicle': {self.vehicle.source}: {e}") from e
+            raise param_error(self, 'vehicle', self.vehicle.source, f'has a bad sensor spec: {e}') \
+                from e
         # the attitude stand-in is not on the board: its stream is spawned but never read
         self.suite.sensors.pop('attitude', None)
         if not self.suite.sensors:
-            raise ValueError(f"parameter 'vehicle': {self.vehicle.source} has no sensors")
+            raise param_error(self, 'vehicle', self.vehicle.source, 'has no sensors')
         s = self.suite.sensors
         if 'gyro' in s and 'accelerometer' in s and s['gyro'].rate != s['accelerometer'].rate:
-            raise ValueError(f"parameter 'vehicle': {self.vehicle.source}: "
-                             f"sensors.accelerometer.rate ({s['accelerometer'].rate} Hz) must "
-                             f"equal sensors.gyro.rate ({s['gyro'].rate} Hz): one imu/data_raw")
+            raise param_error(self, 'vehicle', self.vehicle.source,
+                              f"has sensors.accelerometer.rate ({s['accelerometer'].rate} Hz) "
+                              f"!= sensors.gyro.rate ({s['gyro'].rate} Hz): one imu/data_raw")
         self.current = np.asarray(self.vehicle.environment.current, dtype=float)
         self.latency_ns = round(self.suite.link_latency * 1e9)
 
@@ -281,24 +278,10 @@ class SensorBoardNode(Node):
         return OK, 'truth current', values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args)
-    try:
-        node = SensorBoardNode()
-    except ValueError as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(e))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SensorBoardNode, args)
+
 
 if __name__ == '__main__':
     sys.exit(main())

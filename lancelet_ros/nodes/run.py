@@ -1,0 +1,49 @@
+"""What every node module shares: the Jazzy `main()` and the error that names a parameter.
+
+    def main(args: list[str] | None = None) -> int:
+        return run_node(MyNode, args)
+
+    if __name__ == '__main__':
+        sys.exit(main())
+"""
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def param_error(node: Node, name: str, value: Any, why: str) -> ValueError:
+    """ValueError "parameter 'name' of node 'node': value why", for a value refused at start-up
+    (run_node turns it into exit status 2 with this message)."""
+    return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
+
+
+def run_node(factory: type[Node], args: list[str] | None = None) -> int:
+    """The Jazzy main(): init, construct, spin until SIGINT/SIGTERM, destroy, shut down.
+
+    Returns 0 after a signal (or an external shutdown), and 2 when the node refuses a
+    parameter at start-up (a ValueError from its constructor, printed as one line on stderr).
+    Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except ValueError as e:
+            print(f'{factory.__name__}: {e}', file=sys.stderr, flush=True)
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
