@@ -20,7 +20,8 @@ from lancelet_ros.cli.main import main as lancelet
 from lancelet_ros.nodes.stack import STACK_TOPICS
 from lancelet_ros.trials.trial_csv import MEASURED_CHANNELS, read_trial_csv
 
-TRUTH_RATE = 200.0    # Hz, plant_node's truth_rate default
+# Hz: the stack's truth rate, the fastest sensor of lancelet_4jet (gyro and accelerometer)
+TRUTH_RATE = 100.0
 SUMMARY_KEYS = ('mission', 'rtf', 'sim_s', 'wall_s', 'stopped_by', 'tracking', 'estimator',
                 'can', 'messages', 'files')
 
@@ -31,6 +32,10 @@ def _topics(path):
     assert summary is not None, f'{path}: no summary section (file not finished)'
     names = {c.id: c.topic for c in summary.channels.values()}
     return {names[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+
+
+def _stamp_ns(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def _last_clock_s(path):
@@ -61,8 +66,14 @@ def test_mcap_opens_with_mcap_ros2_and_rosbags_and_holds_every_topic(short_run):
     counts = _topics(path)
     for t in STACK_TOPICS:
         assert counts.get(t if t.startswith('/') else '/' + t, 0) > 0, t
-    # 6 s of truth at 200 Hz, every message of the run recorded
+    # 6 s of truth at 100 Hz, every message of the run recorded
     assert counts['/truth/odom'] == pytest.approx(6.0 * TRUTH_RATE, abs=2)
+    # every IMU sample was taken on a truth sample (estimator errors pair them by stamp)
+    truth = {_stamp_ns(m.ros_msg) for m in read_ros2_messages(str(path),
+                                                              topics=['/truth/odom'])}
+    imu = [_stamp_ns(m.ros_msg) for m in read_ros2_messages(str(path),
+                                                            topics=['/imu/data_raw'])]
+    assert len(imu) == pytest.approx(6.0 * 100.0, abs=3) and set(imu) <= truth
     msgs = list(read_ros2_messages(str(path), topics=['/estimate/odom']))
     assert len(msgs) > 100
     z = msgs[-1].ros_msg.pose.pose.position.z

@@ -5,6 +5,10 @@
     motor_driver_node ==CAN (python-can virtual bus, one private channel)==> plant_node
     plant_node --/clock (sim time)--> everyone;  recorder: every topic -> MCAP
 
+The plant publishes its truth at the sensor board's fastest sensor rate (`truth_rate_for`:
+100 Hz on lancelet_4jet, every sample of every sensor has its truth sample; the plant still
+integrates at its 5 ms step): faster truth would only be taken and recorded, never sampled.
+
     with Graph(sim_time=True) as g:
         stack = build_stack(g, vehicle='lancelet_4jet', mission='default', seed=0,
                             record='out/trial.mcap')
@@ -68,11 +72,30 @@ class Stack:
             self.recorder.close()
 
 
+def truth_rate_for(vehicle: str, step: float | None = None) -> float | None:
+    """The fastest rate (Hz) of the sensors on the board of `vehicle` (a name or a path) when
+    it is a whole number of plant steps (`step`, s; default plant_node's), else None."""
+    from lancelet_ros.model.params import load_vehicle
+    from lancelet_ros.nodes.plant_node import PARAMS as PLANT_PARAMS
+
+    if step is None:
+        step = next(p.default for p in PLANT_PARAMS if p.name == 'step')
+    sensors = load_vehicle(vehicle).sensors
+    rates = [float(spec['rate']) for name, spec in sensors.items()
+             if name not in ('link_latency', 'attitude') and isinstance(spec, Mapping)
+             and 'rate' in spec]
+    if not rates:
+        return None
+    per_truth = 1.0 / (max(rates) * step)
+    return max(rates) if abs(per_truth - round(per_truth)) < 1e-6 and per_truth >= 1 else None
+
+
 def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'default',
                 seed: int = 0, record: str | None = None, channel: str | None = None,
                 overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Stack:
     """Add plant, sensor board, estimator, main control and motor driver (and a recorder
-    writing `record`) to `graph`, the plant as its driver; CAN on a private virtual channel.
+    writing `record`) to `graph`, the plant as its driver; CAN on a private virtual channel;
+    truth at `truth_rate_for(vehicle)` unless overridden.
 
     `vehicle`: a name in config/vehicles or a path; `mission`: a name in config/missions, a
     path, or '' for none. `overrides`: node name -> {parameter: value}, applied last.
@@ -88,8 +111,11 @@ def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'de
     def ov(node: str, base: Mapping[str, Any]) -> list[Parameter]:
         return _params({**base, **overrides.get(node, {})})
 
-    plant = add_to_graph(graph, parameter_overrides=ov('plant_node',
-                                                       {'vehicle': vehicle, **can}))
+    plant_base: dict[str, Any] = {'vehicle': vehicle, **can}
+    truth_rate = truth_rate_for(vehicle, overrides.get('plant_node', {}).get('step'))
+    if truth_rate is not None:
+        plant_base['truth_rate'] = truth_rate
+    plant = add_to_graph(graph, parameter_overrides=ov('plant_node', plant_base))
     board = graph.add(SensorBoardNode, parameter_overrides=ov(
         'sensor_board_node', {'vehicle': vehicle, 'seed': int(seed)}))
     estimator = graph.add(EstimatorNode, parameter_overrides=ov('estimator_node',
