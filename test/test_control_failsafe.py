@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lancelet_ros.control.failsafe import Failsafe, FailsafeConfig, Level
+from lancelet_ros.control.failsafe import Failsafe, FailsafeConfig, Level, hull_top_depth
 from lancelet_ros.control.main_control import MainControl
 from lancelet_ros.control.setpoint import Estimate, Setpoint
 from lancelet_ros.model import quaternion as quat
@@ -160,3 +160,26 @@ def test_surfaced_means_stop(params):
 def test_bad_failsafe_config(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         FailsafeConfig(**bad)
+
+
+def test_hull_top_depth_is_the_highest_point_of_the_hull():
+    nose, tail, radius = 0.23, -0.27, 0.035
+    level = quat.to_rotation_matrix(quat.from_euler(0.0, 0.0, 0.7))
+    assert hull_top_depth(1.0, level, nose, tail, radius) == pytest.approx(1.0 - radius)
+    nose_up = quat.to_rotation_matrix(quat.from_euler(0.0, -math.pi / 2, 0.0))
+    assert hull_top_depth(1.0, nose_up, nose, tail, radius) == pytest.approx(1.0 - nose)
+    nose_down = quat.to_rotation_matrix(quat.from_euler(0.0, math.pi / 2, 0.0))
+    assert hull_top_depth(1.0, nose_down, nose, tail, radius) == pytest.approx(1.0 + tail)
+    # 30 degrees nose up: the nose end, lifted by the radius across the axis
+    up30 = quat.to_rotation_matrix(quat.from_euler(0.0, -math.pi / 6, 0.0))
+    expected = 1.0 - nose * 0.5 - radius * math.cos(math.pi / 6)
+    assert hull_top_depth(1.0, up30, nose, tail, radius) == pytest.approx(expected)
+
+
+def test_a_surfaced_hull_that_sinks_powers_up_again_before_resurface_depth():
+    fs = Failsafe(FailsafeConfig(stop_time=0.0))
+    fs.trip(0.0, 'stale_setpoint', 'test')
+    assert fs.recovery(0.1, True, 0.05, True) == 'surfaced'
+    # still shallower than resurface_depth, but sinking: a heavy hull needs its jets
+    assert fs.recovery(0.2, True, 0.12, True, depth_rate=0.01) == 'surfaced'
+    assert fs.recovery(0.3, True, 0.14, True, depth_rate=0.08) == 'surface'

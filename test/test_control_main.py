@@ -158,8 +158,12 @@ def test_failsafe_powered_surfacing_brings_a_heavy_hull_up(params):
     assert log[-1][4].failsafe.code == 'stale_setpoint'
     assert 'surface' in recov
     first_up = next(i for i, r in enumerate(recov) if r == 'surfaced')
-    assert log[first_up][1] <= 0.1 and log[first_up][0] < 50.0
-    # then it stays near the surface: powered up again past resurface_depth (0.5 m); the
+    # surfaced: the hull's highest point (the nose, pitched up) within 0.1 m of the surface,
+    # worked out here from the logged depth and pitch and the hull's nose distance and radius
+    t_up, depth_up, _h, pitch_up, _st = log[first_up]
+    nose_up = heavy.hull.x_cb * math.sin(-pitch_up) + heavy.hull.d / 2 * math.cos(pitch_up)
+    assert depth_up - nose_up <= 0.1 + 1e-9 and t_up < 50.0
+    # then it stays near the surface: powered up again once it sinks (resurface_sink_rate); the
     # pumps' lag and the pitch-up take a second or two more while it sinks at ~0.15 m/s
     assert max(r[1] for r in log[first_up:]) < 1.0
 

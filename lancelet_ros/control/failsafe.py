@@ -9,8 +9,10 @@ diagnostic_msgs/DiagnosticStatus, so a node publishes them on /diagnostics as th
      trip was not the estimate's) and the layout can pitch, nose up and thrust to the surface
      (a jet vehicle cannot push straight up; a hull that is heavy in water would not rise on
      its own); otherwise stay stopped and let buoyancy act;
-  3. 'surfaced': zero duty once the depth is at or above `surface_depth`, until a hull that
-     is heavy in water sinks below `resurface_depth` again (hysteresis, no chatter).
+  3. 'surfaced': zero duty once the hull's highest point (`hull_top_depth`: a pitched hull
+     breaks the surface nose first, its CB still under water) is at or above `surface_depth`,
+     until a hull that is heavy in water sinks again: faster than `resurface_sink_rate`, or
+     below `resurface_depth` (hysteresis, no chatter).
 """
 from __future__ import annotations
 
@@ -37,15 +39,16 @@ class FailsafeConfig:
     powered_surface: bool = True
     surface_pitch: float = math.radians(-40.0)   # rad (nose up is negative) while surfacing
     surface_speed: float = 0.3           # m/s while surfacing
-    surface_depth: float = 0.1           # m: surfaced at or above this depth
-    resurface_depth: float = 0.5         # m: once surfaced, power up again only below this
+    surface_depth: float = 0.1           # m: surfaced when the hull's top is at or above this
+    resurface_depth: float = 0.5         # m: once surfaced, power up again below this
+    resurface_sink_rate: float = 0.03    # m/s: ... or when sinking faster than this
 
     def __post_init__(self):
         for name in ('estimate_timeout', 'setpoint_timeout', 'max_depth', 'surface_speed'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f'failsafe {name} must be a positive number, got {v!r}')
-        for name in ('stop_time', 'surface_depth', 'resurface_depth'):
+        for name in ('stop_time', 'surface_depth', 'resurface_depth', 'resurface_sink_rate'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f'failsafe {name} must be a non-negative number, got {v!r}')
@@ -55,6 +58,17 @@ class FailsafeConfig:
         if not (math.isfinite(self.surface_pitch) and -math.pi / 2 <= self.surface_pitch < 0):
             raise ValueError('failsafe surface_pitch must be nose up, in [-pi/2, 0) rad, got '
                              f'{self.surface_pitch!r}')
+
+
+def hull_top_depth(depth: float, R, nose_x: float, tail_x: float, radius: float) -> float:
+    """Depth (m, down) of the highest point of a hull of revolution whose CB is at `depth`.
+
+    R is the body-to-ENU rotation; the hull spans body x in [tail_x, nose_x] with the given
+    largest radius, so its highest point is an end of the axis lifted by the radius across it.
+    """
+    up_x = float(R[2][0])                       # ENU up component of the body x axis
+    axis_top = max(nose_x * up_x, tail_x * up_x)
+    return depth - axis_top - radius * math.sqrt(max(0.0, 1.0 - up_x * up_x))
 
 
 # trips after which the estimate cannot steer a powered surfacing
@@ -166,15 +180,18 @@ class Failsafe:
     # ---- what to do -------------------------------------------------------------------------
 
     def recovery(self, now: float, estimate_ok: bool, depth: float | None,
-                 can_pitch: bool) -> str:
-        """'none' (not tripped), 'stop', 'surface' or 'surfaced' for this step."""
+                 can_pitch: bool, depth_rate: float = 0.0) -> str:
+        """'none' (not tripped), 'stop', 'surface' or 'surfaced' for this step; `depth` is
+        the depth of the hull's highest point (`hull_top_depth`), `depth_rate` its rate (m/s,
+        positive sinking)."""
         s = self._state
         if not s.tripped:
             return 'none'
         if depth is not None and estimate_ok:
-            if depth <= self.config.surface_depth:
+            c = self.config
+            if depth <= c.surface_depth:
                 self._surfaced = True
-            elif depth > self.config.resurface_depth:
+            elif depth > c.resurface_depth or depth_rate > c.resurface_sink_rate:
                 self._surfaced = False
             if self._surfaced:
                 return 'surfaced'

@@ -20,7 +20,13 @@ import numpy as np
 
 from lancelet_ros.control.allocation import JetAllocator, default_weights
 from lancelet_ros.control.controllers import Autopilot, ControllerConfig, restoring_function
-from lancelet_ros.control.failsafe import Failsafe, FailsafeConfig, FailsafeState, Level
+from lancelet_ros.control.failsafe import (
+    Failsafe,
+    FailsafeConfig,
+    FailsafeState,
+    Level,
+    hull_top_depth,
+)
 from lancelet_ros.control.mission import Mission, MissionRunner
 from lancelet_ros.control.setpoint import (
     Estimate,
@@ -100,6 +106,8 @@ class MainControl:
             raise ValueError(f'nominal_dt must be a positive time step in s, got {nominal_dt!r}')
         self.nominal_dt = nominal_dt
         self.can_pitch = 4 in self.allocator.dofs
+        hull = params.hull
+        self._hull_extent = (hull.x_cb, hull.x_cb - hull.length, hull.d / 2.0)  # nose, tail, R
         self.mode = 'idle'
         self._started: float | None = None
         self._last_now: float | None = None
@@ -215,7 +223,9 @@ class MainControl:
             self.mode = 'failsafe'
             status.mode = 'failsafe'
             status.failsafe = fs.state
-            rec = fs.recovery(now, est_ok, est.depth if est_ok else None, self.can_pitch)
+            top = hull_top_depth(est.depth, est.R, *self._hull_extent) if est_ok else None
+            rec = fs.recovery(now, est_ok, top, self.can_pitch,
+                              est.depth_rate if est_ok else 0.0)
             status.recovery = rec
             duty = np.zeros(self.n_u)
             tau = np.zeros(6)
