@@ -149,6 +149,18 @@ def test_inflow_shrinks_the_reach(p4):
     assert np.all(hi1 < hi0) and np.all(hi1 > 0)
 
 
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'remus100'])
+def test_reach_is_what_the_plant_gives_at_full_duty(name):
+    # jets (momentum law) and REMUS's propeller (K_T linear in J) alike, cruising at 1.5 m/s
+    params = load_vehicle(name)
+    lo, hi = JetAllocator(params).thrust_bounds(1.5)
+    plant = thr.ThrusterSet(params)
+    nu_r = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    n = len(params.thrusters)
+    np.testing.assert_allclose(hi, plant.thrust(np.ones(n), nu_r), rtol=1e-12)
+    np.testing.assert_allclose(lo, plant.thrust(-np.ones(n), nu_r), rtol=1e-12)
+
+
 def test_three_jet_layout_pitches_and_yaws():
     try:
         B = thr.allocation_matrix(load_vehicle('lancelet_3jet').thrusters)

@@ -237,11 +237,12 @@ class JetAllocator:
         u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
         lo = np.empty(self.n)
         hi = np.empty(self.n)
+        rho = self.thrusters.rho
         for i, t in enumerate(self.thrusters.thrusters):
-            hi[i] = self._thr.inflow_thrust(self._F0_fwd[i], u_in[i], self.thrusters.rho,
-                                            t.nozzle_area)
-            lo[i] = self._thr.inflow_thrust(self._F0_rev[i], u_in[i], self.thrusters.rho,
-                                            t.nozzle_area)
+            # the thruster's own inflow law (jet momentum or propeller K_T(J)) as an area
+            area = self._thr.inflow_coefficient(t, rho) / rho
+            hi[i] = self._thr.inflow_thrust(self._F0_fwd[i], u_in[i], rho, area)
+            lo[i] = self._thr.inflow_thrust(self._F0_rev[i], u_in[i], rho, area)
         return lo, hi
 
     def allocate(self, tau: np.ndarray, nu_r: np.ndarray | None = None
