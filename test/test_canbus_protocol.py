@@ -5,6 +5,7 @@ int16; current 0.01 A, int16; voltage 0.01 V, 12-bit unsigned) and from the publ
 check value, not from running the encoder.
 """
 import math
+import random
 from pathlib import Path
 
 import can
@@ -19,6 +20,7 @@ from lancelet_ros.canbus.protocol import (
     CounterJumpError,
     CounterRepeatError,
     Fault,
+    FrameCodec,
     FrameError,
     FrameTypeError,
     HeartbeatFrame,
@@ -37,6 +39,32 @@ from lancelet_ros.paths import config_path
 @pytest.fixture(scope='module')
 def proto():
     return Protocol()
+
+
+def test_frame_codec_gives_cantools_bytes_and_values_for_every_message(proto):
+    # the fast codec of the nodes against cantools itself, over each signal's whole raw range
+    rng = random.Random(7)
+    for m in proto.db.messages:
+        codec = FrameCodec.for_message(m)
+        assert type(codec) is FrameCodec, m.name       # every message of this DBC qualifies
+        for _ in range(300):
+            raw = {s.name: rng.randint(-(1 << (s.length - 1)) if s.is_signed else 0,
+                                       (1 << (s.length - (1 if s.is_signed else 0))) - 1)
+                   for s in m.signals}
+            values = {s.name: s.conversion.raw_to_scaled(raw[s.name], False) for s in m.signals}
+            data = codec.encode(values)
+            assert bytes(data) == m.encode(values, scaling=True, padding=False, strict=False)
+            assert codec.decode(bytes(data)) == m.decode(bytes(data), decode_choices=False)
+        payload = bytes(rng.getrandbits(8) for _ in range(m.length))
+        assert codec.decode(payload) == m.decode(payload, decode_choices=False)
+
+
+def test_frame_codec_refuses_a_value_that_does_not_fit(proto):
+    m = proto.db.get_message_by_name('MOTOR_STATUS_0')
+    values = {s.name: 0 for s in m.signals}
+    values['Speed'] = 40000.0                            # int16 rpm
+    with pytest.raises(ValueError, match='Speed'):
+        FrameCodec.for_message(m).encode(values)
 
 
 def test_dbc_loads_with_both_nodes_and_standard_ids():

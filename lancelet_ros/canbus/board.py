@@ -112,6 +112,13 @@ class MotorBoardEmulator:
             out |= Fault.COMMAND_ERROR
         return out
 
+    def status_due(self, now: float) -> bool:
+        """Whether `send_status(now, ...)` would send (the status period has elapsed): the
+        plant computes the pump readings only then."""
+        if self._start is None or now < self._last_now:
+            return True         # first call or time restarted: _see starts the schedule anew
+        return self._next_status is None or now >= self._next_status - TIME_EPS
+
     def send_status(self, now: float, speeds: Sequence[float], currents: Sequence[float],
                     voltage: float, faults: Fault | int | Sequence[Fault | int] | None = None,
                     force: bool = False) -> int:

@@ -130,6 +130,9 @@ class CounterRepeatError(CounterError):
     kind = 'counter_repeat'
 
 
+_FAULT_BITS = tuple((int(bit), name) for bit, name in FAULT_SIGNALS.items())
+_ALL_FAULT_BITS = sum(bit for bit, _ in _FAULT_BITS)
+
 FRAME_ERROR_KINDS = ('frame_type', 'unknown_id', 'length', 'checksum', 'range',
                      'counter_jump', 'counter_repeat')
 
@@ -260,6 +263,75 @@ class CounterCheck:
 
 
 # ---------------------------------------------------------------------------------------------
+# Bit layout of one frame
+
+
+class FrameCodec:
+    """Packs and unpacks the signals of one DBC message whose signals are all little-endian
+    integers (every message of lancelet_motor.dbc): the DBC's bit positions with each signal's
+    own cantools conversion (scale, offset, rounding), so the bytes and values are exactly
+    cantools' `Message.encode`/`decode` (tested) at a third of the cost: encoding and decoding
+    run for every CAN frame of a simulation. `FrameCodec.for_message` falls back to cantools
+    for any other message (big-endian, float, multiplexed)."""
+
+    def __init__(self, message) -> None:
+        self.message = message
+        self.length = message.length
+        self.fields = []
+        for sig in message.signals:
+            lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
+            hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
+            self.fields.append((sig.name, sig.start, sig.length, (1 << sig.length) - 1,
+                                sig.is_signed, lo, hi, sig.conversion))
+
+    @staticmethod
+    def supports(message) -> bool:
+        return (not message.is_container and not message.is_multiplexed()
+                and all(s.byte_order == 'little_endian' and not s.conversion.is_float
+                        for s in message.signals))
+
+    @classmethod
+    def for_message(cls, message) -> FrameCodec:
+        return cls(message) if cls.supports(message) else _CantoolsCodec(message)
+
+    def encode(self, values: dict) -> bytearray:
+        """Payload of the scaled signal `values` (every signal of the message)."""
+        x = 0
+        for name, start, _, mask, _, lo, hi, conversion in self.fields:
+            raw = conversion.numeric_scaled_to_raw(values[name])
+            if not lo <= raw <= hi:
+                raise ValueError(f'{self.message.name}.{name}: {values[name]} does not fit '
+                                 f'in its {hi - lo + 1} raw values')
+            x |= (raw & mask) << start
+        return bytearray(x.to_bytes(self.length, 'little'))
+
+    def decode(self, data: bytes) -> dict:
+        """Scaled signal values of a payload of the message's length (choices not decoded)."""
+        x = int.from_bytes(data, 'little')
+        out = {}
+        for name, start, length, mask, signed, _, _, conversion in self.fields:
+            raw = (x >> start) & mask
+            if signed and raw >> (length - 1):
+                raw -= 1 << length
+            out[name] = conversion.raw_to_scaled(raw, False)
+        return out
+
+
+class _CantoolsCodec(FrameCodec):
+    """The same interface through cantools itself (strict: every signal, in range)."""
+
+    def __init__(self, message) -> None:
+        self.message = message
+        self.length = message.length
+
+    def encode(self, values: dict) -> bytearray:
+        return bytearray(self.message.encode(values, scaling=True, padding=False, strict=True))
+
+    def decode(self, data: bytes) -> dict:
+        return self.message.decode(data, decode_choices=False, scaling=True)
+
+
+# ---------------------------------------------------------------------------------------------
 # The protocol
 
 
@@ -275,6 +347,10 @@ def _finite(name: str, value: float) -> float:
     if not math.isfinite(value):
         raise ValueError(f'{name} must be finite, got {value}')
     return value
+
+
+def _where(m) -> str:
+    return f'frame 0x{m.frame_id:03X} ({m.name})'
 
 
 class Protocol:
@@ -293,6 +369,7 @@ class Protocol:
         except (OSError, cantools.database.Error) as e:
             raise ValueError(f'cannot load CAN database {self.dbc_path}: {e}') from e
         self._by_id = {m.frame_id: m for m in self.db.messages}
+        self._codecs = {m.frame_id: FrameCodec.for_message(m) for m in self.db.messages}
 
         self._command = self._message(COMMAND)
         self.command_id = self._command.frame_id
@@ -322,6 +399,12 @@ class Protocol:
 
         for m in self.db.messages:
             self._check_layout(m)
+        # per jet: the status message and the (name, minimum, maximum) of its readings
+        self._status_fields = [
+            (m, tuple((name, float(m.get_signal_by_name(name).minimum),
+                       float(m.get_signal_by_name(name).maximum))
+                      for name in ('Speed', 'Current', 'Voltage')))
+            for _, m in status]
         self.command_period = self._period(self._command)
         self.status_period = self._period(status[0][1])
         self.heartbeat_period = self._period(self._heartbeats[MAIN_BOARD])
@@ -360,7 +443,7 @@ class Protocol:
     def _build(self, m, signals: dict, counter: int) -> can.Message:
         signals['Counter'] = _check_counter_value(counter)
         signals['Checksum'] = 0
-        data = bytearray(m.encode(signals, scaling=True, padding=False, strict=True))
+        data = self._codecs[m.frame_id].encode(signals)
         data[-1] = frame_checksum(m.frame_id, bytes(data[:-1]))
         return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data,
                            dlc=len(data))
@@ -394,15 +477,13 @@ class Protocol:
         if isinstance(jet, bool) or not isinstance(jet, int) or not 0 <= jet < MAX_JETS:
             raise ValueError(f'jet must be an int in [0, {MAX_JETS - 1}], got {jet!r}')
         faults = int(faults)
-        if faults & ~int(sum(FAULT_SIGNALS)):
+        if faults & ~_ALL_FAULT_BITS:
             raise ValueError(f'faults has unknown bits: 0x{faults:02X}')
-        m = self._by_id[self.status_ids[jet]]
+        m, fields = self._status_fields[jet]
         signals = {}
-        for name, value in (('Speed', speed_rpm), ('Current', current_a),
-                            ('Voltage', voltage_v)):
-            s = m.get_signal_by_name(name)
-            signals[name] = min(s.maximum, max(s.minimum, _finite(f'{name} of jet {jet}', value)))
-        for bit, name in FAULT_SIGNALS.items():
+        for (name, lo, hi), value in zip(fields, (speed_rpm, current_a, voltage_v)):
+            signals[name] = min(hi, max(lo, _finite(f'{name} of jet {jet}', value)))
+        for bit, name in _FAULT_BITS:
             signals[name] = 1 if faults & bit else 0
         return self._build(m, signals, counter)
 
@@ -438,40 +519,40 @@ class Protocol:
         if m is None:
             raise UnknownIdError(f'frame 0x{aid:03X}: id not in {self.dbc_path}', aid)
         data = bytes(msg.data)
-        where = f'frame 0x{aid:03X} ({m.name})'
         if msg.dlc != m.length or len(data) != m.length:
-            raise LengthError(f'{where}: DLC {msg.dlc} with {len(data)} data bytes, '
+            raise LengthError(f'{_where(m)}: DLC {msg.dlc} with {len(data)} data bytes, '
                               f'expected {m.length}', aid)
         expected = frame_checksum(aid, data[:-1])
         if data[-1] != expected:
-            raise ChecksumError(f'{where}: checksum 0x{data[-1]:02X}, expected 0x{expected:02X}',
-                                aid)
-        s = m.decode(data, decode_choices=False, scaling=True)
-        frame = self._to_frame(m, s, where)
+            raise ChecksumError(f'{_where(m)}: checksum 0x{data[-1]:02X}, expected '
+                                f'0x{expected:02X}', aid)
+        s = self._codecs[aid].decode(data)
+        frame = self._to_frame(m, s)
         if counters is not None:
             counters.check(aid, frame.counter, m.name)
         return frame
 
-    def _to_frame(self, m, s: dict, where: str) -> Frame:
+    def _to_frame(self, m, s: dict) -> Frame:
         aid = m.frame_id
         counter = int(s['Counter'])
         if aid == self.command_id:
             duties = tuple(float(s[name]) for name in self._duty_signals)
             for jet, d in enumerate(duties):
                 if abs(d) > 1.0:
-                    raise SignalRangeError(f'{where}: duty of jet {jet} is {d}, outside [-1, 1]',
-                                           aid)
+                    raise SignalRangeError(f'{_where(m)}: duty of jet {jet} is {d}, outside '
+                                           '[-1, 1]', aid)
             return CommandFrame(aid, duties, counter)
         if aid in self._status_jet:
-            faults = Fault.NONE
-            for bit, name in FAULT_SIGNALS.items():
+            bits = 0
+            for bit, name in _FAULT_BITS:
                 if s[name]:
-                    faults |= bit
+                    bits |= bit
             return StatusFrame(aid, self._status_jet[aid], float(s['Speed']),
-                               float(s['Current']), float(s['Voltage']), faults, counter)
+                               float(s['Current']), float(s['Voltage']), Fault(bits), counter)
         state = int(s['State'])
         try:
             state = NodeState(state)
         except ValueError:
-            raise SignalRangeError(f'{where}: state {state} is not a NodeState', aid) from None
+            raise SignalRangeError(f'{_where(m)}: state {state} is not a NodeState',
+                                   aid) from None
         return HeartbeatFrame(aid, self._heartbeat_sender[aid], state, counter)

@@ -154,6 +154,7 @@ class PlantNode(Node):
         self.x = self.vehicle.initial_state(position=(0.0, 0.0, -p['initial_depth']), rpy=rpy)
         self.u = np.zeros(self.vehicle.n_u)
         self.thrust = np.zeros(self.n_jets)
+        # pump speed (rpm) and current (A) per jet at the last status frame or truth sample
         self.speed_rpm = np.zeros(self.n_jets)
         self.current_a = np.zeros(self.n_jets)
         self.steps = 0
@@ -239,32 +240,38 @@ class PlantNode(Node):
 
     def _step_once(self) -> None:
         t = self._t_ns * 1e-9
-        if self.board.poll(t):
-            rx = self.board.stats['rx_commands']
+        board = self.board
+        if board.poll(t):
+            rx = board.stats['rx_commands']
             self._cmd_rate.tick(rx - self._rx_commands)
             self._rx_commands = rx
-        duties = np.array(self.board.duties, dtype=float)
+        n, u = self.n_jets, self.u
+        u[:n] = board.duties
         faults = self.p['motor_faults']
         if faults:
             # the board cuts a jet it reports a hard fault on
-            duties[[bool(f & _HARD_FAULTS) for f in faults]] = 0.0
-        self.u[:self.n_jets] = duties
+            u[:n][[bool(f & _HARD_FAULTS) for f in faults]] = 0.0
         try:
-            self.x = self.vehicle.step(self.x, self.u, self.dt, t)
+            self.x = self.vehicle.step(self.x, u, self.dt, t)
         except SimulationError as e:
             self.diag.set_status(ERROR, f'simulation diverged: {e}')
             raise
         self._t_ns += self.dt_ns
         self.steps += 1
         t = self._t_ns * 1e-9
-        self.board.tick(t)
-        level = self.vehicle.thrusters.effective_level(self.u[:self.n_jets], self.x[13:])
-        self.speed_rpm, self.current_a = pump_readings(
-            self.vehicle.params, level, self.p['pump_max_speed'], self.p['pump_efficiency'])
-        self.board.send_status(t, self.speed_rpm, self.current_a,
-                               self.vehicle.params.environment.supply_voltage,
-                               faults=faults or None)
-        if self.steps % self._truth_every == 0:
+        board.tick(t)
+        status = board.status_due(t)
+        truth = self.steps % self._truth_every == 0
+        if status or truth:
+            # the pump readings only where a status frame or truth/jets reports them
+            level = self.vehicle.thrusters.effective_level(u[:n], self.x[13:])
+            self.speed_rpm, self.current_a = pump_readings(
+                self.vehicle.params, level, self.p['pump_max_speed'], self.p['pump_efficiency'])
+        if status:
+            board.send_status(t, self.speed_rpm, self.current_a,
+                              self.vehicle.params.environment.supply_voltage,
+                              faults=faults or None)
+        if truth:
             self.publish_truth()
 
     def sim_callback(self) -> None:
