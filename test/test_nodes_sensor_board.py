@@ -187,6 +187,48 @@ def test_same_seed_same_readings_other_seed_other_noise():
     assert not np.array_equal(fa, fc)
 
 
+def tumbling(t):
+    """A truth function that rolls, pitches past 60 degrees, spins in yaw, accelerates and
+    moves through a current: every term of the sensor models is non-zero."""
+    rpy = [0.7 * math.sin(0.9 * t), 1.3 * math.sin(2.0 * t), 2.0 * t]
+    eta = np.concatenate([[0.1 * t, -0.05 * t, -1.0 - 0.5 * math.sin(0.2 * t)],
+                          Q.from_euler(*rpy)])
+    nu = np.array([0.4 + 0.2 * math.sin(t), 0.05, -0.03 * t, 0.6 * math.cos(0.9 * t),
+                   0.6 * math.cos(0.5 * t), 2.0])
+    nu_dot = np.array([0.2 * math.cos(t), 0.0, -0.03, -0.54 * math.sin(0.9 * t),
+                       -0.3 * math.sin(0.5 * t), 0.0])
+    nu_r = nu - np.array([0.1, -0.2, 0.0, 0.0, 0.0, 0.0])
+    return eta, nu, nu_dot, nu_r
+
+
+def test_readings_are_the_batch_sensor_models_of_the_same_truth_bit_for_bit():
+    # the node's per-sample path (sensors.suite, floats) against the vectorised models on the
+    # truth the probe sent, with the same seed: identical numbers, not merely close
+    from lancelet_ros.sensors import SensorSuite
+    got, _ = run_board(tumbling, duration=1.0, seed=11)
+    t = np.arange(1, 201) * 0.005                      # the driver's ticks, 5 ms .. 1 s
+    eta, nu, nu_dot, nu_r = (np.array(a) for a in zip(*(tumbling(x) for x in t)))
+    batch = SensorSuite.from_vehicle(VEHICLE, 11).sample_batch(t, eta, nu_r, nu, nu_dot)
+    fields = {'imu/data_raw': [('gyro', 'angular_velocity'),
+                               ('accelerometer', 'linear_acceleration')],
+              'imu/mag': [('magnetometer', 'magnetic_field')]}
+    for topic, pairs in fields.items():
+        assert len(got[topic]) >= 45, topic
+        for sensor, field in pairs:
+            tk, yk = batch[sensor]
+            n = len(got[topic])
+            assert [ns_from_stamp(m.header.stamp) for _, m in got[topic]] == \
+                [round(x * 1e9) for x in tk[:n]]
+            np.testing.assert_array_equal(values(got, topic, field), yk[:n])
+    for topic, sensor in (('pressure/static', 'static_port'), ('pressure/pitot', 'pitot_port')):
+        p = [m.fluid_pressure for _, m in got[topic]]
+        assert len(p) >= 45
+        np.testing.assert_array_equal(p, batch[sensor][1][:len(p)])
+    # and the trajectory exercises the models: pitch past 60 degrees, a real dynamic pressure
+    assert np.max(np.abs(Q.to_euler(eta[:, 3:7])[:, 1])) > math.radians(60)
+    assert np.max(np.subtract(batch['pitot_port'][1], batch['static_port'][1])) > 50.0
+
+
 def test_nonfinite_truth_is_skipped_and_counted():
     rest = at_rest()
 

@@ -94,7 +94,10 @@ class NoiseModel:
     def _finish(self, y: np.ndarray) -> np.ndarray:
         if self.resolution > 0.0:
             y = np.round(y / self.resolution) * self.resolution
-        return np.clip(y, -self.range, self.range)
+        if self.range == math.inf:
+            return y
+        # np.clip's values, at a third of its per-call cost (every reading of the sensor board)
+        return np.minimum(np.maximum(y, -self.range), self.range)
 
     def sample(self, x: np.ndarray | float) -> np.ndarray:
         """One reading of the true value x (shape (dim,)); advances the bias walk one period."""

@@ -8,6 +8,11 @@ A sensor is due at plant time t when floor((t - t0) rate) has moved on since its
 (t0 the first time seen); a reading is taken at the plant time, so plant steps should divide the
 sensor periods. Readings carry their sample time; the board-to-main-board `link_latency` is
 applied by whoever transports them (the sensor board node delays publication by it).
+
+`sample` computes the true quantities of the IMU and the ports of one state in plain floats
+with one rotation matrix for all of them (`_truth_one`): numpy's per-call cost dominates on
+3-vectors. Same formulas, in the same order of operations, as imu.py and pressure.py, so the
+readings are those of `sample_batch` (tests: test_sensors_models, test_nodes_sensor_board).
 """
 from __future__ import annotations
 
@@ -24,6 +29,68 @@ from lancelet_ros.sensors.pressure import PitotPort, StaticPort
 # fixed order: each name owns one child stream of the suite's Generator whatever else is present
 SENSOR_NAMES = ('gyro', 'accelerometer', 'magnetometer', 'static_port', 'pitot_port', 'attitude')
 _EPS = 1e-6     # of a sample period, so float time stamps on the period grid count as due
+
+
+def _rotation_rows(q: list[float]) -> tuple[tuple[float, float, float], ...]:
+    """Rows of R(q), body -> ENU: quaternion.to_rotation_matrix term by term."""
+    w, x, y, z = q
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _rotate_inverse(R, v) -> list[float]:
+    """R^T v (an ENU vector in body axes), summed over j in order as numpy's einsum does."""
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R
+    return [a0 * v[0] + b0 * v[1] + c0 * v[2], a1 * v[0] + b1 * v[1] + c1 * v[2],
+            a2 * v[0] + b2 * v[1] + c2 * v[2]]
+
+
+def _rotate_z(R, v) -> float:
+    """(R v)_z: the ENU up component of a body vector."""
+    c0, c1, c2 = R[2]
+    return c0 * v[0] + c1 * v[1] + c2 * v[2]
+
+
+def _cross(a, b) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _truth_one(s: Any, eta: list, nu_r: list, nu: list, nu_dot: list, rot: list) -> Any:
+    """The true quantity of sensor `s` for one state, as the sensor's own `truth` gives it
+    (floats; None for a sensor type without a per-sample form). `rot` caches R(q)."""
+    kind = type(s)
+    if kind is Gyro:
+        return nu[3:6]
+    if kind is Magnetometer or kind is Accelerometer or kind is StaticPort \
+            or kind is PitotPort:
+        if not rot:
+            rot.append(_rotation_rows(eta[3:7]))
+        R = rot[0]
+    else:
+        return None
+    if kind is Magnetometer:
+        return _rotate_inverse(R, s.B_enu.tolist())
+    if kind is Accelerometer:               # imu.specific_force
+        v, omega = nu[0:3], nu[3:6]
+        c = _cross(omega, v)
+        a = [nu_dot[i] + c[i] for i in range(3)]
+        r = s.position.tolist()
+        if any(r):
+            c1 = _cross(nu_dot[3:6], r)
+            c2 = _cross(omega, _cross(omega, r))
+            a = [a[i] + c1[i] + c2[i] for i in range(3)]
+        up = _rotate_inverse(R, (0.0, 0.0, 1.0))
+        g = s.gravity
+        return [a[i] + g * up[i] for i in range(3)]
+    r = s.position.tolist()                 # pressure.port_depth, hydrostatic_pressure
+    d = -(eta[2] + _rotate_z(R, r))
+    p = s.p_atm + s.rho * s.gravity * max(d, 0.0)
+    if kind is StaticPort:
+        return [p]
+    w = nu_r[3:6]                           # pressure.port_forward_flow
+    V = max(nu_r[0] + (w[1] * r[2] - w[2] * r[1]), 0.0)
+    return [p + (0.5 * s.rho * V * V if d > 0.0 else 0.0)]
 
 
 def _section(obj: Any, name: str) -> dict:
@@ -99,11 +166,21 @@ class SensorSuite:
         if self._t0 is None:
             self._t0 = float(t)
         out = {}
+        state = None
+        rot: list = []
         for name, s in self.sensors.items():
             m = math.floor((t - self._t0) * s.rate + _EPS)
             if m >= self._next[name]:
-                out[name] = s.sample(eta, nu_r, nu, nu_dot)
                 self._next[name] = m + 1
+                if state is None:
+                    state = [np.asarray(a, dtype=float).tolist()
+                             for a in (eta, nu_r, nu, nu_dot)]
+                x = _truth_one(s, *state, rot)
+                if x is None:
+                    out[name] = s.sample(eta, nu_r, nu, nu_dot)
+                    continue
+                y = s.noise.sample(np.array(x))
+                out[name] = float(y[0]) if s.dim == 1 else y
         return out
 
     def sample_batch(self, t: np.ndarray, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
