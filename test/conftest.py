@@ -1,7 +1,32 @@
-"""Test-wide settings: DDS stays on loopback, and each test process gets its own ROS domain."""
+"""Test-wide settings: DDS stays on loopback, and each test process has a ROS domain of its own.
+
+Two test runs on one machine (two checkouts, or CI beside a developer's run), and the workers of
+one run under pytest-xdist, must never see each other's topics: each process takes the first
+free domain id by holding a lock file for as long as it lives.
+"""
+import fcntl
 import os
+import tempfile
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-# pytest-xdist workers are gw0, gw1, ...: a domain each so parallel node tests don't cross-talk.
-_worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
-os.environ.setdefault('ROS_DOMAIN_ID', str(60 + int(_worker.lstrip('gw') or 0) % 40))
+
+_DOMAINS = range(1, 101)        # Fast DDS's usable range on Linux is 0..101; 0 is everyone's
+_held = None
+
+
+def _claim_domain() -> int:
+    global _held
+    for domain in _DOMAINS:
+        f = open(os.path.join(tempfile.gettempdir(), f'lancelet-ros-test-domain-{domain}.lock'),
+                 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _held = f                # kept open: the lock lasts as long as this process
+        return domain
+    raise RuntimeError('no free ROS domain id for the tests: 100 test processes at once?')
+
+
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('LANCELET_TEST_DOMAIN_ID') or str(_claim_domain())
