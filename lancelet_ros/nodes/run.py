@@ -14,6 +14,7 @@ from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 
@@ -42,6 +43,11 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # SIGINT/SIGTERM shut the context down from rclpy's signal thread while spin was
+        # between its ok() check and building the wait set: the signal's clean exit
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
