@@ -122,7 +122,7 @@ class _Watch:
 
     def progress(self, t: float, wall: float) -> None:
         st = self.stack.main_control.control_status
-        est = self.stack.main_control._estimate
+        est = self.stack.main_control.estimate
         rtf = t / (wall - self._wall0) if wall > self._wall0 else float('nan')
         what = f'{st.mode} {st.segment}'.strip() if st is not None else 'waiting'
         depth = f'  depth {est.depth:5.2f} m' if est is not None else ''

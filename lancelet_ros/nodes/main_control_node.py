@@ -174,6 +174,7 @@ class MainControlNode(Node):
         self.on_step: Callable[[int, int, list], None] | None = None
 
         self._estimate: Estimate | None = None
+        self._estimate_msg: Odometry | None = None      # newer than _estimate, not decoded
         self._estimate_rx_ns: int | None = None
         self._period_index: int | None = None
         self._last_step_ns: int | None = None
@@ -236,14 +237,26 @@ class MainControlNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    @property
+    def estimate(self) -> Estimate | None:
+        """The latest usable estimate (None before the first fully finite one)."""
+        if self._estimate_msg is not None:
+            self._estimate = Estimate(**decode_estimate(self._estimate_msg))
+            self._estimate_msg = None
+        return self._estimate
+
     # -- inputs -----------------------------------------------------------------------------
     def estimate_callback(self, msg: Odometry) -> None:
-        est = Estimate(**decode_estimate(msg))
-        if self._estimate is None and est.bad_fields():
-            # the estimator publishes NaN depth/speed until its pressure filters have data
-            self.diag.count('estimates_not_ready')
-            return
-        self._estimate = est
+        if self._estimate is None:
+            est = Estimate(**decode_estimate(msg))
+            if est.bad_fields():
+                # the estimator publishes NaN depth/speed until its pressure filters have data
+                self.diag.count('estimates_not_ready')
+                return
+            self._estimate = est
+        else:
+            # decoded when a step uses it: the estimate comes at twice the loop rate
+            self._estimate_msg = msg
         self._estimate_rx_ns = self._now_ns()
         if self.p['sync_to_estimate']:
             k = ns_from_stamp(msg.header.stamp) // self.period_ns
@@ -325,7 +338,7 @@ class MainControlNode(Node):
             self._last_step_ns = now_ns
             return
         self._last_step_ns = now_ns
-        est = self._estimate
+        est = self.estimate
         if est is None:
             # nothing to steer by and no clock of the mission started yet: all stop
             duty, tau, status = [0.0] * self.n_jets, [0.0] * 6, None

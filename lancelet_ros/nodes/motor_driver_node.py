@@ -133,6 +133,12 @@ class MotorDriverNode(Node):
         self.diag.add_task('CAN link', self._link_status)
         self.diag.add_task('motors', self._motor_status)
 
+        # built once and refilled (publish serialises at once): a new message costs more
+        # than the fields it carries
+        self._state_msg = JointState(name=list(self.jets))
+        self._faults_msg = UInt8MultiArray()
+        self._faults_msg.layout.dim = [MultiArrayDimension(label='jets', size=self.n_jets,
+                                                           stride=self.n_jets)]
         self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.SENSOR)
         self.faults_pub = self.create_publisher(UInt8MultiArray, FAULTS_TOPIC, qos.RELIABLE)
         self.create_subscription(Float64MultiArray, DUTY_TOPIC, self.duty_callback, qos.RELIABLE)
@@ -207,9 +213,8 @@ class MotorDriverNode(Node):
         for m in motors:
             if m.stamp is not None:
                 self._seen_status[m.jet] = True
-        msg = JointState()
+        msg = self._state_msg
         msg.header.stamp = now_stamp(self)
-        msg.name = list(self.jets)
         msg.velocity = [m.speed_rpm * RPM_TO_RAD_S for m in motors]
         msg.effort = [m.current_a for m in motors]
         self.state_pub.publish(msg)
@@ -226,9 +231,8 @@ class MotorDriverNode(Node):
         return out
 
     def _publish_faults(self, now: float) -> None:
-        msg = UInt8MultiArray(data=self.fault_bits(now))
-        msg.layout.dim = [MultiArrayDimension(label='jets', size=self.n_jets,
-                                              stride=self.n_jets)]
+        msg = self._faults_msg
+        msg.data = self.fault_bits(now)
         self.faults_pub.publish(msg)
 
     def _set_status(self, now: float) -> None:

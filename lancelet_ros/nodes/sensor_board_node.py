@@ -30,6 +30,7 @@ rate, the truth input's age, and counters (non-finite truth, truth unpaired or o
 from __future__ import annotations
 
 import collections
+import math
 import sys
 
 import numpy as np
@@ -44,9 +45,7 @@ from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import (
     ns_from_stamp,
     quaternion_from_msg,
-    stamp_from_ns,
     vector3_from_msg,
-    vector3_to_msg,
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
@@ -97,6 +96,12 @@ def water_relative(eta: np.ndarray, nu: np.ndarray, current_enu: np.ndarray) -> 
 def _six(v) -> np.ndarray:
     """[linear; angular] of a Twist or Accel."""
     return np.concatenate([vector3_from_msg(v.linear), vector3_from_msg(v.angular)])
+
+
+def _six_list(v) -> list[float]:
+    """[linear; angular] of a Twist or Accel, as floats."""
+    lin, ang = v.linear, v.angular
+    return [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
 
 
 def truth_from_msgs(odom: Odometry, accel: AccelStamped) -> tuple[np.ndarray, ...]:
@@ -159,6 +164,7 @@ class SensorBoardNode(Node):
         self.var = {name: reading_variance(m) for name, m in s.items()}
         self.imu_frame = self.p['imu_frame_id']
         self.pressure_frame = self.p['pressure_frame_id']
+        self._make_messages()
 
         # the halves of the truth waiting for the rest of their stamp
         self._parts = {'odom': {}, 'accel': {}}
@@ -213,58 +219,91 @@ class SensorBoardNode(Node):
         if self._last_truth_ns is not None and t_ns <= self._last_truth_ns:
             self.diag.count('truth_out_of_order')
             return
-        eta, nu, nu_dot = truth_from_msgs(odom, accel)
-        nu_r = water_relative(eta, nu, self.current) if water is None else _six(water.twist)
-        if not all(np.all(np.isfinite(a)) for a in (eta, nu, nu_dot, nu_r)):
+        # plain floats: the sensor suite's per-sample path works on them (truth_from_msgs and
+        # water_relative give the same values as arrays)
+        pose = odom.pose.pose
+        p, o = pose.position, pose.orientation
+        eta = [p.x, p.y, p.z, o.w, o.x, o.y, o.z]
+        nu = _six_list(odom.twist.twist)
+        nu_dot = _six_list(accel.accel)
+        if water is not None:
+            nu_r = _six_list(water.twist)
+        elif np.any(self.current):
+            nu_r = water_relative(np.array(eta), np.array(nu), self.current).tolist()
+        else:
+            nu_r = nu
+        if not all(map(math.isfinite, eta + nu + nu_dot + nu_r)):
             self.diag.count('truth_nonfinite')
             return
         self._last_truth_ns = t_ns
         self._last_truth_rx_ns = self.get_clock().now().nanoseconds
         readings = self.suite.sample(t_ns * 1e-9, eta, nu_r, nu, nu_dot)
         if readings:
-            for pub, msg, rate in self._messages(t_ns, readings):
-                if self.latency_ns == 0:
-                    pub.publish(msg)
-                    rate.tick()
-                else:
-                    self._queue.append((t_ns + self.latency_ns, pub, msg, rate))
+            if self.latency_ns == 0:
+                self._publish(t_ns, readings)
+            else:
+                self._queue.append((t_ns + self.latency_ns, t_ns, readings))
 
-    def _messages(self, t_ns: int, readings: dict):
-        stamp = stamp_from_ns(t_ns)
-        if 'gyro' in readings or 'accelerometer' in readings:
-            m = Imu()
-            m.header.stamp, m.header.frame_id = stamp, self.imu_frame
-            m.orientation_covariance[0] = -1.0      # REP-145: no orientation estimate
-            if 'gyro' in readings:
-                m.angular_velocity = vector3_to_msg(readings['gyro'])
-                m.angular_velocity_covariance = _diag3(self.var['gyro'])
+    def _make_messages(self) -> None:
+        # One message per topic, built once and refilled when a reading goes out (publish
+        # serialises at once): constant frame ids and covariances are set here.
+        s = self.suite.sensors
+        self._imu_msg = m = Imu()
+        m.header.frame_id = self.imu_frame
+        m.orientation_covariance[0] = -1.0          # REP-145: no orientation estimate
+        for sensor, cov in (('gyro', 'angular_velocity_covariance'),
+                            ('accelerometer', 'linear_acceleration_covariance')):
+            if sensor in s:
+                setattr(m, cov, _diag3(self.var[sensor]))
             else:
-                m.angular_velocity_covariance[0] = -1.0
-            if 'accelerometer' in readings:
-                m.linear_acceleration = vector3_to_msg(readings['accelerometer'])
-                m.linear_acceleration_covariance = _diag3(self.var['accelerometer'])
-            else:
-                m.linear_acceleration_covariance[0] = -1.0
-            yield self.pub_imu, m, self.rates['imu']
-        if 'magnetometer' in readings:
-            m = MagneticField(magnetic_field=vector3_to_msg(readings['magnetometer']),
-                              magnetic_field_covariance=_diag3(self.var['magnetometer']))
-            m.header.stamp, m.header.frame_id = stamp, self.imu_frame
-            yield self.pub_mag, m, self.rates['magnetometer']
+                getattr(m, cov)[0] = -1.0
+        self._mag_msg = MagneticField()
+        self._mag_msg.header.frame_id = self.imu_frame
+        if 'magnetometer' in s:
+            self._mag_msg.magnetic_field_covariance = _diag3(self.var['magnetometer'])
+        self._pressure_msgs = {}
         for name in _PRESSURE_TOPICS:
+            if name in s:
+                self._pressure_msgs[name] = FluidPressure(variance=self.var[name])
+                self._pressure_msgs[name].header.frame_id = self.pressure_frame
+
+    def _publish(self, t_ns: int, readings: dict) -> None:
+        """Publish the readings of sample time t_ns, each on its topic, stamped t_ns."""
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        gyro, acc = readings.get('gyro'), readings.get('accelerometer')
+        if gyro is not None or acc is not None:
+            m = self._imu_msg
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+            if gyro is not None:
+                v = m.angular_velocity
+                v.x, v.y, v.z = gyro.tolist()
+            if acc is not None:
+                v = m.linear_acceleration
+                v.x, v.y, v.z = acc.tolist()
+            self.pub_imu.publish(m)
+            self.rates['imu'].tick()
+        mag = readings.get('magnetometer')
+        if mag is not None:
+            m = self._mag_msg
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+            v = m.magnetic_field
+            v.x, v.y, v.z = mag.tolist()
+            self.pub_mag.publish(m)
+            self.rates['magnetometer'].tick()
+        for name, m in self._pressure_msgs.items():
             if name in readings:
-                m = FluidPressure(fluid_pressure=float(readings[name]), variance=self.var[name])
-                m.header.stamp, m.header.frame_id = stamp, self.pressure_frame
-                yield self.pub_pressure[name], m, self.rates[name]
+                m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+                m.fluid_pressure = float(readings[name])
+                self.pub_pressure[name].publish(m)
+                self.rates[name].tick()
 
     # -- delivery after the link latency ----------------------------------------------------
     def delivery_callback(self) -> None:
         now = self.get_clock().now().nanoseconds
         q = self._queue
         while q and q[0][0] <= now:
-            _, pub, msg, rate = q.popleft()
-            pub.publish(msg)
-            rate.tick()
+            _, t_ns, readings = q.popleft()
+            self._publish(t_ns, readings)
 
     def _truth_status(self):
         if self._last_truth_rx_ns is None:
