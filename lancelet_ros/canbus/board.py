@@ -133,12 +133,13 @@ class MotorBoardEmulator:
         if len(speeds) != self.n_jets or len(currents) != self.n_jets:
             raise ValueError(f'speeds and currents need {self.n_jets} values each, got '
                              f'{len(speeds)} and {len(currents)}')
+        # fault bits as plain ints (Fault validates them): IntFlag operators are Python calls
         if faults is None:
-            per_jet = [Fault.NONE] * self.n_jets
+            per_jet = [0] * self.n_jets
         elif isinstance(faults, int):
-            per_jet = [Fault(faults)] * self.n_jets
+            per_jet = [int(Fault(faults))] * self.n_jets
         else:
-            per_jet = [Fault(f) for f in faults]
+            per_jet = [int(Fault(f)) for f in faults]
             if len(per_jet) != self.n_jets:
                 raise ValueError(f'faults needs {self.n_jets} values, got {len(per_jet)}')
         if not force and self._next_status is not None and now < self._next_status - TIME_EPS:
@@ -146,16 +147,17 @@ class MotorBoardEmulator:
         base = now if self._next_status is None else self._next_status
         nxt = base + self.protocol.status_period
         self._next_status = nxt if nxt > now else now + self.protocol.status_period
-        own = self.faults(now)
-        self._plant_faults = Fault.NONE
+        own = int(self.faults(now))
+        plant = 0
         msgs = []
+        counter, ids, encode = self._tx_counter, self.protocol.status_ids, \
+            self.protocol.encode_status
         for jet in range(self.n_jets):
-            self._plant_faults |= per_jet[jet]
-            aid = self.protocol.status_ids[jet]
+            plant |= per_jet[jet]
             # Encode all first: a bad reading raises before any frame of the set goes out.
-            msgs.append(self.protocol.encode_status(
-                jet, speeds[jet], currents[jet], voltage, per_jet[jet] | own,
-                self._tx_counter.next(aid)))
+            msgs.append(encode(jet, speeds[jet], currents[jet], voltage, per_jet[jet] | own,
+                               counter.next(ids[jet])))
+        self._plant_faults = Fault(plant)
         sent = 0
         for msg in msgs:
             if self._send(msg, now):
