@@ -4,6 +4,7 @@ Two test runs on one machine (two checkouts, or CI beside a developer's run), an
 one run under pytest-xdist, must never see each other's topics: each process takes the first
 free domain id by holding a lock file for as long as it lives.
 """
+import atexit
 import fcntl
 import os
 import tempfile
@@ -17,7 +18,8 @@ _held = None
 def _claim_domain() -> int:
     global _held
     for domain in _DOMAINS:
-        f = open(os.path.join(tempfile.gettempdir(), f'lancelet-ros-test-domain-{domain}.lock'),
+        f = open(os.path.join(tempfile.gettempdir(),  # noqa: SIM115 (held open on purpose)
+                              f'lancelet-ros-test-domain-{domain}.lock'),
                  'w')
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -25,6 +27,7 @@ def _claim_domain() -> int:
             f.close()
             continue
         _held = f                # kept open: the lock lasts as long as this process
+        atexit.register(f.close)
         return domain
     raise RuntimeError('no free ROS domain id for the tests: 100 test processes at once?')
 

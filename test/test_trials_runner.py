@@ -49,6 +49,16 @@ def test_sensor_bias_shifts_only_the_measurement(p4):
             np.testing.assert_array_equal(a.trial[c], b.trial[c])
 
 
+def test_attitude_channels_come_from_the_onboard_estimator(p4):
+    # the complementary filter over the trial's own IMU readings: within the estimator's
+    # benchmark bounds (1, 1, 3 deg RMS) of the truth, and not the truth itself
+    r = run_trial(p4, 'zigzag', duration=40.0, seed=4)
+    for name, bound in (('roll', 1.0), ('pitch', 1.0), ('yaw', 3.0)):
+        e = np.angle(np.exp(1j * (r.trial[name] - r.truth[name])))
+        rms = math.degrees(math.sqrt(np.mean(e ** 2)))
+        assert 0.01 < rms < bound, (name, rms)
+
+
 def test_sensor_latency_delays_the_channel(p4):
     a = run_trial(p4, 'turn_in_place', duration=6.0, seed=2)
     b = run_trial(p4, 'turn_in_place', duration=6.0, seed=2,

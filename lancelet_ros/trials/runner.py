@@ -10,9 +10,10 @@
 The manoeuvre's conditions (yaw turned, nose vertical, surfaced) are closed over the TRUE
 state. Why: the sensor models run after the plant in batch, so an injected sensor fault can
 never change the truth (the same seed with or without `sensor_bias` gives the same truth.csv),
-and the stand-in attitude sensor's noise (0.005 rad) is far below the scripts' thresholds, so
-a loop over the measured state would behave the same. The closed loop over the estimator is
-step 2's main_control_node.
+and the estimator's attitude error (well under a degree) is far below the scripts' thresholds,
+so a loop over the measured state would behave the same. The closed loop over the estimator is
+step 2's main_control_node. The trial CSV's roll, pitch and yaw come from the onboard
+complementary filter run over the IMU readings (lancelet_ros.estimation.offline).
 """
 from __future__ import annotations
 
@@ -76,8 +77,9 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
               rate: float = 50.0, dt: float = 0.005, control_rate: float = 50.0,
               initial_depth: float | None = None) -> TrialResult:
     """Simulate one trial; `inject` holds specs or Effects (gap.effects vocabulary)."""
+    from lancelet_ros.estimation.offline import estimate_attitude
     from lancelet_ros.model.vehicle import Vehicle
-    from lancelet_ros.sensors.channels import trial_channels
+    from lancelet_ros.sensors.channels import hold, trial_channels
     from lancelet_ros.sensors.suite import SensorSuite
 
     t_start = time.perf_counter()
@@ -145,7 +147,8 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     readings = suite.sample_batch(T, X[:, :7], NR, X[:, 7:13], ND)
     idx = np.arange(0, len(T), every)
     tg = T[idx]
-    ch = trial_channels(tg, readings, suite)
+    t_imu, q_est = estimate_attitude(readings, truth_params)
+    ch = trial_channels(tg, readings, suite, q_attitude=hold(tg, t_imu, q_est))
     ch['voltage'] = np.full(len(tg), truth_params.environment.supply_voltage)
     missing = [c for c in MEASURED_CHANNELS if c not in ch]
     if missing:
