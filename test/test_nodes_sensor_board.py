@@ -229,6 +229,34 @@ def test_readings_are_the_batch_sensor_models_of_the_same_truth_bit_for_bit():
     assert np.max(np.subtract(batch['pitot_port'][1], batch['static_port'][1])) > 50.0
 
 
+class GridProbe(TruthProbe):
+    """TruthProbe whose stamps are an exact grid from its first call, as the plant's steps
+    are (the wall timer that drives it may be late; the stamps are not)."""
+
+    period_ns = 10_000_000
+
+    def step(self, t_ns):
+        self.k = getattr(self, 'k', -1) + 1
+        self.t0 = getattr(self, 't0', t_ns)
+        super().step(self.t0 + self.k * self.period_ns)
+
+
+def test_on_the_wall_clock_truth_at_the_imu_rate_gives_every_imu_sample():
+    # wall-clock stamps are ~1.8e9 s: with a float time of day some samples fell a hair
+    # before their period boundary and, with truth at the IMU's own rate, were lost
+    assert S['gyro']['rate'] == 1e9 / GridProbe.period_ns
+    with Graph(sim_time=False) as g:
+        probe = g.add(GridProbe, at_rest())
+        g.add(SensorBoardNode)
+        g.set_driver(probe, probe.step, period=GridProbe.period_ns * 1e-9)
+        g.run(2.0)
+    stamps = np.array([ns_from_stamp(m.header.stamp) for _, m in probe.got['imu/data_raw']])
+    assert stamps[0] > 1e18                               # really the wall clock
+    # one reading per truth sample (the last one or two may still be in the link)
+    assert len(stamps) >= probe.k - 2
+    assert np.all(np.diff(stamps) == GridProbe.period_ns)
+
+
 def test_nonfinite_truth_is_skipped_and_counted():
     rest = at_rest()
 

@@ -171,6 +171,7 @@ class SensorBoardNode(Node):
         if self.p['water_velocity_from_truth']:
             self._parts['water'] = {}
         self._last_truth_ns: int | None = None
+        self._first_truth_ns: int | None = None
         self._last_truth_rx_ns: int | None = None
         self._queue: collections.deque = collections.deque()
         self.create_subscription(Odometry, 'truth/odom', self.odom_callback, qos.SENSOR)
@@ -237,7 +238,13 @@ class SensorBoardNode(Node):
             return
         self._last_truth_ns = t_ns
         self._last_truth_rx_ns = self.get_clock().now().nanoseconds
-        readings = self.suite.sample(t_ns * 1e-9, eta, nu_r, nu, nu_dot)
+        if self._first_truth_ns is None:
+            self._first_truth_ns = t_ns
+        # time since the first sample, from integer ns: on the wall clock t_ns * 1e-9 is ~1.8e9 s
+        # and its rounding (0.2 us) would now and then put a sample a hair before its sensor's
+        # period boundary, dropping it when the truth comes at that sensor's rate
+        readings = self.suite.sample((t_ns - self._first_truth_ns) * 1e-9, eta, nu_r, nu,
+                                     nu_dot)
         if readings:
             if self.latency_ns == 0:
                 self._publish(t_ns, readings)
