@@ -7,6 +7,9 @@ mission:
 - rtf: sim seconds per wall second on sim time (lock step, as fast as it goes), measured after
   a warm-up (numba compilation, first allocations), recording to a temporary MCAP file, on a
   dive-and-hold mission (the closed loop runs throughout; the default mission ends at ~100 s).
+- profile: after that run, `Graph.profile(--profile-seconds)` on the same mission: each
+  callback's cost (ms per sim s, calls per sim s, us per call; the top ones) and the graph's
+  own share (taking and deserializing messages, dispatch, clocks): where the RTF goes.
 - rss_growth_mb: resident memory (/proc/self/statm) sampled every 10 s of sim time over the
   same run; the least-squares slope of RSS against sim time after the warm-up, times 3600 s:
   the growth over one hour of sim time, EXTRAPOLATED from the run's length (in the JSON as
@@ -56,6 +59,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--realtime-seconds', type=float, default=15.0,
                         help='wall time of each jitter / latency run, with and without the '
                              'recorder (default 15)')
+    parser.add_argument('--profile-seconds', type=float, default=30.0,
+                        help='sim time of the per-callback profile after the RTF run '
+                             '(default 30; 0 = none)')
     parser.add_argument('--vehicle', default='lancelet_4jet', help='vehicle file or name')
 
 
@@ -70,7 +76,17 @@ def _pct(x, q) -> float | None:
     return round(float(np.percentile(x, q)), 4) if x.size else None
 
 
-def sim_run(vehicle: str, sim_seconds: float, tmp: str) -> dict:
+def _profile(g, seconds: float, top: int = 12) -> dict:
+    """Graph.profile, rounded, the `top` most expensive callbacks by name."""
+    p = g.profile(seconds)
+    costs = list(p['costs'].items())
+    return {'rtf': round(p['rtf'], 3), 'sim_s': round(p['sim_s'], 3),
+            'graph_ms_per_sim_s': round(p['graph_ms_per_sim_s'], 2),
+            'callbacks_ms_per_sim_s': round(sum(c['ms_per_sim_s'] for _, c in costs), 2),
+            'top': {name: {k: round(v, 2) for k, v in c.items()} for name, c in costs[:top]}}
+
+
+def sim_run(vehicle: str, sim_seconds: float, tmp: str, profile_seconds: float = 0.0) -> dict:
     from lancelet_ros.nodes.graph import Graph
     from lancelet_ros.nodes.stack import build_stack
 
@@ -88,6 +104,7 @@ def sim_run(vehicle: str, sim_seconds: float, tmp: str) -> dict:
         g.run(WARMUP_S, on_tick=tick)
         stats = g.run(sim_seconds, on_tick=tick)
         callbacks = stats.callbacks
+        profile = _profile(g, profile_seconds) if profile_seconds > 0 else None
         stack.close()
         mode = stack.main_control.control_status.mode
     t, rss = np.array(samples).T
@@ -105,7 +122,7 @@ def sim_run(vehicle: str, sim_seconds: float, tmp: str) -> dict:
             'rss_change_in_window_mb': round(float(rss[keep][-1] - rss[keep][0]), 2),
             'rss_samples_mb': [[round(a, 1), round(b, 2)] for a, b in zip(t, rss)],
             'rss_start_mb': round(float(rss[keep][0]), 2),
-            'rss_end_mb': round(float(rss[-1]), 2)}
+            'rss_end_mb': round(float(rss[-1]), 2), 'profile': profile}
 
 
 def realtime_run(vehicle: str, seconds: float, tmp: str, record: bool = True) -> dict:
@@ -156,11 +173,13 @@ def run(args) -> dict:
         v = getattr(args, name)
         if not v > 0:
             raise ValueError(f'--{name.replace("_", "-")} must be > 0 s, got {v}')
+    if not args.profile_seconds >= 0:
+        raise ValueError(f'--profile-seconds must be >= 0 s, got {args.profile_seconds}')
     out: dict = {'vehicle': args.vehicle, 'targets': {
         'rtf': '>= 10', 'jitter_p99_ms': '<= 2', 'latency_p99_ms': '<= 5',
         'rss_growth_mb': '< 50 per hour of sim time'}}
     with tempfile.TemporaryDirectory(prefix='lancelet-bench-stack-') as tmp:
-        out.update(sim_run(args.vehicle, args.sim_seconds, tmp))
+        out.update(sim_run(args.vehicle, args.sim_seconds, tmp, args.profile_seconds))
         out.update(realtime_run(args.vehicle, args.realtime_seconds, tmp))
         # the same without the recorder in the executor: its chunk writes (zstd, 1 MiB) are
         # the longest callbacks of the graph
