@@ -43,14 +43,11 @@ from __future__ import annotations
 
 import inspect
 import math
-import os
 import sys
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
@@ -68,6 +65,7 @@ from lancelet_ros.nodes.conversions import (
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
+from lancelet_ros.nodes.run import param_error, run_node
 
 NODE_NAME = 'estimator_node'
 UNKNOWN_VARIANCE = 1e6     # m^2, (m/s)^2: a component that is not estimated
@@ -129,7 +127,8 @@ PARAMS = [
               range=(1e-4, 10.0)),
     ParamSpec('lateral_speed_stddev', 0.3, 'prior standard deviation of the body sway and heave '
               'speed (m/s)', range=(1e-4, 10.0)),
-    ParamSpec('imu_timeout', 0.1, 'IMU samples further apart than this count as a gap; no IMU for this long is stale (s)',
+    ParamSpec('imu_timeout', 0.1, 'IMU samples further apart than this count as a gap; '
+              'no IMU for this long is stale (s)',
               range=(1e-3, 60.0)),
     ParamSpec('mag_timeout', 0.5, 'magnetometer sample older than this is not used (s)',
               range=(1e-3, 60.0)),
@@ -201,13 +200,14 @@ class EstimatorNode(Node):
             try:
                 vehicle = load_vehicle(p['vehicle'])
             except (OSError, ValueError) as e:
-                raise ValueError(f"parameter 'vehicle': {p['vehicle']!r}: {e}") from e
+                raise param_error(self, 'vehicle', p['vehicle'], f'cannot be loaded: {e}') \
+                    from e
         self.vehicle = vehicle
         self._check_gate(p['acc_gate_low'], p['acc_gate_high'])
         env, fluid, spec = vehicle.environment, vehicle.fluid, vehicle.sensors
         for name in ('gyro', 'accelerometer'):
             if name not in spec:
-                raise ValueError(f"parameter 'vehicle': {vehicle.source} has no sensors.{name}")
+                raise param_error(self, 'vehicle', vehicle.source, f'has no sensors.{name}')
         try:
             self.attitude = ComplementaryFilter(
                 kp_acc=p['kp_acc'], kp_mag=p['kp_mag'], ki=p['ki'],
@@ -217,7 +217,8 @@ class EstimatorNode(Node):
                 bias_limit=p['bias_limit'],
                 gravity=fluid.gravity, mag_reference=env.magnetic_field)
         except ValueError as e:
-            raise ValueError(f'estimator_node: vehicle {vehicle.source}: {e}') from e
+            raise param_error(self, 'vehicle', vehicle.source,
+                              f'has a bad environment for the attitude filter: {e}') from e
         self.depth = None
         if 'static_port' in spec:
             self.depth = DepthFilter.from_spec(
@@ -270,11 +271,10 @@ class EstimatorNode(Node):
         self.diag.add_task('depth and speed', self._depth_status)
 
     # -- parameters ------------------------------------------------------------------------
-    @staticmethod
-    def _check_gate(lo: float, hi: float) -> None:
+    def _check_gate(self, lo: float, hi: float) -> None:
         if not hi > lo:
-            raise ValueError(f"parameter 'acc_gate_high': {hi!r} must be greater than "
-                             f"acc_gate_low ({lo!r})")
+            raise param_error(self, 'acc_gate_high', hi,
+                              f'must be greater than acc_gate_low ({lo!r})')
 
     def _check_new_gate(self, params: list[Parameter]):
         new = {prm.name: prm.value for prm in params}
@@ -498,24 +498,9 @@ class EstimatorNode(Node):
         return OK, 'running', values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Console script: 0 after SIGINT/SIGTERM, 2 when a parameter is refused at start-up."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args)
-    try:
-        node = EstimatorNode()
-    except ValueError as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(e))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(EstimatorNode, args)
 
 
 if __name__ == '__main__':
