@@ -44,6 +44,7 @@ SingleThreadedExecutor spins normally.
 from __future__ import annotations
 
 import collections
+import gc
 import inspect
 import signal
 import threading
@@ -533,11 +534,16 @@ class Graph:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, lambda *_: self._stop.set())
+        # Everything built so far (nodes, messages, the model) lives as long as the run: out of
+        # the collector's sight, full collections in the loop stay short (wall-clock jitter).
+        gc.collect()
+        gc.freeze()
         try:
             if self.sim_time:
                 return self._run_sim(duration, on_tick)
             return self._run_realtime(duration, on_tick)
         finally:
+            gc.unfreeze()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
 
