@@ -116,8 +116,8 @@ PARAMS = [
               'surfacing (deg, nose up negative)', range=(-90.0, -1.0), read_only=True),
     ParamSpec('surface_speed', _FS.surface_speed, 'failsafe: speed while surfacing (m/s)',
               range=(0.01, 2.0), read_only=True),
-    ParamSpec('surface_depth', _FS.surface_depth, 'failsafe: surfaced at or above this depth '
-              '(m)', range=(0.0, 10.0), read_only=True),
+    ParamSpec('surface_depth', _FS.surface_depth, 'failsafe: surfaced once the hull\'s '
+              'highest point is at or above this depth (m)', range=(0.0, 10.0), read_only=True),
     ParamSpec('setpoint_max_depth', _LIM.max_depth, 'deepest setpoint accepted (m)',
               range=(0.0, 1000.0), read_only=True),
     ParamSpec('setpoint_max_pitch_deg', math.degrees(_LIM.max_pitch), 'largest |pitch| '
