@@ -27,7 +27,7 @@ main_control_node:
     surface_pitch_deg: -40.0
     # failsafe: speed while surfacing (m/s)
     surface_speed: 0.3
-    # failsafe: surfaced at or above this depth (m)
+    # failsafe: surfaced once the hull's highest point is at or above this depth (m)
     surface_depth: 0.1
     # deepest setpoint accepted (m)
     setpoint_max_depth: 5.0
