@@ -1,6 +1,7 @@
 """estimator_node: attitude within the benchmark bound on the sensor board's output for the
 thesis manoeuvres, depth and speed tracking a known truth, stamps kept, NaN and spike samples
 ignored and counted, stale inputs reported, bad parameters refused by name."""
+import itertools
 import math
 import signal
 
@@ -275,3 +276,144 @@ def test_console_node_runs_and_exits_cleanly_on_a_signal(sig):
                                               'estimator_node', sig)
     assert code == 0, out
     assert 'Traceback' not in out, out
+
+
+def test_float_body_velocity_agrees_with_the_reference():
+    # the publish path's plain-float form against the matrix form it replaces
+    from lancelet_ros.nodes.estimator_node import _body_velocity_floats
+    rng = np.random.default_rng(7)
+    for qi in Q.normalize(rng.normal(size=(200, 4))):
+        u, dr, var = rng.uniform(0.0, 2.0), rng.normal(0.0, 0.3), rng.uniform(1e-6, 1e-2)
+        su, sl = rng.uniform(0.01, 0.2), rng.uniform(0.1, 0.5)
+        v_ref, P_ref = body_velocity(u, dr, qi, var, su, sl)
+        v, P = _body_velocity_floats(u, dr, *qi, var, su, sl)
+        np.testing.assert_allclose(v, v_ref, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(np.reshape(P, (3, 3)), P_ref, rtol=1e-12, atol=1e-16)
+
+
+class DirectDriver(Node):
+    """Feeds the estimator's callbacks directly, tilted and turning, with per-sample gyro
+    covariances, pressures that stop at 1 s, and records after each IMU sample the state the
+    published estimate must come from; subscribes to the estimator's outputs."""
+
+    def __init__(self, est, **kwargs):
+        super().__init__('direct_driver', **kwargs)
+        self.est, self.k, self.expected = est, 0, {}
+        self.got = {'imu/data': [], 'estimate/odom': []}
+        for t, m in (('imu/data', Imu), ('estimate/odom', Odometry)):
+            self.create_subscription(m, t, lambda msg, t=t: self.got[t].append(msg),
+                                     qos.SENSOR)
+        self.q0 = Q.from_euler(0.2, 0.3, 0.7)
+        self.last_p_ns = None
+
+    def step(self, t_ns):
+        est, k = self.est, self.k
+        self.k += 1
+        stamp = stamp_from_ns(t_ns)
+        if k % 2 == 0:
+            mag = MagneticField(magnetic_field=vector3_to_msg(
+                Q.rotate_inverse(self.q0, VEHICLE.environment.magnetic_field)))
+            mag.header.stamp = stamp
+            est.mag_callback(mag)
+        if t_ns * 1e-9 <= 1.0:
+            depth = 0.6 + 0.05 * t_ns * 1e-9
+            p_static = P_ATM + RHO * G * depth
+            for cb, p in ((est.static_callback, p_static),
+                          (est.pitot_callback, p_static + 0.5 * RHO * 0.4 ** 2)):
+                m = FluidPressure(fluid_pressure=p, variance=450.0)
+                m.header.stamp = stamp
+                cb(m)
+            if est.attitude.initialised:
+                self.last_p_ns = t_ns
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = 'imu_link'
+        imu.angular_velocity = vector3_to_msg([0.01, -0.005, 0.02])
+        imu.linear_acceleration = vector3_to_msg(Q.rotate_inverse(self.q0, [0.0, 0.0, G]))
+        imu.angular_velocity_covariance = np.diag([1e-6 * (1 + k), 2e-6, 3e-6]).ravel()
+        imu.linear_acceleration_covariance = np.diag([1e-4, 2e-4, 3e-4 + 1e-6 * k]).ravel()
+        est.imu_callback(imu)
+        self.expected[t_ns] = self.old_outputs(imu, t_ns)
+
+    def old_outputs(self, raw, t_ns):
+        """What the estimator published before message reuse, from the filter's state."""
+        est, p = self.est, self.est.p
+        q, b = est.attitude.q, est.attitude.bias
+        tilt, yaw = p['tilt_stddev'] ** 2, p['yaw_stddev'] ** 2
+        gyro = np.array([raw.angular_velocity.x, raw.angular_velocity.y,
+                         raw.angular_velocity.z])
+        pose_cov, twist_cov = np.zeros((6, 6)), np.zeros((6, 6))
+        pose_cov[0, 0] = pose_cov[1, 1] = 1e6
+        pose_cov[3:, 3:] = np.diag([tilt, tilt, yaw])
+        twist_cov[3:, 3:] = np.diag(np.asarray(raw.angular_velocity_covariance)[[0, 4, 8]])
+        ok = self.last_p_ns is not None and (t_ns - self.last_p_ns) * 1e-9 <= 0.5
+        if ok:
+            d, s = est.depth, est.speed
+            z, pose_cov[2, 2] = -d.depth, d.kf.P[0, 0]
+            u_std = math.hypot(p['speed_stddev'], s.stddev(est.sigma_dp))
+            v, twist_cov[:3, :3] = body_velocity(s.u, d.depth_rate, q, d.kf.P[1, 1], u_std,
+                                                 p['lateral_speed_stddev'])
+        else:
+            z, pose_cov[2, 2] = math.nan, 1e6
+            v, twist_cov[:3, :3] = np.full(3, math.nan), 1e6 * np.eye(3)
+        return {'q_xyzw': [q[1], q[2], q[3], q[0]], 'omega': gyro - b,
+                'orientation_cov': [tilt, 0, 0, 0, tilt, 0, 0, 0, yaw],
+                'raw': raw, 'z': z, 'v': v, 'ok': ok,
+                'pose_cov': pose_cov.ravel(), 'twist_cov': twist_cov.ravel()}
+
+
+def test_published_estimates_are_the_filter_state_and_each_message_its_own():
+    with Graph(fast_clock=True) as g:
+        est = g.add(EstimatorNode)
+        drv = g.add(DirectDriver, est)
+        g.set_driver(drv, drv.step, period=0.01)
+        g.run(2.0)
+        got, expected = drv.got, drv.expected
+    imus, odoms = got['imu/data'], got['estimate/odom']
+    assert len(imus) == len(odoms) >= 190
+    # every message held by the subscriber keeps its own sample's values after later ones
+    # were published from the same objects: consecutive ones differ
+    for a, b in itertools.pairwise(imus):
+        assert a is not b and a.header.stamp != b.header.stamp
+        assert a.orientation != b.orientation
+        assert a.angular_velocity_covariance[0] != b.angular_velocity_covariance[0]
+    n_ok = n_nan = 0
+    for imu, odom in zip(imus, odoms):
+        t_ns = ns_from_stamp(imu.header.stamp)
+        assert ns_from_stamp(odom.header.stamp) == t_ns
+        if 1.45 < t_ns * 1e-9 < 1.55:
+            continue                  # the pressure timeout falls here: either is right
+        e = expected[t_ns]
+        raw = e['raw']
+        # copies of the filter state and the raw sample: exactly equal
+        o = imu.orientation
+        assert [o.x, o.y, o.z, o.w] == e['q_xyzw']
+        w = imu.angular_velocity
+        assert [w.x, w.y, w.z] == e['omega'].tolist()
+        assert imu.orientation_covariance.tolist() == e['orientation_cov']
+        assert imu.header.frame_id == 'imu_link'
+        assert imu.angular_velocity_covariance.tolist() == \
+            raw.angular_velocity_covariance.tolist()
+        assert imu.linear_acceleration == raw.linear_acceleration
+        assert imu.linear_acceleration_covariance.tolist() == \
+            raw.linear_acceleration_covariance.tolist()
+        assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
+        assert odom.pose.pose.orientation == imu.orientation
+        assert odom.twist.twist.angular == imu.angular_velocity
+        pos = odom.pose.pose.position
+        assert pos.x == 0.0 and pos.y == 0.0
+        lin = odom.twist.twist.linear
+        if e['ok']:
+            n_ok += 1
+            assert pos.z == e['z']
+            np.testing.assert_allclose([lin.x, lin.y, lin.z], e['v'], rtol=1e-12, atol=1e-14)
+        else:
+            n_nan += 1
+            assert math.isnan(pos.z) and all(math.isnan(c) for c in (lin.x, lin.y, lin.z))
+        np.testing.assert_allclose(odom.pose.covariance, e['pose_cov'], rtol=1e-12, atol=0)
+        np.testing.assert_allclose(odom.twist.covariance, e['twist_cov'], rtol=1e-12,
+                                   atol=1e-18)
+    # both regimes were seen: current depth and speed (tilted: coupled twist covariance),
+    # then stale, after which the covariance entries set before are cleared again
+    assert n_ok > 80 and n_nan > 30
+    assert np.count_nonzero(np.asarray(odoms[60].twist.covariance)[:15]) > 3

@@ -59,9 +59,7 @@ from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import (
     ns_from_stamp,
     quaternion_from_msg,
-    quaternion_to_msg,
     vector3_from_msg,
-    vector3_to_msg,
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
@@ -169,6 +167,25 @@ def body_velocity(u: float, depth_rate: float, q: np.ndarray, var_depth_rate: fl
     return v, P
 
 
+def _body_velocity_floats(u: float, depth_rate: float, w: float, x: float, y: float, z: float,
+                          var_depth_rate: float, speed_std: float, lateral_std: float) -> tuple:
+    """`body_velocity` in plain floats, for the 100 Hz publish: (v, P row-major), tuples."""
+    r0, r1, r2 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+    a, b = speed_std ** 2, lateral_std ** 2
+    Wr0, Wr1, Wr2 = a * r0, b * r1, b * r2
+    s = r0 * Wr0 + r1 * Wr1 + r2 * Wr2
+    k0, k1, k2 = Wr0 / s, Wr1 / s, Wr2 / s
+    c = -depth_rate - r0 * u
+    v = (u + k0 * c, k1 * c, k2 * c)
+    P01 = -(Wr0 * Wr1) / s + k0 * k1 * var_depth_rate
+    P02 = -(Wr0 * Wr2) / s + k0 * k2 * var_depth_rate
+    P12 = -(Wr1 * Wr2) / s + k1 * k2 * var_depth_rate
+    P = (a - Wr0 * Wr0 / s + k0 * k0 * var_depth_rate, P01, P02,
+         P01, b - Wr1 * Wr1 / s + k1 * k1 * var_depth_rate, P12,
+         P02, P12, b - Wr2 * Wr2 / s + k2 * k2 * var_depth_rate)
+    return v, P
+
+
 def decode_estimate(msg: Odometry) -> dict:
     """estimate/odom -> {stamp (s), depth (m, down), depth_rate (m/s, down), q [w, x, y, z],
     omega (rad/s), speed (m/s)}: the fields of lancelet_ros.control.setpoint.Estimate."""
@@ -247,6 +264,7 @@ class EstimatorNode(Node):
         self.rates = {t: self.diag.add_frequency(t, float(spec[_SENSOR_OF[t]]['rate']))
                       for t in _INPUTS if _SENSOR_OF[t] in spec}
         self.rate_out = self.diag.add_frequency('imu/data', float(spec['gyro']['rate']))
+        self._make_messages()
         self.pub_imu = self.create_publisher(Imu, 'imu/data', qos.SENSOR)
         self.pub_odom = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR)
         self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR)
@@ -303,9 +321,11 @@ class EstimatorNode(Node):
     # -- inputs ----------------------------------------------------------------------------
     def imu_callback(self, msg: Imu) -> None:
         t_ns = ns_from_stamp(msg.header.stamp)
-        gyro = vector3_from_msg(msg.angular_velocity)
-        accel = vector3_from_msg(msg.linear_acceleration)
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        g, a = msg.angular_velocity, msg.linear_acceleration
+        gyro, accel = (g.x, g.y, g.z), (a.x, a.y, a.z)
+        isfinite = math.isfinite
+        if not (isfinite(gyro[0]) and isfinite(gyro[1]) and isfinite(gyro[2]) and
+                isfinite(accel[0]) and isfinite(accel[1]) and isfinite(accel[2])):
             self.diag.count('imu_nonfinite')
             return
         f = self.attitude
@@ -318,7 +338,7 @@ class EstimatorNode(Node):
             if mag is None and self.has_mag and \
                     (t_ns - self._imu_first_ns) * 1e-9 < self.p['mag_timeout']:
                 return
-            f.update(gyro, accel, mag, 0.0)
+            q = f.update(gyro, accel, mag, 0.0)
         else:
             if t_ns <= last:
                 self.diag.count('imu_out_of_order')
@@ -326,12 +346,13 @@ class EstimatorNode(Node):
             dt = (t_ns - last) * 1e-9
             if dt > self.p['imu_timeout']:
                 self.diag.count('imu_gaps')
-            f.update(gyro, accel, mag, dt)
+            q = f.update(gyro, accel, mag, dt)
             if f.accel_rejected:
                 self.accel_rejected_samples += 1
         self.last_ns['imu/data_raw'] = t_ns
         self.rates['imu/data_raw'].tick()
-        self._publish(msg, t_ns, gyro - f.bias)
+        bx, by, bz = f.bias.tolist()
+        self._publish(msg, t_ns, q.tolist(), (gyro[0] - bx, gyro[1] - by, gyro[2] - bz))
 
     def _mag_for(self, t_ns: int) -> np.ndarray | None:
         m_ns = self.last_ns['imu/mag']
@@ -404,50 +425,75 @@ class EstimatorNode(Node):
     def _fresh(self, t_ns: int, s_ns: int | None) -> bool:
         return s_ns is not None and abs(t_ns - s_ns) * 1e-9 <= self.p['pressure_timeout']
 
-    def _publish(self, raw: Imu, t_ns: int, omega: np.ndarray) -> None:
-        q = self.attitude.q
-        tilt, yaw = self.p['tilt_stddev'] ** 2, self.p['yaw_stddev'] ** 2
-        out = Imu(header=raw.header)
-        out.orientation = quaternion_to_msg(q)
-        out.orientation_covariance = [tilt, 0.0, 0.0, 0.0, tilt, 0.0, 0.0, 0.0, yaw]
-        out.angular_velocity = vector3_to_msg(omega)
-        out.angular_velocity_covariance = raw.angular_velocity_covariance
+    def _make_messages(self) -> None:
+        # One Imu and one Odometry, refilled for each sample (publish serialises at once, so
+        # a subscriber never holds these objects): constant frame ids and covariance entries
+        # are set here. The Odometry shares the Imu's orientation and angular velocity
+        # objects, filled once a sample for both.
+        self._imu_out = out = Imu()
+        self._odom = o = Odometry()
+        o.header.frame_id, o.child_frame_id = self.p['odom_frame_id'], self.p['base_frame_id']
+        o.pose.pose.orientation = out.orientation
+        o.twist.twist.angular = out.angular_velocity
+        pc = o.pose.covariance
+        pc[0] = pc[7] = UNKNOWN_VARIANCE               # x, y: not estimated
+        self._cov_stddevs = None                      # (tilt, yaw) of the covariances set
+
+    def _set_attitude_covariance(self, tilt_std: float, yaw_std: float) -> None:
+        # run-time parameters: rewritten when they change
+        tilt, yaw = tilt_std ** 2, yaw_std ** 2
+        oc, pc = self._imu_out.orientation_covariance, self._odom.pose.covariance
+        oc[0] = oc[4] = pc[21] = pc[28] = tilt
+        oc[8] = pc[35] = yaw
+        self._cov_stddevs = (tilt_std, yaw_std)
+
+    def _publish(self, raw: Imu, t_ns: int, q: list[float], omega: tuple) -> None:
+        """imu/data and estimate/odom for the IMU sample `raw`: q [w, x, y, z] and the
+        bias-corrected rates omega (rad/s), floats."""
+        p = self.p
+        stds = (p['tilt_stddev'], p['yaw_stddev'])
+        if stds != self._cov_stddevs:
+            self._set_attitude_covariance(*stds)
+        out, o = self._imu_out, self._odom
+        # raw's header, acceleration and covariances are referenced, never written here
+        out.header = raw.header
+        w, x, y, z = q
+        oq = out.orientation
+        oq.x, oq.y, oq.z, oq.w = x, y, z, w
+        av = out.angular_velocity
+        av.x, av.y, av.z = omega
+        av_cov = raw.angular_velocity_covariance
+        out.angular_velocity_covariance = av_cov
         out.linear_acceleration = raw.linear_acceleration
         out.linear_acceleration_covariance = raw.linear_acceleration_covariance
         self.pub_imu.publish(out)
         self.rate_out.tick()
 
-        o = Odometry()
         o.header.stamp = raw.header.stamp
-        o.header.frame_id, o.child_frame_id = self.p['odom_frame_id'], self.p['base_frame_id']
-        pose_cov = np.zeros((6, 6))
-        pose_cov[0, 0] = pose_cov[1, 1] = UNKNOWN_VARIANCE
-        pose_cov[3:, 3:] = np.diag([tilt, tilt, yaw])
-        twist_cov = np.zeros((6, 6))
-        twist_cov[3:, 3:] = np.diag(np.asarray(raw.angular_velocity_covariance)[[0, 4, 8]])
-        depth_ok = self.depth is not None and self.depth.initialised and \
-            self._fresh(t_ns, self._depth_ns)
-        speed_ok = self.speed is not None and self._fresh(t_ns, self._speed_ns) and \
-            math.isfinite(self.speed.u)
+        pc, tc = o.pose.covariance, o.twist.covariance
+        d, sp = self.depth, self.speed
+        depth_ok = d is not None and d.initialised and self._fresh(t_ns, self._depth_ns)
+        speed_ok = sp is not None and self._fresh(t_ns, self._speed_ns) and \
+            math.isfinite(sp.u)
         if depth_ok:
-            P = self.depth.kf.P
-            o.pose.pose.position.z = -self.depth.depth
-            pose_cov[2, 2] = P[0, 0]
+            P = d.kf.P
+            o.pose.pose.position.z = -d.depth
+            pc[14] = P[0, 0]
         else:
             o.pose.pose.position.z = math.nan
-            pose_cov[2, 2] = UNKNOWN_VARIANCE
+            pc[14] = UNKNOWN_VARIANCE
+        lin = o.twist.twist.linear
         if depth_ok and speed_ok:
-            u_std = math.hypot(self.p['speed_stddev'], self.speed.stddev(self.sigma_dp))
-            v, Pv = body_velocity(self.speed.u, self.depth.depth_rate, q, P[1, 1],
-                                  u_std, self.p['lateral_speed_stddev'])
+            u_std = math.hypot(p['speed_stddev'], sp.stddev(self.sigma_dp))
+            v, Pv = _body_velocity_floats(sp.u, d.depth_rate, w, x, y, z, float(P[1, 1]),
+                                          u_std, p['lateral_speed_stddev'])
+            lin.x, lin.y, lin.z = v
+            tc[0], tc[1], tc[2], tc[6], tc[7], tc[8], tc[12], tc[13], tc[14] = Pv
         else:
-            v, Pv = np.full(3, math.nan), UNKNOWN_VARIANCE * np.eye(3)
-        twist_cov[:3, :3] = Pv
-        o.pose.pose.orientation = out.orientation
-        o.pose.covariance = [float(x) for x in pose_cov.ravel()]
-        o.twist.twist.linear = vector3_to_msg(v)
-        o.twist.twist.angular = out.angular_velocity
-        o.twist.covariance = [float(x) for x in twist_cov.ravel()]
+            lin.x = lin.y = lin.z = math.nan
+            tc[0:3] = tc[6:9] = tc[12:15] = 0.0
+            tc[0] = tc[7] = tc[14] = UNKNOWN_VARIANCE
+        tc[21], tc[28], tc[35] = av_cov[0], av_cov[4], av_cov[8]
         self.pub_odom.publish(o)
 
     # -- diagnostics -----------------------------------------------------------------------
