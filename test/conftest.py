@@ -6,8 +6,11 @@ free domain id by holding a lock file for as long as it lives.
 """
 import atexit
 import fcntl
+import itertools
 import os
 import tempfile
+
+import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
@@ -33,3 +36,12 @@ def _claim_domain() -> int:
 
 
 os.environ['ROS_DOMAIN_ID'] = os.environ.get('LANCELET_TEST_DOMAIN_ID') or str(_claim_domain())
+
+
+_channel_ids = itertools.count()
+
+
+@pytest.fixture
+def channel(request):
+    """A python-can virtual channel name of this test only, so tests never share a bus."""
+    return f'{request.node.name}-{next(_channel_ids)}'

@@ -1,5 +1,4 @@
 """Opening buses from parameters, SocketCAN detection, and reopening with back-off."""
-import itertools
 import socket
 
 import can
@@ -11,14 +10,6 @@ from lancelet_ros.canbus.bus import (
     socketcan_available,
     socketcan_unavailable_reason,
 )
-
-_ids = itertools.count()
-
-
-@pytest.fixture
-def channel(request):
-    """A virtual channel name of this test only, so parallel tests never share a bus."""
-    return f'{request.node.name}-{next(_ids)}'
 
 
 class FlakyBus(can.BusABC):

@@ -4,7 +4,6 @@ Each test runs a private Context (lancelet_ros.nodes.graph.Graph: the nodes plus
 in one executor, lock step on sim time) and its own virtual CAN channel. The probe plays
 main_control_node: it publishes motor/duty at 50 Hz while `probe.duty` is set.
 """
-import itertools
 import math
 import os
 import signal
@@ -34,7 +33,6 @@ from lancelet_ros.nodes.motor_driver_node import STATUS_LOST, MotorDriverNode
 from lancelet_ros.nodes.plant_node import add_to_graph
 from lancelet_ros.paths import vehicle_path
 
-_ids = itertools.count()
 VEHICLE = load_vehicle(vehicle_path('lancelet_4jet'))
 TAU = VEHICLE.thrusters[0].time_constant        # s, pump lag of the vehicle file
 DEADBAND = VEHICLE.thrusters[0].deadband
@@ -46,11 +44,6 @@ STEP = 0.005                                      # s, plant step = graph tick
 def P(name, value):
     return Parameter(name, value=value)
 
-
-@pytest.fixture
-def channel(request):
-    """A virtual CAN channel of this test only."""
-    return f'{request.node.name}-{next(_ids)}'
 
 
 def can_params(channel):

@@ -4,7 +4,6 @@ emulated motor board's own watchdog, injected effects, start-up refusal, signals
 The main board is the ROS-free MotorDriver core on a tap bus of the test's own virtual channel,
 so these tests do not depend on motor_driver_node.
 """
-import itertools
 import math
 import os
 import signal
@@ -32,7 +31,6 @@ from lancelet_ros.nodes.conversions import ns_from_stamp
 from lancelet_ros.nodes.graph import Graph
 from lancelet_ros.nodes.plant_node import PlantNode, add_to_graph
 
-_ids = itertools.count()
 STEP_NS = 5_000_000
 BEST_EFFORT_DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -40,10 +38,6 @@ BEST_EFFORT_DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFF
 def P(name, value):
     return Parameter(name, value=value)
 
-
-@pytest.fixture
-def channel(request):
-    return f'{request.node.name}-{next(_ids)}'
 
 
 def can_params(channel):
