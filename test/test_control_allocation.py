@@ -188,8 +188,8 @@ def test_pure_capacity_from_the_geometry(p4):
     assert cap4[N] == pytest.approx((-0.03 * 1.84, 0.03 * 1.84), rel=1e-3)
     assert cap4[X] == pytest.approx((-4 * 0.69, 4 * 1.15), rel=1e-3)
     p3 = load_vehicle('lancelet_3jet')
-    if abs(p3.thrusters[1].position[2] + 0.015) > 1e-9:
-        pytest.skip('3-jet layout changed: the hand numbers below assume z = -0.015 m')
+    assert p3.thrusters[1].position[2] == pytest.approx(-0.015), \
+        'lancelet_3jet.yaml changed: the hand numbers below assume the lower jets at z = -0.015 m'
     cap3 = JetAllocator(p3).pure_capacity()
     assert cap3[M] == pytest.approx((-0.045 * 0.69, 0.045 * 1.15), rel=1e-3)
 
