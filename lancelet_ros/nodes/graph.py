@@ -550,6 +550,14 @@ class Graph:
     def stop(self) -> None:
         self._stop.set()
 
+    def _halted(self) -> str | None:
+        """Why a run must end now ('signal' or 'shutdown'), or None to go on."""
+        if self._stop.is_set():
+            return 'signal'
+        if not self.context.ok():
+            return 'shutdown'
+        return None
+
     def _run_sim(self, duration: float, on_tick) -> RunStats:
         if self.fast_clock:
             self._use_fast_clock()
@@ -573,11 +581,9 @@ class Graph:
         w0 = time.perf_counter()
         stopped_by = 'duration'
         while t < end:
-            if self._stop.is_set():
-                stopped_by = 'signal'
-                break
-            if not self.context.ok():
-                stopped_by = 'shutdown'
+            halted = self._halted()
+            if halted:
+                stopped_by = halted
                 break
             t = min(t + self._period_ns, end)
             self._step(t)
@@ -618,11 +624,9 @@ class Graph:
         deadline = time.monotonic() + duration
         stopped_by = 'duration'
         while True:
-            if self._stop.is_set():
-                stopped_by = 'signal'
-                break
-            if not self.context.ok():
-                stopped_by = 'shutdown'
+            halted = self._halted()
+            if halted:
+                stopped_by = halted
                 break
             left = deadline - time.monotonic()
             if left <= 0.0:
@@ -648,11 +652,9 @@ class Graph:
         next_service = time.monotonic() + self.service_period
         stopped_by = 'duration'
         while True:
-            if self._stop.is_set():
-                stopped_by = 'signal'
-                break
-            if not self.context.ok():
-                stopped_by = 'shutdown'
+            halted = self._halted()
+            if halted:
+                stopped_by = halted
                 break
             now = time.monotonic()
             if now >= deadline:
