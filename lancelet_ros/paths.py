@@ -1,4 +1,4 @@
-"""Where the package's shared files (config/, the DBC, vehicle files) are."""
+"""Where the package's shared files (config/, the DBC, vehicle files) are, and reading them."""
 import os
 
 _REPO_CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
@@ -26,3 +26,19 @@ def vehicle_path(name_or_path: str) -> str:
         return name_or_path
     name = name_or_path if name_or_path.endswith('.yaml') else name_or_path + '.yaml'
     return config_path('vehicles', name)
+
+
+def read_yaml(path: str, kind: str, error: type[Exception] = ValueError):
+    """The parsed YAML document at `path`; a missing file or bad YAML raises with the path.
+
+    `kind` names the file in the message ('vehicle file', 'mission file', ...); `error` is the
+    caller's error type for bad YAML (a ValueError subclass).
+    """
+    import yaml
+    try:
+        with open(path) as f:
+            return yaml.safe_load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f'{kind} not found: {path}') from None
+    except yaml.YAMLError as e:
+        raise error(f'{path}: not valid YAML: {e}') from None

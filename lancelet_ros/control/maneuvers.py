@@ -24,7 +24,6 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams
@@ -529,13 +528,8 @@ class UserManeuver(Maneuver):
     @classmethod
     def from_file(cls, params: VehicleParams, path: str,
                   duration: float | None = None) -> UserManeuver:
-        try:
-            with open(path) as f:
-                doc = yaml.safe_load(f)
-        except FileNotFoundError:
-            raise FileNotFoundError(f'manoeuvre file not found: {path}') from None
-        except yaml.YAMLError as e:
-            raise ManeuverError(f'{path}: not valid YAML: {e}') from None
+        from lancelet_ros.paths import read_yaml
+        doc = read_yaml(path, 'manoeuvre file', ManeuverError)
         return cls(params, doc, source=path, duration=duration)
 
     def __call__(self, t: float, est: Estimate | None = None) -> np.ndarray:

@@ -33,7 +33,6 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
 from lancelet_ros.control.setpoint import (
     Estimate,
@@ -230,14 +229,9 @@ def mission_path(name_or_path: str) -> str:
 def load_mission(name_or_path: str, limits: SetpointLimits | None = None,
                  params=None) -> Mission:
     """Read and validate a mission file (a path, or a bare name in config/missions/)."""
+    from lancelet_ros.paths import read_yaml
     path = mission_path(name_or_path)
-    try:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-    except FileNotFoundError:
-        raise FileNotFoundError(f'mission file not found: {path}') from None
-    except yaml.YAMLError as e:
-        raise MissionError(f'{path}: not valid YAML: {e}') from None
+    doc = read_yaml(path, 'mission file', MissionError)
     return mission_from_dict(doc, source=path, limits=limits, params=params)
 
 

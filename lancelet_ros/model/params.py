@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import yaml
 
 
 class VehicleFileError(ValueError):
@@ -367,15 +366,9 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
 
 def load_vehicle(path: str) -> VehicleParams:
     """Read and validate a vehicle file (a path, or a bare name in config/vehicles/)."""
-    from lancelet_ros.paths import vehicle_path
+    from lancelet_ros.paths import read_yaml, vehicle_path
     path = vehicle_path(path)
-    try:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-    except FileNotFoundError:
-        raise FileNotFoundError(f'vehicle file not found: {path}') from None
-    except yaml.YAMLError as e:
-        raise VehicleFileError(f'{path}: not valid YAML: {e}') from None
+    doc = read_yaml(path, 'vehicle file', VehicleFileError)
     if not isinstance(doc, dict):
         raise VehicleFileError(f'{path}: a vehicle file is a YAML mapping')
     return vehicle_from_dict(doc, source=path)
