@@ -21,7 +21,8 @@ from std_msgs.msg import Header
 
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
-from lancelet_ros.nodes.graph import Graph
+from lancelet_ros.nodes.diagnostics import OK, WARN, Diagnostics
+from lancelet_ros.nodes.graph import Graph, GraphRunError
 from lancelet_ros.nodes.simtime import ClockPublisher, now_stamp
 
 
@@ -111,7 +112,9 @@ class Probe(Node):
             (ns_from_stamp(m.header.stamp), m.linear_acceleration.z)), qos.SENSOR)
 
 
-def run_pipeline(fast_clock, dispatch='lockstep'):
+def run_pipeline(fast_clock, dispatch='lockstep', dispatched=None):
+    """Truth and probe messages of a 2 s pipeline run; `dispatched` (a list) gets the
+    dispatch the graph ran with."""
     with Graph(fast_clock=fast_clock, dispatch=dispatch) as g:
         plant = g.add(Plant)
         g.add(Sensor)
@@ -119,6 +122,8 @@ def run_pipeline(fast_clock, dispatch='lockstep'):
         probe = g.add(Probe)
         g.set_driver(plant, plant.step, period=0.005)
         g.run(2.0)
+        if dispatched is not None:
+            dispatched.append(g.dispatch)
         return plant.truth, probe.got
 
 
@@ -183,8 +188,8 @@ def test_signal_stops_the_run_after_the_current_tick():
                 os.kill(os.getpid(), signal.SIGTERM)
 
         stats = g.run(100.0, on_tick=on_tick)
-        assert stats.stopped_by == 'signal'
-        assert stats.ticks == 10
+        assert stats.stopped_by == 'SIGTERM'
+        assert stats.ticks == 10 and stats.ticks_after_stop == 0
         assert stats.sim_s == pytest.approx(0.1)
 
 
@@ -411,3 +416,130 @@ def test_node_clocks_read_sim_time_and_the_wall_clock_once_sim_time_is_off():
         assert all(ct == node.get_clock().clock_type for *_, ct in seen)
         # off sim time: the node's clock is the system clock again, not the graph's
         assert all(now >= w0 for t, now, _ in seen if t > 50_000_000)
+
+
+# ---- the wall clock on a machine slower than it ------------------------------------------------
+
+PERIOD = 0.005      # s, the driver's period (the plant's step)
+SLOW = 0.008        # s, a driver step slower than its period
+
+
+class Slowable(Node):
+    """A driver whose step takes `SLOW` s once `slow_after` steps have run, and a Diagnostics
+    the graph reports its timers' lateness on."""
+
+    def __init__(self, slow_after: int = 0, **kwargs):
+        super().__init__('slow_driver', **kwargs)
+        self.slow_after = slow_after
+        self.steps_ns = []
+        self.diag = Diagnostics(self, period=0.1)
+
+    def step(self, t_ns):
+        if len(self.steps_ns) >= self.slow_after:
+            time.sleep(SLOW)
+        self.steps_ns.append(time.monotonic_ns())
+
+
+def test_realtime_run_outlasts_a_driver_slower_than_its_period():
+    with Graph(sim_time=False) as g:
+        driver = g.add(Slowable)
+        other = g.add(Ticker)
+        g.set_driver(driver, driver.step, period=PERIOD)
+        stats = g.run(0.6)
+        # the run ends at its duration, not in an error or a hang
+        assert stats.stopped_by == 'duration'
+        assert stats.wall_s == pytest.approx(0.6, abs=0.1)
+        # no burst of catch-up calls: never two driver steps closer than the step itself
+        gaps = np.diff(driver.steps_ns) * 1e-9
+        assert gaps.min() >= SLOW * 0.95
+        assert len(driver.steps_ns) <= stats.wall_s / SLOW + 1
+        # the lateness is counted for the driver's node, and the other timers still tick
+        timing = stats.timing
+        (drv,) = [tl for tl in timing['nodes']['slow_driver'] if tl['period_s'] == PERIOD]
+        assert drv['late_ticks'] >= 0.5 * len(driver.steps_ns)
+        assert drv['missed_ticks'] >= drv['late_ticks']
+        assert drv['achieved_hz'] < 0.8 * drv['expected_hz']
+        assert timing['overruns'] >= drv['missed_ticks']
+        assert len(other.fired_ns) >= 20
+        # and /diagnostics says so
+        status = {st.name: st for st in driver.diag.collect().status}
+        assert status['slow_driver: timing'].level == WARN
+        assert 'late' in status['slow_driver: timing'].message
+
+
+def test_realtime_lateness_starts_when_the_driver_turns_slow():
+    with Graph(sim_time=False) as g:
+        driver = g.add(Slowable, slow_after=40)
+        g.set_driver(driver, driver.step, period=PERIOD)
+        g.run(0.4)
+        early = driver.diag.collect().status
+        (timing,) = [tl for tl in g.timing_summary()['nodes']['slow_driver']
+                     if tl['period_s'] == PERIOD]
+        # on time for the first 40 steps (0.2 s), late ever since
+        assert len(driver.steps_ns) > 45
+        assert timing['late_ticks'] >= 0.5 * (len(driver.steps_ns) - 40)
+        assert timing['late_ticks'] <= len(driver.steps_ns) - 40 + 2
+        assert {st.name: st.level for st in early}['slow_driver: timing'] == WARN
+
+
+def test_realtime_run_on_time_reports_ok():
+    with Graph(sim_time=False) as g:
+        driver = g.add(Slowable, slow_after=10**9)
+        g.set_driver(driver, driver.step, period=0.02)
+        stats = g.run(0.3)
+        status = {st.name: st for st in driver.diag.collect().status}
+        # a 50 Hz timer with nothing to do stays on time even on a loaded machine
+        assert all(tl['missed_ticks'] <= 1 for tl in stats.timing['nodes']['slow_driver'])
+        if stats.timing['late_ticks'] == 0:
+            assert status['slow_driver: timing'].level == OK
+
+
+def test_sigterm_ends_a_slow_realtime_run_within_a_tick():
+    with Graph(sim_time=False) as g:
+        driver = g.add(Slowable)
+        g.set_driver(driver, driver.step, period=PERIOD)
+        at_signal = []
+
+        def on_tick(t_ns):
+            if len(driver.steps_ns) >= 20 and not at_signal:
+                at_signal.append(len(driver.steps_ns))
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        stats = g.run(100.0, on_tick=on_tick)
+        assert stats.stopped_by == 'SIGTERM'
+        # at most the step under way when the signal came
+        assert stats.ticks_after_stop <= 1
+        assert len(driver.steps_ns) - at_signal[0] <= 1
+        assert stats.wall_s < 5.0
+
+
+class PingPong(Node):
+    """Answers every message on `ping` with one on `pong` and the reverse: never idle."""
+
+    def __init__(self, **kwargs):
+        super().__init__('pingpong', **kwargs)
+        self.ping = self.create_publisher(Header, 'ping', 10)
+        self.pong = self.create_publisher(Header, 'pong', 10)
+        self.create_subscription(Header, 'ping', lambda m: self.pong.publish(m), 10)
+        self.create_subscription(Header, 'pong', lambda m: self.ping.publish(m), 10)
+
+
+def test_a_feedback_loop_is_named_and_the_run_stats_survive():
+    with Graph(max_callbacks_per_tick=1000) as g:
+        node = g.add(PingPong)
+        g.set_driver(node, lambda t_ns: node.ping.publish(Header()) if t_ns > 5e7 else None,
+                     period=0.01)
+        with pytest.raises(GraphRunError, match=r'/ping x \d+ \(to pingpong\)') as err:
+            g.run(1.0)
+        assert '/pong' in str(err.value)
+        assert err.value.stats.stopped_by == 'error'
+        assert err.value.stats.sim_s == pytest.approx(0.05)
+
+
+def test_lockstep_falls_back_to_the_executor_without_synchronous_delivery(monkeypatch):
+    truth_ex, got_ex = run_pipeline(fast_clock=True, dispatch='executor')
+    monkeypatch.setattr(Graph, '_check_synchronous_delivery', lambda self: False)
+    dispatched = []
+    truth, got = run_pipeline(fast_clock=True, dispatch='lockstep', dispatched=dispatched)
+    assert dispatched == ['executor']
+    assert len(got) == 400 and got == got_ex and truth == truth_ex

@@ -154,7 +154,7 @@ def test_interrupted_sim_keeps_everything_up_to_the_signal(tmp_path, sig):
     path = tmp_path / 'trial.mcap'
     counts = _topics(path)                     # raises if the file was not finished
     s = json.loads((tmp_path / 'summary.json').read_text())
-    assert s['stopped_by'] == 'signal' and s['mission']['result'] == 'interrupted'
+    assert s['stopped_by'] == sig.name and s['mission']['result'] == 'interrupted'
     # the run went on past the last progress line, and the file holds all of it: /clock up
     # to the stop, and every truth message the plant published until then
     last = _last_clock_s(path)

@@ -114,7 +114,7 @@ class _Watch:
             else:
                 self._surfaced_since = None
             if self.end is not None and t - self.end['t'] >= DONE_TAIL:
-                self.graph.stop()
+                self.graph.stop('mission ' + self.end['result'])
         wall = time.perf_counter()
         if not self.quiet and wall - self._wall_last >= PROGRESS_EVERY:
             self._wall_last = wall
@@ -126,7 +126,13 @@ class _Watch:
         rtf = t / (wall - self._wall0) if wall > self._wall0 else float('nan')
         what = f'{st.mode} {st.segment}'.strip() if st is not None else 'waiting'
         depth = f'  depth {est.depth:5.2f} m' if est is not None else ''
-        print(f'sim {t:7.1f} / {self.duration:.0f} s  RTF {rtf:5.1f}  {what}{depth}',
+        late = ''
+        if not self.graph.sim_time:
+            timing = self.graph.timing_summary()
+            if timing['late_ticks']:
+                late = (f'  LATE {timing["late_ticks"]} ticks ({timing["overruns"]} skipped, '
+                        f'worst {timing["worst_lateness_ms"]:.0f} ms)')
+        print(f'sim {t:7.1f} / {self.duration:.0f} s  RTF {rtf:5.1f}  {what}{depth}{late}',
               file=sys.stderr, flush=True)
 
 
@@ -172,7 +178,7 @@ def _is_main_thread() -> bool:
 
 def _run(args) -> int:
     vpath, params, mission = _check_inputs(args)
-    from lancelet_ros.nodes.graph import Graph
+    from lancelet_ros.nodes.graph import Graph, GraphRunError
     from lancelet_ros.nodes.stack import build_stack
 
     out = args.out
@@ -182,7 +188,8 @@ def _run(args) -> int:
     duration = args.duration if args.duration is not None else length + 2.0 * DONE_TAIL
     graph = Graph(sim_time=not args.realtime, fast_clock=True, domain_id=args.domain_id)
     stack = None
-    interrupted = False
+    stopped = None      # what ended the run when Graph.run did not return its stats
+    error = None
     try:
         stack = build_stack(graph, vehicle=vpath, mission=mission.source, seed=args.seed,
                             record=mcap_path, overrides={'main_control_node': {
@@ -196,8 +203,12 @@ def _run(args) -> int:
         try:
             stats = graph.run(duration, on_tick=watch)
         except KeyboardInterrupt:
-            interrupted = True
-            stats = None
+            stopped, stats = 'SIGINT', None
+        except GraphRunError as e:
+            # the recording up to the error is still turned into the run's files
+            stopped, stats, error = 'error', e.stats, str(e)
+            print(f'lancelet sim: the run stopped on an error: {e}', file=sys.stderr,
+                  flush=True)
         if not args.quiet:
             watch.progress(watch.t, time.perf_counter())
         can_stats = _can_stats(stack)
@@ -207,12 +218,13 @@ def _run(args) -> int:
             stack.close()
         graph.shutdown()
     summary = write_outputs(out, mcap_path, params, mission, args, stats, watch, can_stats,
-                            t0_ns, interrupted)
+                            t0_ns, stopped, error)
     if not args.quiet:
         m = summary['mission']
         print(f'lancelet sim: mission {m["result"]} at {summary["sim_s"]:.1f} s, RTF '
-              f'{summary["rtf"]:.1f}; files in {out}', file=sys.stderr, flush=True)
-    return 0
+              f'{summary["rtf"]:.1f}, stopped by {summary["stopped_by"]}; files in {out}',
+              file=sys.stderr, flush=True)
+    return 1 if error else 0
 
 
 def _can_stats(stack) -> dict:
@@ -482,8 +494,11 @@ def _topic_counts(mcap_path: str) -> dict:
 
 
 def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch, can_stats,
-                  t0_ns: int, interrupted: bool) -> dict:
-    """trial.csv, truth.csv, summary.json and plots.png from the finished recording."""
+                  t0_ns: int, stopped: str | None = None, error: str | None = None) -> dict:
+    """trial.csv, truth.csv, summary.json and plots.png from the finished recording.
+
+    `stopped` overrides `stats.stopped_by` (a SIGINT outside the run, an error); `error` is
+    the message of the error that ended the run."""
     from lancelet_ros.trials.trial_csv import write_csv
     period = 1.0 / 50.0
     jets = [th.name for th in params.thrusters]
@@ -493,10 +508,12 @@ def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch,
     if trial:
         files['csv'] = write_csv(os.path.join(out, 'trial.csv'), trial)
         files['truth_csv'] = write_csv(os.path.join(out, 'truth.csv'), truth)
-    stopped = 'signal' if interrupted else (stats.stopped_by if stats else 'signal')
+    stopped = stopped or (stats.stopped_by if stats else 'SIGINT')
     if watch.end is not None:
         result = watch.end['result']
-    elif stopped == 'signal':
+    elif stopped == 'error':
+        result = 'error'
+    elif stopped in ('SIGINT', 'SIGTERM'):
         result = 'interrupted'
     elif watch.failsafe is not None:
         result = 'failsafe'
@@ -519,6 +536,15 @@ def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch,
         'messages': _topic_counts(mcap_path),
         'csv_notes': notes, 'files': files,
     }
+    if error:
+        summary['error'] = error
+    if stats is not None and stats.timing is not None:
+        # wall clock: achieved timer rates, late and skipped ticks, worst lateness, per node
+        summary['timing'] = stats.timing
+        summary['overruns'] = stats.timing['overruns']
+        summary['worst_lateness_ms'] = round(stats.timing['worst_lateness_ms'], 3)
+    if stats is not None:
+        summary['ticks_after_stop'] = stats.ticks_after_stop
     if args.realtime:
         summary['t0_epoch_s'] = t0_ns * 1e-9
     if trial:

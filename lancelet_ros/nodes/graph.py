@@ -32,7 +32,13 @@ Real-time mode (`sim_time=False`) is the vehicle's situation: every node on the 
 the driver stepped by a wall timer. With `dispatch='lockstep'` the same dispatcher fires the
 due timers, delivers their outputs and sleeps until the next timer is due (about half the CPU
 of the executor, which saturates a core with the full stack); with 'executor' the
-SingleThreadedExecutor spins normally.
+SingleThreadedExecutor spins normally. On a machine slower than the wall clock the run goes
+on: each pass fires every ready timer once, and rcl moves a late timer to its next period in
+the future (no burst of catch-up calls, as with rclpy's executor). How late each timer fired
+is counted per node (`Graph.timing`, lancelet_ros.nodes.timing): a node with a `diag`
+(Diagnostics) reports it on /diagnostics, WARN while ticks are late by a period or more.
+The stop request (signal, `stop()`, the deadline) is checked between callbacks, so a run
+ends within a tick of it however slow the callbacks are.
 
     graph = Graph()
     plant = graph.add(PlantNode)                   # context and use_sim_time are injected
@@ -63,28 +69,52 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.diagnostics import OK, WARN
 from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
+from lancelet_ros.nodes.timing import TimerLateness, node_report, summarise
 
 StepFn = Callable[[int], None]
 DISPATCH = ('lockstep', 'executor')
 # On the wall clock the rclpy executor never goes idle (timers fall due while it waits), so
 # housekeeping runs at most this many of its callbacks at a time.
 _REALTIME_HOUSEKEEPING_CALLBACKS = 8
+# callbacks a feedback loop runs on after the limit, to name the topics that keep it going
+_LOOP_SAMPLE = 200
+
+
+STOP_REASONS = ('duration', 'SIGINT', 'SIGTERM', 'shutdown', 'error')
 
 
 @dataclass
 class RunStats:
-    """What a run did: sim seconds, wall seconds, real-time factor, ticks, callbacks."""
+    """What a run did: sim seconds, wall seconds, real-time factor, ticks, callbacks.
+
+    `stopped_by` is one of STOP_REASONS or the reason given to `Graph.stop` (e.g.
+    'mission done'); `ticks_after_stop` counts driver ticks between the stop request and the
+    end of the run (0 or 1 when the request is honoured at once); `timing` is the real-time
+    lateness summary (lancelet_ros.nodes.timing.summarise), None on sim time.
+    """
 
     sim_s: float
     wall_s: float
     ticks: int
     callbacks: int
-    stopped_by: str  # 'duration', 'signal' or 'shutdown'
+    stopped_by: str
+    ticks_after_stop: int = 0
+    timing: dict | None = None
 
     @property
     def rtf(self) -> float:
         return self.sim_s / self.wall_s if self.wall_s > 0.0 else float('inf')
+
+
+class GraphRunError(RuntimeError):
+    """A run that ended in an error (a feedback loop, a callback that raised); `stats` holds
+    what the run did up to then, so the caller can still write its files."""
+
+    def __init__(self, message: str, stats: RunStats):
+        super().__init__(message)
+        self.stats = stats
 
 
 class _GraphExecutor(SingleThreadedExecutor):
@@ -115,6 +145,7 @@ class _Lockstep:
         self.callbacks = 0
         self._subs: dict[str, list[Subscription]] = {}
         self._timers: list = []
+        self._lateness: list[TimerLateness] = []
         self._external: list[Subscription] = []
         self._services: list = []
         self.tasks_waiting = False
@@ -123,17 +154,19 @@ class _Lockstep:
         """Re-read every node's subscriptions, timers and publishers."""
         self.stale = False
         subs: dict[str, list[Subscription]] = {}
-        timers, services = [], []
+        timers, services, lateness = [], [], []
         for node in self._graph.nodes:
             for sub in node.subscriptions:
                 subs.setdefault(sub.topic_name, []).append(sub)
             timers.extend(node.timers)
+            lateness.extend(self._graph.lateness_of(tmr, node) for tmr in node.timers)
             services.extend(node.services)
             for pub in node.publishers:
                 if getattr(pub.publish, 'lockstep', None) is not self:
                     self._note_topic(pub)
         self._subs = subs
         self._timers = timers
+        self._lateness = lateness
         self._services = services
 
     def _note_topic(self, pub: Any) -> None:
@@ -237,10 +270,14 @@ class _Lockstep:
         pending, n = self.pending, 0
         limit = self._graph.max_callbacks_per_tick
         message_only = Subscription.CallbackType.MessageOnly
+        tally: collections.Counter | None = None
         while pending:
             if self.stale:
                 self.refresh()
-            for sub in self._subs.get(pending.popleft(), ()):
+            topic = pending.popleft()
+            if tally is not None:
+                tally[topic] += 1
+            for sub in self._subs.get(topic, ()):
                 try:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 except InvalidHandle:
@@ -256,17 +293,68 @@ class _Lockstep:
                     self._spawn(r)
                 n += 1
             if n > limit:
-                raise RuntimeError(f'more than {limit} callbacks without going idle: a '
-                                   'feedback loop between subscriptions?')
+                if tally is None:
+                    # go on a little to see which topics keep the loop going
+                    tally, limit = collections.Counter(), n + _LOOP_SAMPLE
+                    continue
+                self.callbacks += n
+                raise RuntimeError(
+                    f'more than {self._graph.max_callbacks_per_tick} callbacks without going '
+                    'idle: a feedback loop between subscriptions? Publications in its last '
+                    f'{_LOOP_SAMPLE} callbacks: ' + self._loop_callbacks(tally))
         self.callbacks += n
         return n
 
+    def _loop_callbacks(self, tally: collections.Counter) -> str:
+        """'topic x N (node, node)' for the busiest topics of a feedback loop."""
+        names = {id(sub): node.get_name() for node in self._graph.nodes
+                 for sub in node.subscriptions}
+        parts = []
+        for topic, count in tally.most_common(4):
+            takers = ', '.join(names.get(id(s), '?') for s in self._subs.get(topic, ()))
+            parts.append(f'{topic} x {count} (to {takers or "no subscription"})')
+        return '; '.join(parts)
+
+    def fire_due(self) -> int:
+        """Wall clock: fire each ready timer once, in node order, delivering its outputs
+        before the next, and record how late it fired. A timer that is ready again right away
+        (the machine is behind) waits for the next pass; rcl has moved it to its next future
+        period, so it never bursts. Stops early when the run is asked to stop. Returns
+        callbacks run."""
+        if self.stale:
+            self.refresh()
+        total, stop, run_start_ns = 0, self._graph._stop, self._graph.run_start_ns
+        for tmr, lateness in zip(self._timers, self._lateness):
+            if stop.is_set():
+                break
+            try:
+                handle = tmr.handle
+                if not handle.is_timer_ready():
+                    continue
+                late_ns = -handle.time_until_next_call()
+                handle.call_timer()
+            except InvalidHandle:
+                self.stale = True
+                continue
+            now_ns = time.monotonic_ns()
+            # a timer due before the run began is late only by the time since (set-up is
+            # not an overrun)
+            lateness.record(min(late_ns, now_ns - run_start_ns), now_ns)
+            r = tmr.callback()
+            if r is not None:
+                self._spawn(r)
+            self.callbacks += 1
+            total += 1 + self.deliver()
+        return total
+
     def fire_timers(self) -> int:
-        """Fire every ready timer in node order, delivering each one's outputs before the next.
+        """Sim time: fire every ready timer in node order, delivering each one's outputs
+        before the next.
 
         Then again for the timers that fired (a period shorter than the tick is due more than
         once), and for all of them after an entity change (a callback created a timer): within
         a tick the time stands still, so a timer found not ready stays so. Returns callbacks.
+        (On the wall clock time does not stand still: `fire_due` fires each timer once.)
         """
         if self.stale:
             self.refresh()
@@ -342,6 +430,14 @@ class Graph:
         self._step: StepFn | None = None
         self._period_ns = 0
         self._stop = threading.Event()
+        self._stop_reason = 'shutdown'
+        self._ticks = 0                 # driver ticks of the current run
+        self._w0 = time.perf_counter()  # wall time at the start of the current run
+        self.run_start_ns = time.monotonic_ns()
+        self._sim_elapsed = 0.0         # sim s of the current run so far
+        self._stop_tick = 0             # ... when the stop was asked for
+        self.timing: dict[Any, TimerLateness] = {}   # timer -> its lateness (wall clock)
+        self._timing_nodes: set[str] = set()         # nodes whose /diagnostics report it
         self._time_sources: list = []
         self._callbacks = 0
         self.synchronous_delivery: bool | None = None   # checked at the first lock-step run
@@ -387,7 +483,37 @@ class Graph:
         if self.sim_time:
             self.clock = ClockPublisher(node)
         else:
-            node.create_timer(period, lambda: step(node.get_clock().now().nanoseconds))
+            def driver_tick() -> None:
+                self._ticks += 1
+                self._step(node.get_clock().now().nanoseconds)
+            node.create_timer(period, driver_tick)
+
+    def lateness_of(self, timer: Any, node: Node) -> TimerLateness:
+        """The lateness record of one of the graph's timers (made on first use)."""
+        tl = self.timing.get(timer)
+        if tl is None:
+            tl = self.timing[timer] = TimerLateness(node.get_name(), timer.timer_period_ns)
+        return tl
+
+    def timing_summary(self) -> dict:
+        """Late ticks, skipped ticks and worst lateness of the timers, per node (wall clock):
+        lancelet_ros.nodes.timing.summarise."""
+        return summarise([tl for tl in self.timing.values() if tl.ticks])
+
+    def _report_timing(self) -> None:
+        # each node with a Diagnostics (`node.diag`) gets a 'timing' status
+        for node in self.nodes:
+            diag = getattr(node, 'diag', None)
+            name = node.get_name()
+            if diag is None or not hasattr(diag, 'add_task') or name in self._timing_nodes:
+                continue
+            self._timing_nodes.add(name)
+
+            def status(name=name):
+                late, message, values = node_report(
+                    [tl for tl in self.timing.values() if tl.node == name])
+                return (WARN if late else OK), message, values
+            diag.add_task('timing', status)
 
     # spinning -----------------------------------------------------------------------------
     def spin_until_idle(self, limit: int | None = None) -> int:
@@ -453,7 +579,7 @@ class Graph:
         """Whether a message published in this process is in the reader once `publish`
         returns (Fast DDS intra-process delivery, on by default). A profile that turns it off
         sends in-process messages through shared memory, asynchronously: lock step then cannot
-        know when a tick is over, and runs are no longer reproducible (warned, not refused)."""
+        know when a tick is over (`_lockstep_ready` falls back to the executor)."""
         node = self._driver or self.nodes[0]
         topic = '/_lancelet_graph/delivery_probe'   # hidden topic, gone after the check
         pub = node.create_publisher(Clock, topic, qos.RELIABLE)
@@ -471,11 +597,6 @@ class Graph:
         finally:
             node.destroy_subscription(sub)
             node.destroy_publisher(pub)
-        if not ok:
-            node.get_logger().warning(
-                'in-process messages are not delivered inside publish (Fast DDS '
-                'intra-process delivery off in a FASTDDS_DEFAULT_PROFILES_FILE?): the lock-step '
-                'run goes on, but is not reproducible and may drop messages')
         return ok
 
     def _set_clocks(self, msg: Any) -> None:
@@ -530,43 +651,78 @@ class Graph:
             raise ValueError(f'duration must be > 0 s, got {duration}')
         self.wait_for_discovery()
         self._stop.clear()
+        self._ticks = self._stop_tick = 0
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, lambda *_: self._stop.set())
+                previous[sig] = signal.signal(
+                    sig, lambda signum, _: self.stop(signal.Signals(signum).name))
         # Everything built so far (nodes, messages, the model) lives as long as the run: out of
         # the collector's sight, full collections in the loop stay short (wall-clock jitter).
         gc.collect()
         gc.freeze()
+        self._w0 = time.perf_counter()
+        self.run_start_ns = time.monotonic_ns()
         try:
             if self.sim_time:
                 return self._run_sim(duration, on_tick)
             return self._run_realtime(duration, on_tick)
+        except (KeyboardInterrupt, GraphRunError):
+            raise
+        except Exception as e:
+            wall = time.perf_counter() - self._w0
+            sim = wall if not self.sim_time else self._sim_elapsed
+            stats = RunStats(sim, wall, self._ticks, self._lockstep.callbacks + self._callbacks,
+                             'error', max(0, self._ticks - self._stop_tick)
+                             if self._stop.is_set() else 0,
+                             None if self.sim_time else self.timing_summary())
+            raise GraphRunError(f'{type(e).__name__}: {e}', stats) from e
         finally:
             gc.unfreeze()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
 
-    def stop(self) -> None:
-        self._stop.set()
+    def stop(self, reason: str = 'stopped') -> None:
+        """End the run after the current callback; `reason` becomes `RunStats.stopped_by`
+        (the first reason given wins)."""
+        if not self._stop.is_set():
+            self._stop_reason = reason
+            self._stop_tick = self._ticks
+            self._stop.set()
 
     def _halted(self) -> str | None:
-        """Why a run must end now ('signal' or 'shutdown'), or None to go on."""
+        """Why a run must end now (the stop reason, or 'shutdown'), or None to go on."""
         if self._stop.is_set():
-            return 'signal'
+            return self._stop_reason
         if not self.context.ok():
             return 'shutdown'
         return None
 
+    def _after_stop(self) -> int:
+        return self._ticks - self._stop_tick if self._stop.is_set() else 0
+
+    def _lockstep_ready(self) -> bool:
+        """Lock step's premise, checked at the first run: in-process delivery is done when
+        `publish` returns. If it is not (Fast DDS intra-process delivery off in a
+        FASTDDS_DEFAULT_PROFILES_FILE?), the graph falls back to the rclpy executor, which
+        waits for messages instead of assuming them, and says so."""
+        if self.synchronous_delivery is None:
+            self.synchronous_delivery = self._check_synchronous_delivery()
+            if not self.synchronous_delivery:
+                self.dispatch = 'executor'
+                (self._driver or self.nodes[0]).get_logger().warning(
+                    'in-process messages are not delivered inside publish (Fast DDS '
+                    'intra-process delivery off in a FASTDDS_DEFAULT_PROFILES_FILE?): lock '
+                    "step cannot know when a tick is over, running with dispatch='executor'")
+        return self.dispatch == 'lockstep'
+
     def _run_sim(self, duration: float, on_tick) -> RunStats:
         if self.fast_clock:
             self._use_fast_clock()
-        lockstep = self.dispatch == 'lockstep'
+        lockstep = self.dispatch == 'lockstep' and self._lockstep_ready()
         ls = self._lockstep
         cb_ls0 = ls.callbacks
         if lockstep:
-            if self.synchronous_delivery is None:
-                self.synchronous_delivery = self._check_synchronous_delivery()
             self.spin_until_idle()      # services and events waiting since the set-up
             ls.take_all()
             ls.find_external()
@@ -577,7 +733,8 @@ class Graph:
         service_ns = round(self.service_period * 1e9)
         next_service = t0 + service_ns
         t = t0
-        ticks, cb0 = 0, self._callbacks
+        self._sim_elapsed = 0.0
+        cb0 = self._callbacks
         w0 = time.perf_counter()
         stopped_by = 'duration'
         while t < end:
@@ -610,15 +767,18 @@ class Graph:
                     ls.find_external()
             else:
                 self.spin_until_idle()
-            ticks += 1
+            self._ticks += 1
+            self._sim_elapsed = (t - t0) * 1e-9
             if on_tick is not None:
                 on_tick(t)
         wall = time.perf_counter() - w0
         callbacks = self._callbacks - cb0 + ls.callbacks - cb_ls0
-        return RunStats((t - t0) * 1e-9, wall, ticks, callbacks, stopped_by)
+        return RunStats((t - t0) * 1e-9, wall, self._ticks, callbacks, stopped_by,
+                        self._after_stop())
 
     def _run_realtime(self, duration: float, on_tick) -> RunStats:
-        if self.dispatch == 'lockstep':
+        self._report_timing()
+        if self.dispatch == 'lockstep' and self._lockstep_ready():
             return self._run_realtime_lockstep(duration, on_tick)
         w0 = time.perf_counter()
         deadline = time.monotonic() + duration
@@ -635,30 +795,36 @@ class Graph:
             if on_tick is not None:
                 on_tick(self._driver.get_clock().now().nanoseconds)
         wall = time.perf_counter() - w0
-        return RunStats(wall, wall, 0, 0, stopped_by)
+        return RunStats(wall, wall, self._ticks, 0, stopped_by, self._after_stop())
 
     def _run_realtime_lockstep(self, duration: float, on_tick) -> RunStats:
-        # The same dispatcher on the wall clock: fire the due timers (the driver's among
-        # them), deliver, sleep until the next timer is due. Messages from other processes
-        # are taken on each wake-up, services at housekeeping.
+        # The same dispatcher on the wall clock: fire the due timers once each (the driver's
+        # among them), deliver, sleep until the next timer is due. Messages from other
+        # processes are taken on each wake-up, services and housekeeping on their periods.
+        # Every step is bounded, so the stop request and the deadline are seen within a pass.
         ls = self._lockstep
         cb0 = ls.callbacks + self._callbacks
-        self.spin_until_idle()
-        ls.take_all()
-        ls.find_external()
         w0 = time.perf_counter()
         deadline = time.monotonic() + duration
-        next_housekeeping = time.monotonic() + self.housekeeping_period
-        next_service = time.monotonic() + self.service_period
+        ls.take_all()
+        ls.find_external()
+        # housekeeping goes through the rclpy executor, which fires ready timers too: it runs
+        # right after the pass that fired them, so it finds few (at most a bounded number)
+        next_housekeeping = next_service = time.monotonic()
         stopped_by = 'duration'
         while True:
             halted = self._halted()
             if halted:
                 stopped_by = halted
                 break
-            now = time.monotonic()
-            if now >= deadline:
+            if time.monotonic() >= deadline:
                 break
+            if ls._external:
+                ls.poll_external()
+            ls.deliver()
+            if ls.fire_due() and on_tick is not None:
+                on_tick(self._driver.get_clock().now().nanoseconds)
+            now = time.monotonic()
             if now >= next_service:
                 next_service = now + self.service_period
                 ls.serve_services()
@@ -667,19 +833,15 @@ class Graph:
                 ls.tasks_waiting = False
                 self.spin_until_idle(limit=_REALTIME_HOUSEKEEPING_CALLBACKS)
                 ls.find_external()
-            if ls._external:
-                ls.poll_external()
-            ls.deliver()
-            if ls.fire_timers() and on_tick is not None:
-                on_tick(self._driver.get_clock().now().nanoseconds)
-            wait_ns = min((w for w in (tmr.handle.time_until_next_call() for tmr in ls._timers)
-                           if w is not None), default=50_000_000)
+            waits = (tmr.handle.time_until_next_call() for tmr in ls._timers)
+            wait_ns = min((w for w in waits if w is not None), default=50_000_000)
             wait = min(wait_ns * 1e-9, 0.05, deadline - time.monotonic(),
                        next_housekeeping - time.monotonic(), next_service - time.monotonic())
-            if wait > 0.0:
+            if wait > 0.0 and not self._stop.is_set():
                 time.sleep(wait)
         wall = time.perf_counter() - w0
-        return RunStats(wall, wall, 0, ls.callbacks + self._callbacks - cb0, stopped_by)
+        return RunStats(wall, wall, self._ticks, ls.callbacks + self._callbacks - cb0,
+                        stopped_by, self._after_stop(), self.timing_summary())
 
     def profile(self, duration: float) -> dict:
         """Run like `run(duration)` with every callback timed: where the wall time goes.

@@ -69,8 +69,9 @@ ACCEL_TOPIC = 'truth/accel'
 WATER_TOPIC = 'truth/water_velocity'
 JETS_TOPIC = 'truth/jets'
 DRIVES = ('sim', 'clock', 'external')
-# In `clock` drive, a plant further behind its clock than this jumps ahead instead of
-# integrating the whole gap in one callback (a stalled process must not freeze the graph).
+# Driven by a clock (drive clock or external), a plant further behind it than this jumps
+# ahead instead of integrating the whole gap in one callback (a stalled process must not
+# freeze the graph).
 MAX_CATCH_UP = 0.25   # s
 _ALL_FAULTS = int(sum(FAULT_SIGNALS))
 
@@ -232,8 +233,11 @@ class PlantNode(Node):
         if t_ns < self._t_ns:
             self._t_ns = t_ns           # the clock restarted: go on from its time
             return
-        if (t_ns - self._t_ns) * 1e-9 > MAX_CATCH_UP and self.p['drive'] == 'clock':
-            self._overruns += 1
+        if (t_ns - self._t_ns) * 1e-9 > MAX_CATCH_UP and self.p['drive'] != 'sim':
+            # far behind the clock: jump ahead instead of integrating the backlog in one call.
+            # Before the first step the backlog is the set-up time (the plant's time starts
+            # at its first step), later an overrun of the machine.
+            self._overruns += self.steps > 0
             self._t_ns = t_ns - self.dt_ns
         while self._t_ns + self.dt_ns <= t_ns:
             self._step_once()

@@ -1,0 +1,93 @@
+"""How late the wall-clock timers of a real-time run fire: counts per node, for /diagnostics,
+the progress line and summary.json.
+
+A timer due at t that fires at t + L is late by L. rcl reschedules a late timer to its next
+period in the future when it is called (no burst of catch-up calls), so a lateness of L skips
+floor(L / period) ticks: those are the overruns. Lateness up to one period is jitter.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class TimerLateness:
+    """One timer's ticks and lateness since the start of a run (and since the last window)."""
+    node: str
+    period_ns: int
+    ticks: int = 0
+    late_ticks: int = 0            # fired a whole period or more after their due time
+    missed_ticks: int = 0          # periods skipped by those late ticks
+    worst_ns: int = 0
+    first_wall_ns: int | None = None
+    last_wall_ns: int | None = None
+    _window: list[int] = field(default_factory=lambda: [0, 0, 0])   # ticks, late, missed
+
+    def record(self, lateness_ns: int, wall_ns: int) -> None:
+        """A tick that fired `lateness_ns` after its due time, at `wall_ns` (monotonic)."""
+        lateness_ns = max(0, int(lateness_ns))
+        missed = lateness_ns // self.period_ns
+        self.ticks += 1
+        self._window[0] += 1
+        if missed:
+            self.late_ticks += 1
+            self.missed_ticks += missed
+            self._window[1] += 1
+            self._window[2] += missed
+        self.worst_ns = max(self.worst_ns, lateness_ns)
+        if self.first_wall_ns is None:
+            self.first_wall_ns = wall_ns
+        self.last_wall_ns = wall_ns
+
+    @property
+    def expected_hz(self) -> float:
+        return 1e9 / self.period_ns
+
+    @property
+    def achieved_hz(self) -> float:
+        """Ticks per second between the first and the last tick (nan before two ticks)."""
+        if self.ticks < 2 or self.last_wall_ns == self.first_wall_ns:
+            return float('nan')
+        return (self.ticks - 1) * 1e9 / (self.last_wall_ns - self.first_wall_ns)
+
+    def take_window(self) -> tuple[int, int, int]:
+        """(ticks, late ticks, missed ticks) since the previous call."""
+        window = tuple(self._window)
+        self._window[:] = [0, 0, 0]
+        return window
+
+    def as_dict(self) -> dict:
+        return {'period_s': self.period_ns * 1e-9, 'expected_hz': self.expected_hz,
+                'achieved_hz': self.achieved_hz, 'ticks': self.ticks,
+                'late_ticks': self.late_ticks, 'missed_ticks': self.missed_ticks,
+                'worst_lateness_ms': self.worst_ns * 1e-6}
+
+
+def node_report(timers: list[TimerLateness]) -> tuple[bool, str, dict[str, object]]:
+    """(late in this window?, message, values) over one node's timers, for its /diagnostics."""
+    values: dict[str, object] = {}
+    late_now = missed_now = 0
+    for tl in timers:
+        _, late, missed = tl.take_window()
+        late_now += late
+        missed_now += missed
+        key = f'timer {tl.period_ns * 1e-9:g} s'
+        values[f'{key} rate (Hz)'] = tl.achieved_hz
+        values[f'{key} late ticks'] = tl.late_ticks
+        values[f'{key} missed ticks'] = tl.missed_ticks
+        values[f'{key} worst lateness (ms)'] = tl.worst_ns * 1e-6
+    if late_now:
+        return True, (f'{late_now} timer ticks late by a period or more, {missed_now} skipped, '
+                      'in the last window: the machine is slower than the wall clock'), values
+    return False, 'timers on time', values
+
+
+def summarise(timers: list[TimerLateness]) -> dict:
+    """{'overruns', 'late_ticks', 'worst_lateness_ms', 'nodes': {node: [timer dicts]}}."""
+    nodes: dict[str, list[dict]] = {}
+    for tl in timers:
+        nodes.setdefault(tl.node, []).append(tl.as_dict())
+    return {'overruns': sum(tl.missed_ticks for tl in timers),
+            'late_ticks': sum(tl.late_ticks for tl in timers),
+            'worst_lateness_ms': max((tl.worst_ns for tl in timers), default=0) * 1e-6,
+            'nodes': nodes}
