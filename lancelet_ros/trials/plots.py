@@ -1,7 +1,10 @@
-"""trial.png: what a user looks at first after a trial (matplotlib, Agg, no display needed).
+"""The figures a user looks at first (matplotlib, Agg, no display needed).
 
-Six panels against time, truth (line) and measurement (dots) overlaid where both exist:
-depth; roll, pitch, yaw; body rates p, q, r; speed u; commands; true thrust.
+trial.png (`lancelet trial`, `plot_trial`): six panels against time, truth (line) and
+measurement (dots) overlaid where both exist: depth; roll, pitch, yaw; body rates p, q, r;
+speed u; commands; true thrust.
+plots.png (`lancelet sim`, `plot_run`): depth, attitude, speed, jet thrust and duty from a
+recording's arrays (`recording.recorded_arrays`), truth solid, estimate dashed.
 """
 from __future__ import annotations
 
@@ -61,6 +64,66 @@ def plot_trial(trial: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray],
             a.legend(loc='upper right', fontsize=7, ncol=min(4, len(handles)),
                      markerscale=3)
     fig.suptitle(title or 'trial', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def plot_run(path: str, a: dict, trial: dict, truth: dict, segments: list[dict],
+             title: str) -> str:
+    """plots.png: depth, attitude, speed, thrust and duty; truth solid, estimate dashed."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from lancelet_ros.model import quaternion as Q
+    fig, ax = plt.subplots(5, 1, figsize=(11, 14), sharex=True)
+    tt = a['truth_t']
+    ax[0].plot(tt, -a['truth_pos'][:, 2], 'k-', lw=1.2, label='true')
+    ax[0].plot(a['est_t'], a['est_depth'], '--', color='tab:blue', lw=1, label='estimate')
+    sp = [(t, float(kv['setpoint_depth'])) for t, kv in a['control'] if 'setpoint_depth' in kv]
+    if sp:
+        ax[0].plot(*zip(*sp), '.', color='tab:orange', ms=2, label='setpoint')
+    ax[0].invert_yaxis()
+    ax[0].set_ylabel('depth (m)')
+
+    e_true = Q.to_euler(a['truth_q']) if len(tt) else np.zeros((0, 3))
+    e_est = Q.to_euler(a['att_q']) if len(a['att_t']) else np.zeros((0, 3))
+    for j, (name, c) in enumerate(zip(('roll', 'pitch', 'yaw'),
+                                      ('tab:red', 'tab:green', 'tab:blue'))):
+        ax[1].plot(tt, np.degrees(np.unwrap(e_true[:, j])), '-', color=c, lw=1.2,
+                   label=f'{name} true')
+        ax[1].plot(a['att_t'], np.degrees(np.unwrap(e_est[:, j])), '--', color=c, lw=1,
+                   label=f'{name} estimate')
+    ax[1].set_ylabel('attitude (deg, ZYX, unwrapped)')
+
+    ax[2].plot(truth['t'], truth['u'], 'k-', lw=1.2, label='u true (ground)')
+    ax[2].plot(a['est_t'], a['est_speed'], '--', color='tab:blue', lw=1,
+               label='speed estimate (pitot)')
+    ax[2].plot(a['est_t'], a['est_depth_rate'], ':', color='tab:purple', lw=1,
+               label='depth rate estimate')
+    ax[2].set_ylabel('speed (m/s)')
+
+    for j, name in enumerate(n for n in truth if n.startswith('thrust_')):
+        ax[3].plot(a['jets_t'], a['jets_thrust'][:, j], lw=1, label=f'{name[7:]} true')
+    ax[3].set_ylabel('jet thrust (N)')
+    for name, values in trial.items():
+        if name.startswith('cmd_'):
+            ax[4].step(trial['t'], values, where='post', lw=1, label=name[4:])
+    ax[4].set_ylabel('duty (motor/duty)')
+    ax[4].set_xlabel('t (s)')
+    names = [(s['t'], s['segment'] or s['mode']) for s in segments]
+    for a_ in ax:
+        for t, _ in names:
+            a_.axvline(t, color='0.7', lw=0.6)
+        a_.grid(True, alpha=0.3)
+        h, _ = a_.get_legend_handles_labels()
+        if h:
+            a_.legend(loc='upper right', fontsize=7, ncol=min(3, len(h)))
+    for t, n in names:
+        ax[0].text(t, ax[0].get_ylim()[1], n, fontsize=6, rotation=90, va='top', ha='right')
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

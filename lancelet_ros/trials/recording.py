@@ -1,0 +1,304 @@
+"""MCAP recordings of `lancelet sim` -> arrays, and the trial and truth columns on a grid.
+
+No rclpy: the messages are decoded by `mcap_ros2` from the ros2msg schemas stored in the file,
+so a recording reads on a machine without ROS. The decoded objects have the fields of the ROS
+messages (`msg.header.stamp.sec`, `msg.pose.pose.position.z`, ...), and `decode_estimate` works
+on them and on rclpy messages alike (main_control_node uses it on the live topic).
+
+    a = recorded_arrays('run/trial.mcap', t0_ns, jets)     # topics as arrays, t in s from t0
+    trial, truth, notes = trial_and_truth(a, params, seed, period)
+
+`build_stack` writes a `lancelet_sim` metadata record into the recording (the vehicle file's
+text, the seed, the run's t0), so `trial_from_recording(path)` needs nothing but the file.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from lancelet_ros.trials.trial_csv import TrialFileError
+
+# the topics the trial and truth columns, the metrics and the plot are built from
+TOPICS = ('truth/odom', 'truth/jets', 'truth/water_velocity', 'imu/data_raw', 'imu/mag',
+          'pressure/static', 'pressure/pitot', 'imu/data', 'estimate/odom', 'motor/duty',
+          '/diagnostics')
+METADATA_NAME = 'lancelet_sim'
+CSV_PERIOD = 1.0 / 50.0      # s: `lancelet sim` writes trial.csv on main control's 50 Hz grid
+_NS = 1_000_000_000
+_SIM_TIME_LIMIT_NS = 10 ** 15     # stamps below ~11 days are sim time (starts at 0)
+
+
+# ---- reading the file -----------------------------------------------------------------------
+
+def read_recording(path: str, topics: Iterable[str]) -> dict[str, list[tuple[int, Any]]]:
+    """{topic: [(log_time_ns, message), ...]} of the given topics ('/name' or 'name') in an MCAP
+    file, in log-time order, decoded by mcap_ros2. A topic absent from the file maps to [].
+
+    Raises FileNotFoundError, or TrialFileError naming the file when it is not a complete MCAP
+    file (cut off, or not MCAP at all)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    want = {t if t.startswith('/') else '/' + t for t in topics}
+    out: dict[str, list] = {t: [] for t in want}
+    try:
+        with open(path, 'rb') as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _schema, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=sorted(want)):
+                out[channel.topic].append((message.log_time, decoded))
+    except FileNotFoundError:
+        raise FileNotFoundError(f'recording not found: {path}') from None
+    except (McapError, EOFError, ValueError, KeyError, IndexError) as e:
+        raise TrialFileError(f'{path}: not a complete MCAP recording '
+                             f'({type(e).__name__}: {e})') from None
+    return out
+
+
+def read_metadata(path: str) -> dict[str, str] | None:
+    """The `lancelet_sim` metadata record of a recording (None when it has none)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    try:
+        with open(path, 'rb') as f:
+            for record in make_reader(f).iter_metadata():
+                if record.name == METADATA_NAME:
+                    return dict(record.metadata)
+    except FileNotFoundError:
+        raise FileNotFoundError(f'recording not found: {path}') from None
+    except (McapError, EOFError, ValueError) as e:
+        raise TrialFileError(f'{path}: not a complete MCAP recording '
+                             f'({type(e).__name__}: {e})') from None
+    return None
+
+
+def sim_metadata(vehicle_path: str, vehicle_text: str, seed: int, mission: str,
+                 t0_ns: int) -> dict[str, str]:
+    """The `lancelet_sim` metadata record (MCAP metadata values are strings)."""
+    return {'vehicle': str(vehicle_path), 'vehicle_yaml': vehicle_text, 'seed': str(int(seed)),
+            'mission': str(mission), 't0_ns': str(int(t0_ns)), 'version': '1'}
+
+
+# ---- message helpers ------------------------------------------------------------------------
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+
+
+def _vec(v) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
+def _quat(o) -> list[float]:
+    return [o.w, o.x, o.y, o.z]
+
+
+def up_in_body(q: np.ndarray) -> np.ndarray:
+    """Body components of the earth up axis: the third row of R(q), q = [w, x, y, z]."""
+    w, x, y, z = (float(c) for c in q)
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+def decode_estimate(msg) -> dict:
+    """estimate/odom (nav_msgs/Odometry, rclpy or decoded from a recording) -> {stamp (s),
+    depth (m, down), depth_rate (m/s, down), q [w, x, y, z], omega (rad/s), speed (m/s)}: the
+    fields of lancelet_ros.control.setpoint.Estimate. The encoding is estimator_node's:
+    position.z = -depth, twist.linear = body velocity whose earth vertical is -depth_rate."""
+    o = msg.pose.pose.orientation
+    q = np.array([o.w, o.x, o.y, o.z], dtype=float)
+    lin = msg.twist.twist.linear
+    v = np.array([lin.x, lin.y, lin.z], dtype=float)
+    ang = msg.twist.twist.angular
+    return {'stamp': (int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec)) * 1e-9,
+            'depth': -msg.pose.pose.position.z,
+            'depth_rate': -float(up_in_body(q) @ v),
+            'q': q, 'omega': np.array([ang.x, ang.y, ang.z], dtype=float),
+            'speed': float(v[0])}
+
+
+# ---- arrays ---------------------------------------------------------------------------------
+
+def recorded_arrays(mcap_path: str, t0_ns: int, jets: list[str]) -> dict:
+    """The recorded topics as arrays; times in s from t0_ns (header stamps, log time for
+    motor/duty, which has no header)."""
+    rec = read_recording(mcap_path, TOPICS)
+
+    def ts(items, key=_stamp):
+        return np.array([(key(m) - t0_ns) * 1e-9 for _, m in items])
+
+    a: dict = {}
+    odom = rec['/truth/odom']
+    a['truth_ns'] = np.array([_stamp(m) for _, m in odom], dtype=np.int64)
+    a['truth_t'] = ts(odom)
+    a['truth_pos'] = np.array([_vec(m.pose.pose.position) for _, m in odom]).reshape(-1, 3)
+    a['truth_q'] = np.array([_quat(m.pose.pose.orientation) for _, m in odom]).reshape(-1, 4)
+    a['truth_nu'] = np.array([_vec(m.twist.twist.linear) + _vec(m.twist.twist.angular)
+                              for _, m in odom]).reshape(-1, 6)
+    water = rec['/truth/water_velocity']
+    a['water_ns'] = np.array([_stamp(m) for _, m in water], dtype=np.int64)
+    a['water_u'] = np.array([m.twist.linear.x for _, m in water])
+    jets_msgs = rec['/truth/jets']
+    a['jets_t'] = ts(jets_msgs)
+    a['jets_thrust'] = np.array([list(m.effort) for _, m in jets_msgs]).reshape(-1, len(jets))
+    raw = rec['/imu/data_raw']
+    a['imu_t'] = ts(raw)
+    a['gyro'] = np.array([_vec(m.angular_velocity) for _, m in raw]).reshape(-1, 3)
+    a['accel'] = np.array([_vec(m.linear_acceleration) for _, m in raw]).reshape(-1, 3)
+    mag = rec['/imu/mag']
+    a['mag_t'] = ts(mag)
+    a['mag'] = np.array([_vec(m.magnetic_field) for _, m in mag]).reshape(-1, 3)
+    for name in ('static', 'pitot'):
+        items = rec[f'/pressure/{name}']
+        a[f'{name}_t'] = ts(items)
+        a[name] = np.array([m.fluid_pressure for _, m in items])
+    imu = rec['/imu/data']
+    a['att_ns'] = np.array([_stamp(m) for _, m in imu], dtype=np.int64)
+    a['att_t'] = ts(imu)
+    a['att_q'] = np.array([_quat(m.orientation) for _, m in imu]).reshape(-1, 4)
+    est = [decode_estimate(m) for _, m in rec['/estimate/odom']]
+    a['est_ns'] = np.array([_stamp(m) for _, m in rec['/estimate/odom']], dtype=np.int64)
+    a['est_t'] = (a['est_ns'] - t0_ns) * 1e-9
+    for k in ('depth', 'depth_rate', 'speed'):
+        a[f'est_{k}'] = np.array([e[k] for e in est])
+    duty = rec['/motor/duty']
+    a['duty_t'] = np.array([(lt - t0_ns) * 1e-9 for lt, _ in duty])
+    a['duty'] = np.array([list(m.data) for _, m in duty]).reshape(-1, len(jets))
+    # main control's status (segment, setpoints, errors) and the board's supply voltage
+    ctrl, volt = [], []
+    for _, arr in rec['/diagnostics']:
+        t = (_stamp(arr) - t0_ns) * 1e-9
+        for s in arr.status:
+            if s.name == 'main_control_node: control':
+                ctrl.append((t, {kv.key: kv.value for kv in s.values}))
+            elif s.name == 'motor_driver_node: motors':
+                v = [float(kv.value) for kv in s.values if kv.key.endswith('voltage (V)')]
+                v = [x for x in v if math.isfinite(x) and x > 0]
+                if v:
+                    volt.append((t, float(np.mean(v))))
+    a['control'] = ctrl
+    a['voltage_t'] = np.array([t for t, _ in volt])
+    a['voltage'] = np.array([v for _, v in volt])
+    return a
+
+
+def _grid(a: dict, period: float) -> np.ndarray:
+    """The CSV grid: multiples of the control period where every sensor has spoken."""
+    starts = [a[k][0] for k in ('imu_t', 'att_t', 'static_t', 'pitot_t', 'duty_t') if len(a[k])]
+    ends = [a[k][-1] for k in ('imu_t', 'truth_t') if len(a[k])]
+    if len(starts) < 5 or not ends:
+        return np.zeros(0)
+    k0, k1 = math.ceil(max(starts) / period - 1e-9), math.floor(min(ends) / period + 1e-9)
+    return np.arange(k0, k1 + 1) * period
+
+
+def trial_and_truth(a: dict, params, seed: int, period: float) -> tuple[dict, dict, dict]:
+    """trial.csv and truth.csv columns on the grid, and notes on where values came from."""
+    from lancelet_ros.model import quaternion as Q
+    from lancelet_ros.sensors.channels import hold, trial_channels
+    from lancelet_ros.sensors.suite import SensorSuite
+    from lancelet_ros.trials.trial_csv import (
+        CMD_PREFIX,
+        MEASURED_CHANNELS,
+        THRUST_PREFIX,
+        trial_columns,
+        truth_columns,
+    )
+
+    t = _grid(a, period)
+    jets = [th.name for th in params.thrusters]
+    notes = {}
+    if t.size == 0:
+        return {}, {}, {'csv': 'too short: no grid point where every sensor had a reading'}
+    suite = SensorSuite.from_vehicle(params, seed)     # port positions and constants only
+    readings = {'gyro': (a['imu_t'], a['gyro']), 'accelerometer': (a['imu_t'], a['accel']),
+                'static_port': (a['static_t'], a['static']),
+                'pitot_port': (a['pitot_t'], a['pitot'])}
+    if len(a['mag_t']):
+        readings['magnetometer'] = (a['mag_t'], a['mag'])
+    q_att = hold(t, a['att_t'], a['att_q'])
+    ch = trial_channels(t, readings, suite, q_attitude=q_att)
+    if len(a['voltage_t']):
+        ch['voltage'] = hold(t, a['voltage_t'], a['voltage'])
+        notes['voltage'] = 'motor board status (motor_driver_node /diagnostics), held'
+    else:
+        ch['voltage'] = np.full(t.size, params.environment.supply_voltage)
+        notes['voltage'] = 'no motor status recorded: the vehicle file supply voltage'
+    for c in MEASURED_CHANNELS:
+        if c not in ch:
+            ch[c] = np.full(t.size, math.nan)
+            notes[c] = 'no sensor for it on this vehicle: NaN'
+    trial = {'t': t}
+    duty = hold(t, a['duty_t'], a['duty'])
+    for j, name in enumerate(params.actuators):
+        trial[CMD_PREFIX + name] = duty[:, j] if j < len(jets) else np.zeros(t.size)
+    trial.update({c: ch[c] for c in MEASURED_CHANNELS})
+    trial = {c: trial[c] for c in trial_columns(params.actuators)}
+
+    pos = hold(t, a['truth_t'], a['truth_pos'])
+    q = hold(t, a['truth_t'], a['truth_q'])
+    nu = hold(t, a['truth_t'], a['truth_nu'])
+    rpy = Q.to_euler(q)
+    truth = {'t': t, 'x': pos[:, 0], 'y': pos[:, 1], 'z': pos[:, 2], 'depth': -pos[:, 2],
+             'qw': q[:, 0], 'qx': q[:, 1], 'qy': q[:, 2], 'qz': q[:, 3],
+             'roll': rpy[:, 0], 'pitch': rpy[:, 1], 'yaw': rpy[:, 2]}
+    for j, c in enumerate(('u', 'v', 'w', 'p', 'q', 'r')):
+        truth[c] = nu[:, j]
+    thrust = hold(t, a['jets_t'], a['jets_thrust'])
+    for j, name in enumerate(jets):
+        truth[THRUST_PREFIX + name] = thrust[:, j]
+    truth = {c: truth[c] for c in truth_columns(jets)}
+    return trial, truth, notes
+
+
+# ---- a recording as a trial log -------------------------------------------------------------
+
+def trial_from_recording(path: str, vehicle=None, period: float = CSV_PERIOD):
+    """(trial, truth) TrialLogs of a `lancelet sim` recording: the columns trial.csv and
+    truth.csv of that run hold (same grid, same channels).
+
+    The vehicle (its sensor ports and actuators) and the run's start come from the file's
+    `lancelet_sim` metadata; `vehicle` (a VehicleParams, a name or a path) overrides it and is
+    needed for a recording without that record (t then counts from 0 on sim time, or from the
+    first truth sample on the wall clock, with a warning)."""
+    from lancelet_ros.trials.trial_csv import TrialLog
+
+    params, seed, t0_ns, notes = _recording_context(path, vehicle)
+    jets = [th.name for th in params.thrusters]
+    a = recorded_arrays(path, t0_ns if t0_ns is not None else 0, jets)
+    if t0_ns is None:
+        first = int(a['truth_ns'][0]) if len(a['truth_ns']) else 0
+        if first >= _SIM_TIME_LIMIT_NS:
+            notes.append(f'{path}: no {METADATA_NAME} metadata: t counts from the first '
+                         'truth sample')
+            a = recorded_arrays(path, first, jets)
+    trial, truth, csv_notes = trial_and_truth(a, params, seed, period)
+    if not trial:
+        raise TrialFileError(f'{path}: {csv_notes["csv"]}')
+    notes += [f'{path}: {c}: {n}' for c, n in csv_notes.items() if n.endswith('NaN')]
+    return (TrialLog(trial, source=path, warnings=list(notes)),
+            TrialLog(truth, source=path, warnings=list(notes)))
+
+
+def _recording_context(path: str, vehicle):
+    from lancelet_ros.model.params import VehicleParams, load_vehicle, vehicle_from_dict
+
+    meta = read_metadata(path) or {}
+    notes: list[str] = []
+    seed = int(meta.get('seed', 0))
+    t0_ns = int(meta['t0_ns']) if 't0_ns' in meta else None
+    if isinstance(vehicle, VehicleParams):
+        return vehicle, seed, t0_ns, notes
+    if vehicle is not None:
+        return load_vehicle(vehicle), seed, t0_ns, notes
+    if 'vehicle_yaml' not in meta:
+        raise TrialFileError(f'{path}: no {METADATA_NAME} metadata naming the vehicle (a '
+                             'recording made before it, or not by lancelet sim): give the '
+                             'vehicle file')
+    import yaml
+    doc = yaml.safe_load(meta['vehicle_yaml'])
+    return vehicle_from_dict(doc, source=meta.get('vehicle', path)), seed, t0_ns, notes
+
