@@ -26,7 +26,8 @@ and static samples of the same stamp (`PitotSpeed`).
   weighted by `speed_stddev` (u) and `lateral_speed_stddev` (v, w). Level it is
   [u_pitot, 0, -depth_rate]; nose up it is [-depth_rate, 0, 0]: the vertical surfacing
   is seen by the pressure filter, not by a pitot port that reads only forward flow.
-  Hence `depth_rate = -(R twist.linear)_z` and `speed = twist.linear.x`: `decode_estimate`.
+  Hence `depth_rate = -(R twist.linear)_z` and `speed = twist.linear.x`: `decode_estimate`
+  (lancelet_ros.trials.recording, re-exported here).
 - The pitot speed is UNSIGNED (sqrt of a pressure difference: going astern reads ~0), and its
   variance in twist.covariance[0] is not fixed: speed_stddev (model error) combined with
   `PitotSpeed.stddev` of the differential-pressure error, which is the two ports' smoothed
@@ -58,12 +59,15 @@ from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import (
     ns_from_stamp,
-    quaternion_from_msg,
     vector3_from_msg,
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
+from lancelet_ros.trials.recording import (  # ROS-free: recordings are read without rclpy
+    decode_estimate,  # noqa: F401 - estimate/odom's decoder, re-exported for main_control_node
+    up_in_body,
+)
 
 NODE_NAME = 'estimator_node'
 UNKNOWN_VARIANCE = 1e6     # m^2, (m/s)^2: a component that is not estimated
@@ -142,12 +146,6 @@ _SENSOR_OF = {'imu/data_raw': 'gyro', 'imu/mag': 'magnetometer',
               'pressure/static': 'static_port', 'pressure/pitot': 'pitot_port'}
 
 
-def up_in_body(q: np.ndarray) -> np.ndarray:
-    """Body components of the earth up axis: the third row of R(q), q = [w, x, y, z]."""
-    w, x, y, z = (float(c) for c in q)
-    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
-
-
 def body_velocity(u: float, depth_rate: float, q: np.ndarray, var_depth_rate: float,
                   speed_std: float, lateral_std: float) -> tuple[np.ndarray, np.ndarray]:
     """Body velocity [u, v, w] (m/s) and its covariance from the pitot surge and the depth rate.
@@ -184,18 +182,6 @@ def _body_velocity_floats(u: float, depth_rate: float, w: float, x: float, y: fl
          P01, b - Wr1 * Wr1 / s + k1 * k1 * var_depth_rate, P12,
          P02, P12, b - Wr2 * Wr2 / s + k2 * k2 * var_depth_rate)
     return v, P
-
-
-def decode_estimate(msg: Odometry) -> dict:
-    """estimate/odom -> {stamp (s), depth (m, down), depth_rate (m/s, down), q [w, x, y, z],
-    omega (rad/s), speed (m/s)}: the fields of lancelet_ros.control.setpoint.Estimate."""
-    q = quaternion_from_msg(msg.pose.pose.orientation)
-    v = vector3_from_msg(msg.twist.twist.linear)
-    return {'stamp': ns_from_stamp(msg.header.stamp) * 1e-9,
-            'depth': -msg.pose.pose.position.z,
-            'depth_rate': -float(up_in_body(q) @ v),
-            'q': q, 'omega': vector3_from_msg(msg.twist.twist.angular),
-            'speed': float(v[0])}
 
 
 def _finite(*xs: float) -> bool:

@@ -131,6 +131,11 @@ class McapWriter:
     def topics(self) -> list[str]:
         return list(self._channels)
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record (string keys and values), e.g. what made the recording."""
+        if not self.closed:
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message of a registered topic."""

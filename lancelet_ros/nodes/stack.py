@@ -15,8 +15,9 @@ integrates at its 5 ms step): faster truth would only be taken and recorded, nev
         g.run(60.0)
         stack.close()          # finishes the MCAP file
 
-`read_recording` reads a recording back into arrays (stamps in s) for the CSV, summary and
-plots: rclpy's C deserializer, only the topics asked for.
+The recording carries a `lancelet_sim` metadata record (the vehicle file's text, the seed, the
+mission, the plant's start time): `lancelet_ros.trials` reads it back into the trial CSV's
+columns without rclpy (`trials.recording`, `trials.reader.read_trial`).
 """
 from __future__ import annotations
 
@@ -36,6 +37,8 @@ from lancelet_ros.nodes.motor_driver_node import MotorDriverNode
 from lancelet_ros.nodes.plant_node import add_to_graph
 from lancelet_ros.nodes.recorder import RecorderNode
 from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
+from lancelet_ros.paths import vehicle_path
+from lancelet_ros.trials.recording import METADATA_NAME, sim_metadata
 
 _channels = itertools.count()
 
@@ -128,6 +131,9 @@ def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'de
     if record is not None:
         recorder = graph.add(RecorderNode, parameter_overrides=ov(
             'recorder', {'path': str(record), 'discovery_period': 0.0}))
+        vpath = vehicle_path(vehicle)
+        recorder.writer.add_metadata(METADATA_NAME, sim_metadata(
+            vpath, _read_text(vpath), seed, mission, plant.now_ns))
         # every publisher of the stack exists now: subscribe once, before the first tick
         # (no /clock on the wall clock)
         expected = [t for t in STACK_TOPICS if graph.sim_time or t != '/clock']
@@ -138,31 +144,12 @@ def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'de
     return Stack(plant, board, estimator, control, driver, recorder, channel)
 
 
+def _read_text(path: str) -> str:
+    with open(path) as f:
+        return f.read()
+
+
 def _missing(recorder: RecorderNode, expected: Iterable[str]) -> list[str]:
     recorder.discover()
     have = set(recorder.writer.topics)
     return [t for t in expected if ('/' + t if not t.startswith('/') else t) not in have]
-
-
-# ---- reading a recording back ---------------------------------------------------------------
-
-def read_recording(path: str, topics: Iterable[str]) -> dict[str, list[tuple[int, Any]]]:
-    """{topic: [(log_time_ns, message), ...]} of the given topics ('/name' or 'name') in an MCAP
-    file, in log-time order, deserialized with rclpy. A topic absent from the file maps to []."""
-    from mcap.reader import make_reader
-    from rclpy.serialization import deserialize_message
-
-    from lancelet_ros.nodes.recorder import _import_type
-
-    want = {t if t.startswith('/') else '/' + t for t in topics}
-    out: dict[str, list] = {t: [] for t in want}
-    with open(path, 'rb') as f:
-        reader = make_reader(f)
-        types: dict[int, Any] = {}
-        for schema, channel, message in reader.iter_messages(topics=sorted(want)):
-            cls = types.get(channel.id)
-            if cls is None:
-                cls = types[channel.id] = _import_type(schema.name)
-            out[channel.topic].append((message.log_time,
-                                       deserialize_message(message.data, cls)))
-    return out
