@@ -45,6 +45,7 @@ from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_a
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.paths import vehicle_path
 from lancelet_ros.sensors import SensorSuite
+from lancelet_ros.trials.metrics import attitude_errors
 
 # NWU -> ENU: a +90 degree rotation about the common z axis
 Q_ENU_FROM_NWU = Q.from_axis_angle([0.0, 0.0, 1.0], math.pi / 2)
@@ -213,16 +214,6 @@ def imu_readings(traj: dict, vehicle: dict, seed: int) -> dict:
             'q_true': traj['eta'][idx, 3:7], 'dt': 1.0 / suite['gyro'].rate,
             'g': float(vehicle['fluid']['gravity']),
             'B': np.asarray(vehicle['environment']['magnetic_field'], dtype=float)}
-
-
-def attitude_errors(q_true: np.ndarray, q_est: np.ndarray) -> np.ndarray:
-    """(N, 3) roll, pitch, yaw errors (rad): wrapped Euler differences where |pitch| < 60 deg,
-    the body-axes error rotation components near vertical."""
-    e_true, e_est = Q.to_euler(q_true), Q.to_euler(q_est)
-    d = (e_est - e_true + np.pi) % (2 * np.pi) - np.pi
-    body = Q.to_rotvec(Q.multiply(Q.conjugate(q_true), q_est))
-    vertical = np.abs(e_true[:, 1]) >= math.radians(60.0)
-    return np.where(vertical[:, None], body, d)
 
 
 def _initial_q(data: dict) -> np.ndarray:
