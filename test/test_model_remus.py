@@ -76,7 +76,7 @@ def test_cli_coefficients_json(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc['vehicle'] == 'remus100' and doc['speed'] == 1.5
     for part in ('total', 'damping'):
-        assert list(doc[part]) == KEYS and len(KEYS) == 28
+        assert list(doc[part]) == KEYS and len(KEYS) == 38
         assert all(np.isfinite(v) for v in doc[part].values())
     assert doc['total']['X_udot'] == pytest.approx(-0.93, rel=0.1)
     text = capsys.readouterr().out

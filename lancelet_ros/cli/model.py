@@ -1,4 +1,4 @@
-"""Model tools: the hydrodynamic coefficient and derivative table (`lancelet model coefficients`)."""
+"""Model tools: the hydrodynamic coefficient and derivative table (lancelet model coefficients)."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +7,7 @@ import json
 
 from lancelet_ros.model.added_mass import added_mass
 from lancelet_ros.model.derivatives import KEYS, PRESTERO_REMUS100, UNITS, derivative_table
-from lancelet_ros.model.hydrodynamics import HydroModel
+from lancelet_ros.model.hydrodynamics import water_model
 from lancelet_ros.model.params import load_vehicle
 
 # sub-subcommand -> (function adding its arguments, function running it); `compose` joins here
@@ -23,12 +23,35 @@ def _add_coefficients(p: argparse.ArgumentParser) -> None:
 
 
 def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
-    """The JSON document of `lancelet model coefficients`."""
+    """The JSON document of `lancelet model coefficients`.
+
+    'overridden': {name: {'value', 'replaces'}} the file's `coefficients:` entries (the value
+    the model would have without that entry, the other overrides applied); for a lumped vehicle
+    'added_mass_correction' and 'empirical' are None and 'lumped' holds its section.
+    """
     params = load_vehicle(vehicle)
     if speed is not None and not speed > 0:
         raise ValueError(f'--speed must be > 0 m/s, got {speed}')
-    model = HydroModel(params, trim_speed=speed)
+    model = water_model(params, trim_speed=speed)
     table = derivative_table(model, speed)
+    doc = {
+        'vehicle': params.name,
+        'kind': params.kind,
+        'speed': table['speed'],
+        'total': table['total'],
+        'damping': table['damping'],
+        'overridden': {k: {'value': o.value, 'replaces': o.replaces}
+                       for k, o in model.overrides.items()},
+        'added_mass_correction': None,
+        'empirical': None,
+    }
+    if params.lumped is not None:
+        lu = params.lumped
+        doc['lumped'] = {'volume': lu.volume, 'height': lu.height,
+                         'added_mass': lu.added_mass.tolist(),
+                         'linear_damping': lu.linear_damping.tolist(),
+                         'quadratic_damping': lu.quadratic_damping.tolist()}
+        return doc
     corr = {}
     for method in ('none', 'lamb'):
         hydro = dataclasses.replace(params.hydro, elongation_correction=method)
@@ -36,44 +59,56 @@ def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
         corr[method] = {'Y_vdot': -float(M_A[1, 1]), 'M_qdot': -float(M_A[4, 4]),
                         'Y_rdot': -float(M_A[1, 5])}
     co = model.coefficients
-    return {
-        'vehicle': params.name,
-        'speed': table['speed'],
-        'total': table['total'],
-        'damping': table['damping'],
-        'added_mass_correction': {'used': params.hydro.elongation_correction, **corr},
-        'empirical': {'C_ss': co.C_ss, 'Re': co.Re, 'C_d': co.C_d, 'C_dc': co.C_dc,
-                      'C_ydbeta': co.C_ydbeta, 'x_cp': co.x_cp,
-                      'fin_C_Lalpha': list(co.fin_C_Lalpha),
-                      'x_cb_minus_centroid': model.geometry.cb_error()},
-    }
+    doc['added_mass_correction'] = {'used': params.hydro.elongation_correction, **corr}
+    doc['empirical'] = {'C_ss': co.C_ss, 'Re': co.Re, 'C_d': co.C_d, 'C_dc': co.C_dc,
+                        'C_ydbeta': co.C_ydbeta, 'x_cp': co.x_cp,
+                        'fin_C_Lalpha': list(co.fin_C_Lalpha),
+                        'x_cb_minus_centroid': model.geometry.cb_error()}
+    return doc
 
 
 def _print_table(doc: dict) -> None:
     remus = doc['vehicle'].startswith('remus')
+    over = doc['overridden']
+    source = 'hull geometry' if doc['kind'] == 'hull' else 'lumped section'
     print(f"{doc['vehicle']}: hydrodynamic derivatives about u = {doc['speed']:g} m/s "
-          f"(body FLU, Prestero's notation, SI; rates per rad)")
-    head = f"{'name':8s} {'total':>11s} {'damping':>11s}  {'unit':8s}"
+          f"(body FLU, Prestero's notation, SI; rates per rad; linear terms at rest)")
+    head = f"{'name':8s} {'total':>11s} {'damping':>11s}  {'unit':9s}"
     if remus:
         head += f" {'Prestero':>10s} {'total/P':>8s}"
+    if over:
+        head += f"  file's coefficients: (replaces the {source}'s)"
     print(head)
     for k in KEYS:
         t, d = doc['total'][k], doc['damping'][k]
-        line = f'{k:8s} {t:11.4g} {d:11.4g}  {UNITS[k]:8s}'
+        line = f'{k:8s} {t:11.4g} {d:11.4g}  {UNITS[k]:9s}'
         if remus:
-            ref = PRESTERO_REMUS100[k]
-            line += f' {ref:10.4g} {t / ref:8.3f}'
-        print(line)
+            ref = PRESTERO_REMUS100.get(k)
+            line += (f' {ref:10.4g} {t / ref:8.3f}' if ref is not None
+                     else f" {'-':>10s} {'':8s}")
+        if k in over:
+            line += f"  * overridden {over[k]['value']:.4g} (replaces {over[k]['replaces']:.4g})"
+        print(line.rstrip())
+    if over:
+        print(f"* {len(over)} term(s) from the file's `coefficients:`: {', '.join(over)} "
+              "(the scales multiply them: total = value at scales 1)")
     c = doc['added_mass_correction']
-    print(f"added mass, strip theory uncorrected / Lamb-corrected, hull + fins "
-          f"(the file uses {c['used']}):")
-    for k in ('Y_vdot', 'M_qdot', 'Y_rdot'):
-        print(f"  {k:8s} {c['none'][k]:10.4g} / {c['lamb'][k]:10.4g}  {UNITS[k]}")
+    if c is not None:
+        print(f"added mass, strip theory uncorrected / Lamb-corrected, hull + fins "
+              f"(the file uses {c['used']}):")
+        for k in ('Y_vdot', 'M_qdot', 'Y_rdot'):
+            print(f"  {k:8s} {c['none'][k]:10.4g} / {c['lamb'][k]:10.4g}  {UNITS[k]}")
     e = doc['empirical']
-    print(f"empirical: C_ss {e['C_ss']:.4g} (Re {e['Re']:.3g}), C_d {e['C_d']:.4g}, "
-          f"C_dc {e['C_dc']:.3g}, C_ydbeta {e['C_ydbeta']:.4g}/rad at x_cp {e['x_cp']:.4g} m, "
-          f"fin C_Lalpha {', '.join(f'{v:.3g}' for v in e['fin_C_Lalpha']) or '-'}; "
-          f"x_cb - centroid of volume {e['x_cb_minus_centroid'] * 1e3:+.1f} mm")
+    if e is not None:
+        print(f"empirical: C_ss {e['C_ss']:.4g} (Re {e['Re']:.3g}), C_d {e['C_d']:.4g}, "
+              f"C_dc {e['C_dc']:.3g}, C_ydbeta {e['C_ydbeta']:.4g}/rad at x_cp "
+              f"{e['x_cp']:.4g} m, fin C_Lalpha "
+              f"{', '.join(f'{v:.3g}' for v in e['fin_C_Lalpha']) or '-'}; "
+              f"x_cb - centroid of volume {e['x_cb_minus_centroid'] * 1e3:+.1f} mm")
+    if doc.get('lumped') is not None:
+        lu = doc['lumped']
+        print(f"lumped: volume {lu['volume']:.4g} m^3, height {lu['height']:.4g} m "
+              "(no hull: added mass and damping from the file)")
 
 
 def _run_coefficients(args) -> int:

@@ -6,7 +6,10 @@ vehicle and, per vehicle, the batch path (lancelet_ros.model.batch):
 
   Minv (6, 6)      (M_RB + M_A)^-1
   M_A (6, 6)       added mass (for C_A, inside the hydrodynamic kernel, and the current term)
-  rb (RB_N,)       m, r_G, I_o (row major), W, B, drag_scale, current (ENU), see RB_* below
+  rb (RB_N,)       m, r_G, I_o (row major), W, B, drag_scale, current (ENU), the CB height
+                   below which the free surface is skipped, a lumped vehicle's height (0 for a
+                   hull), and the coefficient terms' vector (lancelet_ros.model.terms: a
+                   lumped vehicle's damping, `coefficients:` overrides), see RB_* below
   thr (n, TH_N)    per thruster: position, direction, reaction torque, deadband, time constant,
                    gain, (V/V_nom)^2, rho A of the inflow law (thrusters.inflow_coefficient),
                    and per curve the duty remap factor
@@ -14,7 +17,8 @@ vehicle and, per vehicle, the batch path (lancelet_ros.model.batch):
   fin_max (n_fin,) saturation of the fin deflection inputs, rad
   curves (n, 2, K, 3) forward [0] and reverse [1] curves: duty, thrust, slope to the next
                    point; padded to K; n_curve (n, 2) their lengths
-  packed           the hydrodynamic model's arrays (HydroModel.packed)
+  packed           the hydrodynamic model's arrays (HydroModel.packed; empty arrays for a
+                   lumped vehicle, lumped.LumpedModel.packed)
 
 error_model='numpy': a float division by zero gives inf/nan (caught by `state_ok_nb` as a
 diverged state) instead of a Python exception check at every division.
@@ -24,9 +28,16 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from lancelet_ros.model.hydrodynamics import hydro_wrench_into_nb, surface_nb
+from lancelet_ros.model.hydrodynamics import (
+    damping_wrench_add_nb,
+    hydro_wrench_into_nb,
+    surface_nb,
+)
+from lancelet_ros.model.terms import N_DAMPING
 
-RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR, RB_N = 0, 1, 4, 13, 14, 15, 16, 19
+RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR = 0, 1, 4, 13, 14, 15, 16
+RB_ZDEEP, RB_H, RB_COEF = 19, 20, 21
+RB_N = RB_COEF + N_DAMPING
 TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA = 0, 3, 6, 7, 8, 9, 10, 11
 TH_KF = 12
 TH_N = 14                         # TH_KF + 1 is the reverse curve's factor
@@ -47,7 +58,7 @@ def derivatives_nb(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     Allocates nothing itself (the batch path runs it millions of times a second).
     """
     # two compiled copies: the deep one has no free-surface code at all (it halves the cost)
-    if x[2] > packed[5][7, 0]:
+    if x[2] > rb[RB_ZDEEP]:
         _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
                      xdot, thrust, nu_r, nu_dot, delta, ws, True)
     else:
@@ -152,12 +163,18 @@ def _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     # free surface: submerged fractions, buoyancy lost and its moment, wave radiation
     ux, uy, uz = R20, R21, R22
     f = ws[6:]
-    if near_surface:
+    if near_surface and rb[RB_H] > 0.0:
+        # lumped vehicle: a level prism of height h, buoyancy of its submerged part at the CB
+        h = rb[RB_H]
+        surfaced, wet, arm, Fs, Fx = True, min(max((0.5 * h - x[2]) / h, 0.0), 1.0), 0.0, 0.0, 0.0
+    elif near_surface:
         surfaced, wet, arm, Fs, Fx = surface_nb(x[2], ux, uy, uz, nu_r, packed[5], f)
     else:
         surfaced, wet, arm, Fs, Fx = False, 1.0, 0.0, 0.0, 0.0
     tau_h = ws[:6]
     hydro_wrench_into_nb(nu_r, delta, M_A, rb[RB_DRAG], packed, f, wet, surfaced, tau_h)
+    # coefficient terms: a lumped vehicle's damping, the file's `coefficients:` overrides
+    damping_wrench_add_nb(rb[RB_COEF:], nu_r, rb[RB_DRAG], tau_h)
 
     # rigid-body Coriolis C_RB(nu) nu (Fossen eq. 3.57 times nu)
     m = rb[RB_M]

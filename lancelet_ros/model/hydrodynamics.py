@@ -17,9 +17,16 @@ angle of attack, backing up, and at zero speed, where it gives zero force.
   a deflection input turns the chord and the normal about the span axis;
 - roll: K = K_pp p|p| plus what the fins give through omega x r.
 
+On top of these, the `coefficients:` overrides of the vehicle file (overrides.py): added-mass
+entries replace those of M_A, damping terms add (value - own) phi(nu_r) on their basis function
+(terms.py), so that the model's derivative at trim is the file's value.
+
 `HydroModel.wrench` is the reference (clear numpy); `hydro_wrench_nb` is the same law as a numba
 kernel for the fast RK4 and batch paths, with M_A and drag_scale as arguments (batch runs vary
-them per vehicle).  They agree to round-off (test/test_model_hydro_kernel.py).
+them per vehicle), and `damping_wrench_add_nb` the coefficient terms' kernel (the coefficient
+vector is per vehicle too).  They agree to round-off (test/test_model_hydro_kernel.py).
+A vehicle without a hull has a LumpedModel (lumped.py) with the same interface: see
+`water_model`.
 """
 from __future__ import annotations
 
@@ -31,8 +38,10 @@ import numpy as np
 from lancelet_ros.model.added_mass import AddedMass, added_mass, coriolis_added_mass
 from lancelet_ros.model.coefficients import Coefficients, empirical_coefficients, fin_chord_axis
 from lancelet_ros.model.hull import HullGeometry
+from lancelet_ros.model.overrides import Override, override_added_mass, override_damping
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.surface import FreeSurface
+from lancelet_ros.model.terms import N_DAMPING, damping_wrench
 
 # numba fast-math subset that keeps inf/nan semantics (the state checks rely on them):
 # reordered sums (so reductions vectorise), fused multiply-add, reciprocals
@@ -44,21 +53,101 @@ _F_POS, _F_SPAN, _F_NORM, _F_CHORD = 0, 3, 6, 9
 _C_QS, _C_CLA, _C_D90, _C_D0, _C_IDX, _C_SIGN, _C_MAX = range(7)
 
 
-class HydroModel:
-    """The water's forces on one vehicle, built once from its parameters.
+def water_model(params: VehicleParams, trim_speed: float | None = None):
+    """The water's forces on a vehicle: HydroModel (hull) or LumpedModel (no hull)."""
+    if params.lumped is not None:
+        from lancelet_ros.model.lumped import LumpedModel
+        return LumpedModel(params, trim_speed)
+    return HydroModel(params, trim_speed)
+
+
+class WaterModel:
+    """What the hull and the lumped model share: M_A, C_A, the coefficient terms, the wrench.
+
+    Subclasses set params, fin_inputs, drag_scale, trim_speed (m/s), length (m), strip_x,
+    surface, packed, and call `_finish(M_A_nominal, coef)`; they define `_own_damping`.
+    .M_A (6, 6); .coef (terms.N_DAMPING,) the coefficient terms' vector (unscaled);
+    .overrides {name: Override} the `coefficients:` entries applied.
+    """
+    kind = ''
+
+    def _own_damping(self, nu_r, delta, f, wet) -> np.ndarray:
+        """The model's own damping and lift, unscaled, without the coefficient terms."""
+        raise NotImplementedError
+
+    def _finish(self, M_A_nominal: np.ndarray, coef: np.ndarray) -> None:
+        p = self.params
+        M_A, am = override_added_mass(M_A_nominal, p.coefficients, p.source)
+        zero = np.zeros(len(self.fin_inputs))
+
+        def own(nu):
+            return (-coriolis_added_mass(M_A, nu) @ nu + self._own_damping(nu, zero, None, 1.0)
+                    + damping_wrench(coef, nu))
+        self.coef, dm = override_damping(own, coef, p.coefficients, self.trim_speed,
+                                         self.length)
+        self.M_A = p.hydro.added_mass_scale * M_A
+        self.overrides: dict[str, Override] = {**am, **dm}
+
+    def _check(self, nu_r, delta) -> tuple[np.ndarray, np.ndarray]:
+        nu_r = np.asarray(nu_r, dtype=float)
+        if nu_r.shape != (6,):
+            raise ValueError(f'nu_r must have shape (6,), got {nu_r.shape}')
+        if delta is None:
+            delta = np.zeros(len(self.fin_inputs))
+        delta = np.asarray(delta, dtype=float)
+        if delta.shape != (len(self.fin_inputs),):
+            raise ValueError(f'delta must hold {len(self.fin_inputs)} fin inputs '
+                             f'{self.fin_inputs}, got shape {delta.shape}')
+        return nu_r, delta
+
+    def C_A(self, nu_r: np.ndarray) -> np.ndarray:
+        """Added-mass Coriolis-centripetal matrix C_A(nu_r), (6, 6)."""
+        return coriolis_added_mass(self.M_A, np.asarray(nu_r, dtype=float))
+
+    def damping(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
+        """Damping and lift (C_A excluded) with the coefficient terms, times drag_scale, (6,).
+
+        At the free surface, f (n_strips,) are the strips' submerged fractions and wet the
+        hull's submerged volume fraction (FreeSurface.state); the coefficient terms do not
+        change at the surface. Defaults: fully submerged.
+        """
+        nu_r, delta = self._check(nu_r, delta)
+        return self.drag_scale * (self._own_damping(nu_r, delta, f, wet)
+                                  + damping_wrench(self.coef, nu_r))
+
+    def wrench(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
+        """-C_A(nu_r) nu_r + damping + lift + fins, (6,): all but -M_A nu_dot."""
+        nu_r, delta = self._check(nu_r, delta)
+        return -self.C_A(nu_r) @ nu_r + self.damping(nu_r, delta, f, wet)
+
+    def wrench_fast(self, nu_r, delta=None) -> np.ndarray:
+        """`wrench` (fully submerged) through the numba kernels."""
+        nu_r, delta = self._check(nu_r, delta)
+        out = hydro_wrench_nb(nu_r, delta, self.M_A, self.drag_scale, self.packed)
+        damping_wrench_add_nb(self.coef, nu_r, self.drag_scale, out)
+        return out
+
+
+class HydroModel(WaterModel):
+    """The water's forces on one hull vehicle, built once from its parameters.
 
     .M_A (6, 6) added mass; .wrench(nu_r, delta) -> (6,) = -C_A(nu_r) nu_r + damping + lift +
     fins, in body FLU about the CB (N, N m); the -M_A nu_dot term is not included.
     `delta` holds the fin deflection inputs (rad) in the order of .fin_inputs.
     """
+    kind = 'hull'
 
     def __init__(self, params: VehicleParams, trim_speed: float | None = None):
+        if params.hull is None:
+            raise ValueError(f'{params.source}: HydroModel needs a hull; use water_model() '
+                             'for a lumped vehicle')
         self.params = params
         self.geometry = HullGeometry(params.hull)
         self.coefficients: Coefficients = empirical_coefficients(params, self.geometry,
                                                                  trim_speed)
+        self.trim_speed = self.coefficients.trim_speed
+        self.length = self.geometry.length
         self.added: AddedMass = added_mass(params, self.geometry)
-        self.M_A = self.added.M_A
         self.drag_scale = params.hydro.drag_scale
         thr = {t.name for t in params.thrusters}
         self.fin_inputs = [a for a in params.actuators if a not in thr]
@@ -89,26 +178,15 @@ class HydroModel:
         self.packed = (np.ascontiguousarray(self.strip_x), np.ascontiguousarray(np.stack(c)),
                        scal, np.ascontiguousarray(geo), np.ascontiguousarray(coef),
                        self.surface.packed)
+        # M_A before scales.added_mass: the overrides replace entries of this one
+        nominal = self.added.hull.M_A + sum(self.added.fins, np.zeros((6, 6)))
+        self._finish(0.5 * (nominal + nominal.T), np.zeros(N_DAMPING))
 
-    # ---- inputs -------------------------------------------------------------------------------
-
-    def _check(self, nu_r, delta) -> tuple[np.ndarray, np.ndarray]:
-        nu_r = np.asarray(nu_r, dtype=float)
-        if nu_r.shape != (6,):
-            raise ValueError(f'nu_r must have shape (6,), got {nu_r.shape}')
-        if delta is None:
-            delta = np.zeros(len(self.fin_inputs))
-        delta = np.asarray(delta, dtype=float)
-        if delta.shape != (len(self.fin_inputs),):
-            raise ValueError(f'delta must hold {len(self.fin_inputs)} fin inputs '
-                             f'{self.fin_inputs}, got shape {delta.shape}')
-        return nu_r, delta
+    def _own_damping(self, nu_r, delta, f, wet) -> np.ndarray:
+        return (self.crossflow(nu_r, f) + wet * (self.axial(nu_r) + self.body_lift(nu_r))
+                + self.roll(nu_r) + self.fins(nu_r, delta))
 
     # ---- components (reference path) ---------------------------------------------------------
-
-    def C_A(self, nu_r: np.ndarray) -> np.ndarray:
-        """Added-mass Coriolis-centripetal matrix C_A(nu_r), (6, 6)."""
-        return coriolis_added_mass(self.M_A, np.asarray(nu_r, dtype=float))
 
     def crossflow(self, nu_r: np.ndarray, f: np.ndarray | None = None) -> np.ndarray:
         """Hull strips' viscous crossflow wrench, unscaled, (6,); f: submerged fractions."""
@@ -164,32 +242,11 @@ class HydroModel:
             - (qS * cd0 * np.abs(Vc) * Vc)[:, None] * c
         return np.concatenate([F.sum(axis=0), np.cross(pos, F).sum(axis=0)])
 
-    def damping(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
-        """Damping and lift (C_A excluded), times drag_scale, (6,) N and N m.
-
-        At the free surface, f (n_strips,) are the strips' submerged fractions and wet the
-        hull's submerged volume fraction (FreeSurface.state): crossflow by strip, the hull's
-        axial drag and body lift by wet. Defaults: fully submerged.
-        """
-        nu_r, delta = self._check(nu_r, delta)
-        tau = (self.crossflow(nu_r, f) + wet * (self.axial(nu_r) + self.body_lift(nu_r))
-               + self.roll(nu_r) + self.fins(nu_r, delta))
-        return self.drag_scale * tau
-
-    def wrench(self, nu_r, delta=None, f=None, wet: float = 1.0) -> np.ndarray:
-        """-C_A(nu_r) nu_r + damping + lift + fins, (6,): all but -M_A nu_dot."""
-        nu_r, delta = self._check(nu_r, delta)
-        return -self.C_A(nu_r) @ nu_r + self.damping(nu_r, delta, f, wet)
-
-    def wrench_fast(self, nu_r, delta=None) -> np.ndarray:
-        """`wrench` through the numba kernel."""
-        nu_r, delta = self._check(nu_r, delta)
-        return hydro_wrench_nb(nu_r, delta, self.M_A, self.drag_scale, self.packed)
-
 
 @numba.njit(cache=True, error_model='numpy')
 def hydro_wrench_nb(nu_r, delta, M_A, drag_scale, packed):
-    """HydroModel.wrench fully submerged, (6,) (allocating; kernels use the _into form).
+    """HydroModel.wrench fully submerged without the coefficient terms (damping_wrench_add_nb),
+    (6,) (allocating; kernels use the _into form).
 
     nu_r (6,), delta (n_fin_inputs,) rad, M_A (6, 6), drag_scale float,
     packed = HydroModel.packed.
@@ -340,3 +397,20 @@ def surface_nb(z, up0, up1, up2, nu_r, surf, f):
         Fs += F
         Fx += F * x
     return True, 1.0 - dry, arm, Fs, Fx
+
+
+@numba.njit(cache=True, error_model='numpy')
+def damping_wrench_add_nb(c, nu_r, scale, out):
+    """out (6,) += scale * damping_wrench(c, nu_r): the same sum written out (order DAMPING)."""
+    u, v, w, p, q, r = nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4], nu_r[5]
+    au = abs(u)
+    out[0] += scale * (c[0] * u + c[10] * u * au)
+    out[1] += scale * (c[1] * v + c[6] * r + c[11] * v * abs(v) + c[16] * r * abs(r)
+                       + au * (c[20] * v + c[24] * r))
+    out[2] += scale * (c[2] * w + c[7] * q + c[12] * w * abs(w) + c[17] * q * abs(q)
+                       + au * (c[21] * w + c[25] * q))
+    out[3] += scale * (c[3] * p + c[13] * p * abs(p))
+    out[4] += scale * (c[4] * q + c[8] * w + c[14] * q * abs(q) + c[18] * w * abs(w)
+                       + au * (c[22] * w + c[26] * q))
+    out[5] += scale * (c[5] * r + c[9] * v + c[15] * r * abs(r) + c[19] * v * abs(v)
+                       + au * (c[23] * v + c[27] * r))

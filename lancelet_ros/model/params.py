@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from lancelet_ros.model import terms
+
 
 class VehicleFileError(ValueError):
     """A vehicle file that is missing a key or holds a bad value; the message names both."""
@@ -43,6 +45,20 @@ class Hull:
     def length(self) -> float:
         """Overall length of the trimmed profile, m."""
         return self.a + self.b + self.c - self.a_offset - self.c_offset
+
+
+@dataclass(frozen=True)
+class Lumped:
+    """A vehicle without a hull (Fossen's ROV form), values as derivatives (<= 0, SI).
+
+    tau = -M_A nu_r_dot - C_A(nu_r) nu_r - D_L nu_r - D_Q |nu_r| nu_r with M_A, D_L and D_Q the
+    diagonal matrices of minus these values (lancelet_ros.model.lumped).
+    """
+    volume: float                    # m^3 displaced: B = rho g volume unless mass.buoyancy
+    height: float                    # m, vertical extent: the submerged fraction at the surface
+    added_mass: np.ndarray           # (6,) X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot
+    linear_damping: np.ndarray       # (6,) X_u, Y_v, Z_w, K_p, M_q, N_r
+    quadratic_damping: np.ndarray    # (6,) X_uu, Y_vv, Z_ww, K_pp, M_qq, N_rr
 
 
 @dataclass(frozen=True)
@@ -122,7 +138,7 @@ class Environment:
 class VehicleParams:
     name: str
     fluid: Fluid
-    hull: Hull
+    hull: Hull | None                # None for a lumped vehicle
     mass: Mass
     hydro: Hydro
     appendages: tuple[Appendage, ...]
@@ -130,6 +146,14 @@ class VehicleParams:
     environment: Environment
     sensors: dict[str, Any] = field(default_factory=dict)   # validated by lancelet_ros.sensors
     source: str = '<dict>'
+    lumped: Lumped | None = None     # a vehicle without a hull (then hull is None)
+    # `coefficients:` overrides {term name (lancelet_ros.model.terms): value, SI}
+    coefficients: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        """'hull' (Myring hull, geometry-derived hydrodynamics) or 'lumped' (no hull)."""
+        return 'hull' if self.lumped is None else 'lumped'
 
     @property
     def actuators(self) -> list[str]:
@@ -290,14 +314,7 @@ def _inertia(sec: _Section, name: str) -> np.ndarray:
     return arr
 
 
-def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
-    """Validate a parsed vehicle file; every error names the key and `source`."""
-    top = _Section(doc, '', source)
-    fl, hu, ma, hy = (top.section(k) for k in ('fluid', 'hull', 'mass', 'hydrodynamics'))
-    fluid = Fluid(density=fl.number('density', lo=1.0, hi=2000.0),
-                  gravity=fl.number('gravity', 9.81, lo=0.0, lo_open=True),
-                  kinematic_viscosity=fl.number('kinematic_viscosity', 1.0e-6, lo=0.0,
-                                                lo_open=True))
+def _hull(hu: _Section) -> Hull:
     hull = Hull(a=hu.number('a', lo=0.0, lo_open=True),
                 a_offset=hu.number('a_offset', 0.0, lo=0.0),
                 b=hu.number('b', lo=0.0),
@@ -312,15 +329,68 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
         raise hu.fail('a_offset', 'and c_offset must be shorter than a and c')
     if not 0.0 < hull.x_cb < hull.length:
         raise hu.fail('x_cb', f'must lie on the hull (0, {hull.length:.4g}) m, got {hull.x_cb}')
-    mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
-                r_G=ma.vector('r_G'),
-                inertia=_inertia(ma, 'inertia'),
-                buoyancy=ma.number('buoyancy', lo=0.0, optional=True),
-                buoyancy_offset=ma.number('buoyancy_offset', 0.0))
+    return hull
+
+
+def _known_keys(sec: _Section, known: tuple[str, ...], why: str = '') -> None:
+    for k in sec.data:
+        if k not in known:
+            raise sec.fail(str(k), f'is not a key of `{sec.path}` (known: {", ".join(known)})'
+                           + why)
+
+
+LUMPED_KEYS = ('volume', 'height', 'added_mass', 'linear_damping', 'quadratic_damping')
+
+
+def _lumped(sec: _Section) -> Lumped:
+    _known_keys(sec, LUMPED_KEYS)
+    names = {'added_mass': terms.DIAGONAL_ADDED_MASS,
+             'linear_damping': [n for n, *_ in terms.DAMPING[terms.LINEAR_DIAGONAL]],
+             'quadratic_damping': [n for n, *_ in terms.DAMPING[terms.QUADRATIC_DIAGONAL]]}
+    vec = {}
+    for key, term_names in names.items():
+        v = sec.vector(key, 6)
+        for k, (x, term) in enumerate(zip(v, term_names)):
+            if x > 0.0:
+                what = ('M_A would be negative: the water would pull the vehicle along'
+                        if key == 'added_mass' else 'positive damping adds energy')
+                raise sec.fail(key, f'[{k}] ({term}) must be <= 0 in derivative notation '
+                                    f'({what}), got {x!r}')
+        vec[key] = v
+    return Lumped(volume=sec.number('volume', lo=0.0, lo_open=True),
+                  height=sec.number('height', lo=0.0, lo_open=True), **vec)
+
+
+def _coefficients(sec: _Section) -> dict[str, float]:
+    """`coefficients:` {term: value}; names from lancelet_ros.model.terms, SI, signs as the
+    derivative table prints them."""
+    out = {}
+    for name in sec.data:
+        if name not in terms.NAMES:
+            raise sec.fail(str(name), 'is not a coefficient name; known (as `lancelet model '
+                           f'coefficients` prints them): {", ".join(terms.NAMES)}')
+        v = sec.number(name)
+        if v > 0.0 and name in terms.DISSIPATIVE:
+            raise sec.fail(name, f'must be <= 0 (a positive damping derivative adds energy), '
+                           f'got {v!r}')
+        if v > 0.0 and name in terms.DIAGONAL_ADDED_MASS:
+            raise sec.fail(name, f'must be <= 0 (added mass is -{name} >= 0), got {v!r}')
+        out[name] = v
+    for a, b in terms.ADDED_MASS_PAIRS:
+        if a in out and b in out and out[a] != out[b]:
+            raise sec.fail(b, f'= {out[b]!r} and `{sec.key(a)}` = {out[a]!r} are the same '
+                           'entry of the symmetric M_A: give one, or both equal')
+    return out
+
+
+def _hydro(hy: _Section, lumped: bool) -> Hydro:
+    if lumped:
+        _known_keys(hy, ('scales', 'trim_speed'), ' (a lumped vehicle gives its added mass '
+                    'and damping in `lumped` and `coefficients`)')
     am, ax, cf, bl, ro = (hy.section(k, {}) for k in
                           ('added_mass', 'axial', 'crossflow', 'body_lift', 'roll'))
     sc = hy.section('scales', {})
-    hydro = Hydro(
+    return Hydro(
         elongation_correction=am.text('elongation_correction', 'pabst',
                                       choices=('pabst', 'lamb', 'none')),
         C_ss=ax.number('C_ss', lo=0.0, optional=True),
@@ -332,11 +402,44 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
         added_mass_scale=sc.number('added_mass', 1.0, lo=0.0),
         trim_speed=hy.number('trim_speed', 1.0, lo=0.0, lo_open=True),
     )
+
+
+def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
+    """Validate a parsed vehicle file; every error names the key and `source`.
+
+    A vehicle has either a `hull:` (geometry-derived hydrodynamics) or a `lumped:` section
+    (no hull: docs/model.md, "Vehicles without a hull"); `coefficients:` overrides terms of
+    either by name.
+    """
+    top = _Section(doc, '', source)
+    has_hull, has_lumped = doc.get('hull') is not None, doc.get('lumped') is not None
+    if has_hull and has_lumped:
+        raise top.fail('lumped', 'and `hull` exclude each other: a vehicle has a Myring hull or '
+                       'lumped hydrodynamics, not both')
+    if not has_hull and not has_lumped:
+        raise top.fail('hull', 'is missing (a vehicle without a hull gives `lumped` instead)')
+    fl, ma = top.section('fluid'), top.section('mass')
+    fluid = Fluid(density=fl.number('density', lo=1.0, hi=2000.0),
+                  gravity=fl.number('gravity', 9.81, lo=0.0, lo_open=True),
+                  kinematic_viscosity=fl.number('kinematic_viscosity', 1.0e-6, lo=0.0,
+                                                lo_open=True))
+    hull = _hull(top.section('hull')) if has_hull else None
+    lumped = _lumped(top.section('lumped')) if has_lumped else None
+    mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
+                r_G=ma.vector('r_G'),
+                inertia=_inertia(ma, 'inertia'),
+                buoyancy=ma.number('buoyancy', lo=0.0, optional=True),
+                buoyancy_offset=ma.number('buoyancy_offset', 0.0))
+    hydro = _hydro(top.section('hydrodynamics', {} if has_lumped else ...), has_lumped)
+    coefficients = _coefficients(top.section('coefficients', {}))
     apps = top.raw('appendages', [])
     if not isinstance(apps, list):
         raise top.fail('appendages', 'must be a list')
     appendages = tuple(_appendage(_Section(a, f'appendages[{i}]', source))
                        for i, a in enumerate(apps))
+    if appendages and has_lumped:
+        raise top.fail('appendages', 'need a hull (their added mass sits on its sections): a '
+                       'lumped vehicle puts their effect into `lumped` and `coefficients`')
     th = top.section('thrusters')
     defaults = th.raw('defaults', {})
     units = th.raw('units')
@@ -361,7 +464,8 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
         raise top.fail('sensors', 'must be a mapping')
     return VehicleParams(name=top.text('name'), fluid=fluid, hull=hull, mass=mass, hydro=hydro,
                          appendages=appendages, thrusters=thrusters, environment=environment,
-                         sensors=sensors, source=source)
+                         sensors=sensors, source=source, lumped=lumped,
+                         coefficients=coefficients)
 
 
 def load_vehicle(path: str) -> VehicleParams:

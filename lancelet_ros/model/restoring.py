@@ -13,7 +13,10 @@ from lancelet_ros.model.params import VehicleParams
 
 
 def displaced_volume(params: VehicleParams) -> float | None:
-    """The hull's displaced volume (m^3) from lancelet_ros.model.hull, None if not available."""
+    """The displaced volume (m^3): a lumped vehicle's `lumped.volume`, else the hull's from
+    lancelet_ros.model.hull (None if not available)."""
+    if params.lumped is not None:
+        return params.lumped.volume
     try:
         from lancelet_ros.model.hull import HullGeometry
     except ImportError:

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lancelet_ros.model import fast
+from lancelet_ros.model import fast, terms
 from lancelet_ros.model import quaternion as quat
-from lancelet_ros.model.hydrodynamics import HydroModel
-from lancelet_ros.model.params import VehicleParams
+from lancelet_ros.model.hydrodynamics import water_model
+from lancelet_ros.model.params import VehicleFileError, VehicleParams
 from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
 from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
 from lancelet_ros.model.thrusters import ThrusterSet, inflow_coefficient
@@ -70,10 +70,14 @@ class Vehicle:
         self.n_u = len(self.actuators)
         ma = params.mass
         self.m, self.r_G, self.I_o = ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float)
-        self.hydro = HydroModel(params)
+        self.hydro = water_model(params)          # HydroModel, or LumpedModel without a hull
         self.M_RB = mass_matrix(self.m, self.r_G, self.I_o)
         self.M_A = np.asarray(self.hydro.M_A, dtype=float)
         self.M = self.M_RB + self.M_A
+        if np.linalg.eigvalsh(self.M)[0] <= 0.0:
+            raise VehicleFileError(f'{params.source}: M_RB + M_A is not positive definite '
+                                   f'(eigenvalues {np.linalg.eigvalsh(self.M)}): check '
+                                   '`mass` and the added mass (`lumped`, `coefficients`)')
         self.M_inv = np.linalg.inv(self.M)
         self.W, self.B = weight_and_buoyancy(params)
         self.thrusters = ThrusterSet(params)
@@ -196,6 +200,9 @@ def pack(vehicle: Vehicle) -> tuple:
     rb[fast.RB_B] = vehicle.B
     rb[fast.RB_DRAG] = p.hydro.drag_scale
     rb[fast.RB_CUR:fast.RB_CUR + 3] = vehicle.current
+    rb[fast.RB_ZDEEP] = vehicle.hydro.surface.z_deep
+    rb[fast.RB_H] = p.lumped.height if p.lumped is not None else 0.0
+    rb[fast.RB_COEF:fast.RB_COEF + terms.N_DAMPING] = vehicle.hydro.coef
     ths = p.thrusters
     thr = np.zeros((len(ths), fast.TH_N))
     K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
