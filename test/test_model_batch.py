@@ -1,14 +1,18 @@
 """Batch simulation equals one-by-one runs, with every per-vehicle parameter varied."""
+import copy
 import dataclasses
+import os
 
 import numpy as np
 import pytest
 
 from lancelet_ros.model.batch import Batch, simulate_batch
-from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.model.params import VehicleFileError, load_vehicle, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError, Vehicle
+from lancelet_ros.paths import read_yaml
 
 P4 = load_vehicle('lancelet_4jet')
+LUMPED_ROV = os.path.join(os.path.dirname(__file__), 'fixtures', 'vehicles', 'lumped_rov.yaml')
 
 
 def varied(params, rng, k):
@@ -48,6 +52,66 @@ def test_batch_equals_one_by_one():
     assert np.ptp(X[:, -1, 7]) > 0.05
 
 
+def varied_lumped(doc: dict, rng, k: int):
+    """A lumped vehicle that differs in every number an identification changes: the lumped
+    terms, volume and height, coefficient overrides, mass, CG, inertia, thruster terms."""
+    d = copy.deepcopy(doc)
+    lu = d['lumped']
+    lu['volume'] *= rng.uniform(0.95, 1.05)
+    lu['height'] *= rng.uniform(0.8, 1.2)
+    for key in ('added_mass', 'linear_damping', 'quadratic_damping'):
+        lu[key] = [v * rng.uniform(0.5, 1.5) for v in lu[key]]
+    d['coefficients'] = {'M_w': rng.normal(0, 0.05), 'Y_r': rng.normal(0, 0.1),
+                         'N_uv': rng.normal(0, 0.3), 'Z_qdot': rng.normal(0, 0.005)}
+    d['mass'] = {'m': 2.0 * rng.uniform(0.9, 1.1),
+                 'r_G': [*rng.normal(0, 0.003, 2), -0.02 * rng.uniform(0.5, 1.5)],
+                 'inertia': [v * rng.uniform(0.8, 1.2) for v in (0.012, 0.018, 0.020)],
+                 'buoyancy_offset': rng.normal(0, 0.1)}
+    d['hydrodynamics'] = {'scales': {'drag': rng.uniform(0.7, 1.3),
+                                     'added_mass': rng.uniform(0.8, 1.2)}}
+    th = d['thrusters']
+    th['defaults'] = {**th['defaults'], 'time_constant': 0.0 if k % 3 == 2 else
+                      rng.uniform(0.05, 0.3), 'deadband': rng.uniform(0.02, 0.1)}
+    th['units'] = [{**u, 'gain': rng.uniform(0.7, 1.1)} for u in th['units']]
+    return vehicle_from_dict(d, f'lumped[{k}]')
+
+
+def test_lumped_batch_equals_one_by_one_at_the_surface_and_below():
+    rng = np.random.default_rng(8)
+    doc = read_yaml(LUMPED_ROV, 'vehicle file', VehicleFileError)
+    N, steps, dt = 10, 500, 0.01
+    plist = [varied_lumped(doc, rng, k) for k in range(N)]
+    t = np.arange(steps) * dt
+    U = np.stack([np.stack([0.5 * np.sin(0.8 * t + k + 2 * i) for i in range(4)], axis=1)
+                  for k in range(N)])
+    v0 = Vehicle(plist[0])
+    # half start floating at the surface, half deep
+    X0 = np.stack([v0.initial_state(position=(0.0, 0.0, 0.0 if k % 2 else -3.0),
+                                    rpy=rng.normal(0, 0.3, 3), nu=rng.normal(0, 0.2, 6))
+                   for k in range(N)])
+    X = simulate_batch(plist, X0, U, dt)
+    for k, p in enumerate(plist):
+        one = Vehicle(p).simulate(X0[k], U[k], dt).x
+        assert np.max(np.abs(X[k] - one)) <= 1e-12
+    assert np.ptp(X[:, -1, 9]) > 0.02 and np.ptp(X[:, -1, 12]) > 0.02
+
+
+def test_hull_batch_with_different_coefficient_overrides_equals_one_by_one():
+    rng = np.random.default_rng(9)
+    plist = [P4.replace(coefficients={'Z_ww': -4.0 * rng.uniform(0.5, 2.0),
+                                      'M_q': -0.01 * rng.uniform(0.0, 2.0),
+                                      'N_uv': rng.normal(-1.1, 0.3),
+                                      'Y_vdot': -1.9 * rng.uniform(0.8, 1.2)})
+             for _ in range(6)]
+    b = Batch(plist)
+    U = np.tile([0.9, 0.5, 0.7, 0.3], (300, 1))
+    x0 = b.vehicles[0].initial_state(position=(0.0, 0.0, -2.0), nu=(0.3, 0.05, 0, 0, 0, 0.1))
+    X = b.simulate(x0, U, 0.01)
+    for k, p in enumerate(plist):
+        assert np.max(np.abs(X[k] - Vehicle(p).simulate(x0, U, 0.01).x)) <= 1e-12
+    assert np.ptp(X[:, -1, 12]) > 1e-3
+
+
 def test_shared_input_and_initial_state_broadcast():
     plist = [P4, P4.replace(hydro=dataclasses.replace(P4.hydro, drag_scale=2.0))]
     b = Batch(plist)
@@ -64,6 +128,10 @@ def test_batch_errors_are_named():
     remus = load_vehicle('remus100')
     with pytest.raises(ValueError, match=r'params_list\[1\] has actuators'):
         Batch([P4, remus])
+    lumped = load_vehicle(LUMPED_ROV)
+    with pytest.raises(ValueError, match=r'params_list\[1\] is a lumped vehicle, '
+                                         r'params_list\[0\] a hull one'):
+        Batch([P4, lumped.replace(thrusters=P4.thrusters)])
     longer = P4.replace(hull=dataclasses.replace(P4.hull, b=P4.hull.b + 0.05))
     with pytest.raises(ValueError, match=r'params_list\[1\] has a different .*geometry'):
         Batch([P4, longer])

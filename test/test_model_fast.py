@@ -1,5 +1,9 @@
-"""The numba fast path against the numpy reference path: same x_dot, same trajectory."""
+"""The numba fast path against the numpy reference path: same x_dot, same trajectory.
+
+Hull vehicles, hull vehicles with `coefficients:` overrides, and lumped (hull-less) vehicles.
+"""
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -22,7 +26,23 @@ def variants():
     r = out['remus100']
     out['remus_current'] = r.replace(
         environment=dataclasses.replace(r.environment, current=np.array([-0.3, 0.2, 0.0])))
+    # overrides of damping terms of every kind and of added-mass entries
+    out['remus_overrides'] = r.replace(coefficients={
+        'Z_ww': -100.0, 'M_q': -3.0, 'N_uv': -20.0, 'Y_vdot': -40.0, 'X_uu': -2.0,
+        'M_uq': -5.0, 'Y_r': 1.5, 'K_p': -0.05, 'Y_rdot': 2.2, 'N_vv': 2.0})
+    out['4jet_overrides'] = p.replace(coefficients={
+        'X_u': -0.3, 'Z_w': -1.0, 'M_w': 0.02, 'N_r': -0.01, 'Z_wdot': -2.5, 'Y_uv': -4.0})
+    lumped = load_vehicle(LUMPED_ROV)
+    out['lumped_rov'] = lumped
+    out['lumped_current_couplings'] = lumped.replace(
+        environment=dataclasses.replace(lumped.environment, current=np.array([0.1, -0.2, 0.05])),
+        mass=dataclasses.replace(lumped.mass, r_G=np.array([0.004, -0.002, -0.015])),
+        coefficients={'Y_r': 0.2, 'N_v': -0.1, 'M_uw': 0.5, 'Z_uq': 0.3, 'Y_rdot': 0.01,
+                      'Z_qdot': -0.02, 'Y_rr': 0.05})
     return out
+
+
+LUMPED_ROV = os.path.join(os.path.dirname(__file__), 'fixtures', 'vehicles', 'lumped_rov.yaml')
 
 
 VARIANTS = variants()
@@ -62,7 +82,21 @@ def manoeuvre(v: Vehicle, dt: float, t_end: float) -> np.ndarray:
     return U
 
 
-@pytest.mark.parametrize('name', ['lancelet_4jet', 'remus_current', '4jet_current_nolag'])
+@pytest.mark.parametrize('name', ['lumped_rov', 'lumped_current_couplings', '4jet_overrides'])
+def test_same_state_derivative_at_the_free_surface(name):
+    # within the lumped prism's height of z = 0 (and the hull's strips piercing it)
+    v = Vehicle(VARIANTS[name])
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        x, u = random_state(v, rng)
+        x[2] = rng.uniform(-0.1, 0.1)
+        ref = v.derivatives(0.0, x, u)
+        fast = v.derivatives_fast(0.0, x, u)
+        assert np.max(np.abs(fast - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'remus_current', '4jet_current_nolag',
+                                  'remus_overrides', 'lumped_rov', 'lumped_current_couplings'])
 def test_same_ten_second_trajectory(name):
     v = Vehicle(VARIANTS[name])
     dt = 0.01

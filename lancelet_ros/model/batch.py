@@ -1,9 +1,11 @@
 """Many vehicles or parameter sets at once (identification, Monte Carlo): one numba kernel.
 
-Everything a candidate effect can change is per vehicle (M^-1 and M_A, so added-mass scale and
-CG; mass and inertia; W and B; r_G; thruster gain, lag, dead zone, curves and supply voltage;
-current; drag_scale). The hydrodynamic model's geometry arrays (`HydroModel.packed`) are
-shared: the vehicles in one batch have the same hull and appendages.
+Everything a candidate effect or an identification can change is per vehicle (M^-1 and M_A, so
+added-mass scale, added-mass overrides and CG; mass and inertia; W and B; r_G; thruster gain,
+lag, dead zone, curves and supply voltage; current; drag_scale; the coefficient terms, i.e.
+`coefficients:` overrides and a lumped vehicle's damping; a lumped vehicle's volume and
+height). The hydrodynamic model's geometry arrays (`HydroModel.packed`) are shared: the
+vehicles in one batch have the same hull and appendages, or are all lumped.
 """
 from __future__ import annotations
 
@@ -61,6 +63,9 @@ class Batch:
             if v.actuators != v0.actuators:
                 raise ValueError(f'params_list[{i}] has actuators {v.actuators}, '
                                  f'params_list[0] has {v0.actuators}')
+            if v.params.kind != v0.params.kind:
+                raise ValueError(f'params_list[{i}] is a {v.params.kind} vehicle, '
+                                 f'params_list[0] a {v0.params.kind} one: batch them separately')
             if len(a[7]) != len(packs[0][7]) or not all(
                     np.array_equal(x, y) for x, y in zip(a[7], packs[0][7])):
                 raise ValueError(f'params_list[{i}] has a different fluid, hull or appendage '
