@@ -19,12 +19,18 @@ The other runs start `--depth` (default 200 m) down, where the surface code is s
 is for a submerged vehicle. Each timing is the best of `--repeats` runs after a warm-up (numba
 compiles once, cached). CPU figures are wall clock: other work on the machine lowers them
 (`load_average_1min`).
+
+`lumped`: the same figures, in the same run, for a vehicle without a hull (`--lumped-vehicle`,
+default the test fixture lumped_rov.yaml; its batch also varies the lumped damping per
+vehicle), with `ratio_to_hull` (> 1: faster than the hull vehicle above). `overrides`: the
+hull vehicle's single-vehicle RK4 with ten `coefficients:` overrides, and its ratio.
 """
 from __future__ import annotations
 
 import dataclasses
 import os
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -35,6 +41,11 @@ from lancelet_ros.model.params import load_vehicle
 from lancelet_ros.model.vehicle import Vehicle
 
 DT = 0.01      # s, the plant node's step
+LUMPED = str(Path(__file__).resolve().parent.parent / 'test' / 'fixtures' / 'vehicles'
+             / 'lumped_rov.yaml')
+# overrides of every kind (added mass, linear, quadratic, speed terms) for the `overrides` run
+OVERRIDES = {'X_udot': -0.2, 'Y_vdot': -2.0, 'X_u': -0.1, 'Z_w': -0.5, 'M_q': -0.02,
+             'X_uu': -0.6, 'Z_ww': -4.0, 'N_rr': -0.01, 'Y_uv': -3.5, 'M_uq': -0.03}
 
 
 def add_arguments(parser) -> None:
@@ -51,6 +62,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--repeats', type=int, default=3, help='timing repeats (default 3)')
     parser.add_argument('--depth', type=float, default=200.0,
                         help='start depth of the CB, m (default 200: far below the surface)')
+    parser.add_argument('--lumped-vehicle', default=LUMPED, metavar='FILE',
+                        help='vehicle without a hull for the `lumped` figures (default the '
+                             'test fixture lumped_rov.yaml); "none" skips them')
 
 
 def manoeuvre(v: Vehicle, steps: int, dt: float = DT) -> np.ndarray:
@@ -89,16 +103,22 @@ def _population(params, n: int, seed: int = 0) -> list:
         th = tuple(dataclasses.replace(t, gain=t.gain * rng.uniform(0.8, 1.0),
                                        time_constant=t.time_constant * rng.uniform(0.7, 1.3))
                    for t in params.thrusters)
+        changes = {}
+        if params.lumped is not None:
+            lu = params.lumped
+            changes['lumped'] = dataclasses.replace(
+                lu, linear_damping=lu.linear_damping * rng.uniform(0.8, 1.2, 6),
+                quadratic_damping=lu.quadratic_damping * rng.uniform(0.8, 1.2, 6))
         out.append(params.replace(
             thrusters=th,
             mass=dataclasses.replace(params.mass, buoyancy_offset=rng.normal(0.0, 0.05)),
-            hydro=dataclasses.replace(params.hydro, drag_scale=rng.uniform(0.8, 1.2))))
+            hydro=dataclasses.replace(params.hydro, drag_scale=rng.uniform(0.8, 1.2)),
+            **changes))
     return out
 
 
-def run(args) -> dict:
-    started = time.perf_counter()
-    params = load_vehicle(args.vehicle)
+def measure(params, args) -> dict:
+    """The speed and accuracy figures of one vehicle (module docstring)."""
     v = Vehicle(params)
     x0 = v.initial_state(position=(0.0, 0.0, -args.depth), nu=(0.1, 0, 0, 0, 0, 0))
 
@@ -128,8 +148,8 @@ def run(args) -> dict:
     batch = Batch(_population(params, args.batch))
     Ub = manoeuvre(v, args.batch_steps)
     batch.simulate(x0, Ub[:2], DT)                                  # compile or load cache
-    threads = numba.get_num_threads()
     t_batch = _best(lambda: batch.simulate(x0, Ub, DT), args.repeats)
+    threads = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
         t_batch1 = _best(lambda: batch.simulate(x0, Ub, DT), args.repeats)
@@ -140,26 +160,54 @@ def run(args) -> dict:
     ref = args.reference_steps / t_ref
     return {
         'vehicle': params.name,
-        'dt_s': DT,
+        'kind': params.kind,
         'hull_strips': len(v.hydro.strip_x),
-        'start_depth_m': args.depth,
         'rk4_steps_per_s': rk4,
         'rk4_steps_per_s_at_surface': n_surf / t_surface,
         'python_step_calls_per_s': n_calls / t_python,
-        'batch_vehicles': args.batch,
         'batch_vehicle_steps_per_s': args.batch * args.batch_steps / t_batch,
         'batch_vehicle_steps_per_s_1thread': args.batch * args.batch_steps / t_batch1,
         'reference_rk4_steps_per_s': ref,
         'speedup_vs_reference': rk4 / ref,
         'max_abs_diff_vs_reference': max_diff,
+    }
+
+
+def run(args) -> dict:
+    started = time.perf_counter()
+    params = load_vehicle(args.vehicle)
+    hull = measure(params, args)
+    out = {
+        **hull,
+        'dt_s': DT,
+        'start_depth_m': args.depth,
+        'batch_vehicles': args.batch,
         'reference_steps_compared': args.reference_steps,
+    }
+    if params.lumped is None:
+        # the coefficient terms cost the same with or without overrides: measured, not assumed
+        v = Vehicle(params.replace(coefficients=OVERRIDES))
+        x0 = v.initial_state(position=(0.0, 0.0, -args.depth), nu=(0.1, 0, 0, 0, 0, 0))
+        U = manoeuvre(v, args.steps)
+        v.simulate(x0, U[:10], DT)
+        rk4 = args.steps / _best(lambda: v.simulate(x0, U, DT), args.repeats)
+        out['overrides'] = {'terms': sorted(OVERRIDES), 'rk4_steps_per_s': rk4,
+                            'ratio_to_hull': rk4 / hull['rk4_steps_per_s']}
+    if args.lumped_vehicle != 'none':
+        lumped = measure(load_vehicle(args.lumped_vehicle), args)
+        keys = ('rk4_steps_per_s', 'rk4_steps_per_s_at_surface', 'python_step_calls_per_s',
+                'batch_vehicle_steps_per_s', 'batch_vehicle_steps_per_s_1thread')
+        lumped['ratio_to_hull'] = {k: lumped[k] / hull[k] for k in keys}
+        out['lumped'] = lumped
+    out.update({
         'cores': os.cpu_count(),
         'cores_available': len(os.sched_getaffinity(0)),
-        'numba_threads': threads,
+        'numba_threads': numba.get_num_threads(),
         'numba_threading_layer': numba.threading_layer(),
         'targets': {'rk4_steps_per_s': 50_000, 'batch_vehicle_steps_per_s': 2_000_000,
                     'max_abs_diff_vs_reference': 1e-9},
         # other work on the machine halves these figures: say how busy it was
         'load_average_1min': os.getloadavg()[0],
         'wall_time_s': time.perf_counter() - started,
-    }
+    })
+    return out

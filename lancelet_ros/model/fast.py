@@ -9,7 +9,8 @@ vehicle and, per vehicle, the batch path (lancelet_ros.model.batch):
   rb (RB_N,)       m, r_G, I_o (row major), W, B, drag_scale, current (ENU), the CB height
                    below which the free surface is skipped, a lumped vehicle's height (0 for a
                    hull), and the coefficient terms' vector (lancelet_ros.model.terms: a
-                   lumped vehicle's damping, `coefficients:` overrides), see RB_* below
+                   lumped vehicle's damping, `coefficients:` overrides) with a flag that it is
+                   not all zero, see RB_* below
   thr (n, TH_N)    per thruster: position, direction, reaction torque, deadband, time constant,
                    gain, (V/V_nom)^2, rho A of the inflow law (thrusters.inflow_coefficient),
                    and per curve the duty remap factor
@@ -36,7 +37,7 @@ from lancelet_ros.model.hydrodynamics import (
 from lancelet_ros.model.terms import N_DAMPING
 
 RB_M, RB_RG, RB_I, RB_W, RB_B, RB_DRAG, RB_CUR = 0, 1, 4, 13, 14, 15, 16
-RB_ZDEEP, RB_H, RB_COEF = 19, 20, 21
+RB_ZDEEP, RB_H, RB_HAS_COEF, RB_COEF = 19, 20, 21, 22
 RB_N = RB_COEF + N_DAMPING
 TH_POS, TH_DIR, TH_REACT, TH_DB, TH_TAU, TH_GAIN, TH_VS, TH_RA = 0, 3, 6, 7, 8, 9, 10, 11
 TH_KF = 12
@@ -174,7 +175,8 @@ def _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
     tau_h = ws[:6]
     hydro_wrench_into_nb(nu_r, delta, M_A, rb[RB_DRAG], packed, f, wet, surfaced, tau_h)
     # coefficient terms: a lumped vehicle's damping, the file's `coefficients:` overrides
-    damping_wrench_add_nb(rb[RB_COEF:], nu_r, rb[RB_DRAG], tau_h)
+    if rb[RB_HAS_COEF] != 0.0:
+        damping_wrench_add_nb(rb[RB_COEF:], nu_r, rb[RB_DRAG], tau_h)
 
     # rigid-body Coriolis C_RB(nu) nu (Fossen eq. 3.57 times nu)
     m = rb[RB_M]

@@ -203,6 +203,7 @@ def pack(vehicle: Vehicle) -> tuple:
     rb[fast.RB_ZDEEP] = vehicle.hydro.surface.z_deep
     rb[fast.RB_H] = p.lumped.height if p.lumped is not None else 0.0
     rb[fast.RB_COEF:fast.RB_COEF + terms.N_DAMPING] = vehicle.hydro.coef
+    rb[fast.RB_HAS_COEF] = float(np.any(vehicle.hydro.coef != 0.0))
     ths = p.thrusters
     thr = np.zeros((len(ths), fast.TH_N))
     K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
