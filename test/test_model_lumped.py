@@ -169,3 +169,17 @@ def test_mass_matrix_that_is_not_positive_definite_is_named():
     with pytest.raises(VehicleFileError, match=r'lumped_rov\.yaml: `coefficients` M_wdot make '
                                                r'the added-mass matrix M_A indefinite'):
         vehicle(**{'coefficients.M_wdot': 1.0})
+
+
+def test_hull_code_runs_unchanged_on_a_lumped_vehicle():
+    # HydroModel(params) of a lumped vehicle is its LumpedModel, so callers written for hull
+    # vehicles (the derivative table, the controller's surge model) work on it
+    from lancelet_ros.model.derivatives import derivative_table
+    from lancelet_ros.model.hydrodynamics import HydroModel
+    from lancelet_ros.model.lumped import LumpedModel
+    p = load_vehicle(LUMPED_ROV)
+    m = HydroModel(p)
+    assert isinstance(m, LumpedModel)
+    t = derivative_table(m)['total']
+    assert t['Z_w'] == pytest.approx(-3.0, rel=1e-9) and t['X_uu'] == pytest.approx(-6.0)
+    assert p.extent == (0.0, 0.0, 0.06)

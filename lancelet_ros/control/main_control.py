@@ -106,8 +106,7 @@ class MainControl:
             raise ValueError(f'nominal_dt must be a positive time step in s, got {nominal_dt!r}')
         self.nominal_dt = nominal_dt
         self.can_pitch = 4 in self.allocator.dofs
-        hull = params.hull
-        self._hull_extent = (hull.x_cb, hull.x_cb - hull.length, hull.d / 2.0)  # nose, tail, R
+        self._hull_extent = params.extent                   # nose x, tail x, radius (m)
         self.mode = 'idle'
         self._started: float | None = None
         self._last_now: float | None = None

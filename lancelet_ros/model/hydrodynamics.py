@@ -53,7 +53,7 @@ _F_POS, _F_SPAN, _F_NORM, _F_CHORD = 0, 3, 6, 9
 _C_QS, _C_CLA, _C_D90, _C_D0, _C_IDX, _C_SIGN, _C_MAX = range(7)
 
 
-def water_model(params: VehicleParams, trim_speed: float | None = None):
+def water_model(params: VehicleParams, trim_speed: float | None = None) -> WaterModel:
     """The water's forces on a vehicle: HydroModel (hull) or LumpedModel (no hull)."""
     if params.lumped is not None:
         from lancelet_ros.model.lumped import LumpedModel
@@ -137,10 +137,15 @@ class HydroModel(WaterModel):
     """
     kind = 'hull'
 
+    def __new__(cls, params: VehicleParams, trim_speed: float | None = None):
+        # a lumped vehicle's HydroModel(params) is its LumpedModel (the same interface), so
+        # code written for hull vehicles runs unchanged; water_model() says it explicitly
+        if params.lumped is not None:
+            from lancelet_ros.model.lumped import LumpedModel
+            return LumpedModel(params, trim_speed)
+        return super().__new__(cls)
+
     def __init__(self, params: VehicleParams, trim_speed: float | None = None):
-        if params.hull is None:
-            raise ValueError(f'{params.source}: HydroModel needs a hull; use water_model() '
-                             'for a lumped vehicle')
         self.params = params
         self.geometry = HullGeometry(params.hull)
         self.coefficients: Coefficients = empirical_coefficients(params, self.geometry,

@@ -151,6 +151,15 @@ class VehicleParams:
     coefficients: dict[str, float] = field(default_factory=dict)
 
     @property
+    def extent(self) -> tuple[float, float, float]:
+        """(nose x, tail x, radius), m: the body x of the ends of the hull's axis and its
+        largest radius; a lumped vehicle, (0, 0, height / 2): its top is h/2 above the CB."""
+        if self.hull is None:
+            return 0.0, 0.0, 0.5 * self.lumped.height
+        h = self.hull
+        return h.x_cb, h.x_cb - h.length, h.d / 2.0
+
+    @property
     def kind(self) -> str:
         """'hull' (Myring hull, geometry-derived hydrodynamics) or 'lumped' (no hull)."""
         return 'hull' if self.lumped is None else 'lumped'

@@ -6,6 +6,9 @@
 with the free surface at z = 0 (lancelet_ros.model.surface): near it, g(q) holds the buoyancy
 of the submerged part of the hull only, at its own centre, and tau_hydro the strips' damping
 scaled by their submerged fractions plus the wave radiation of the strips piercing it.
+A vehicle without a hull (`lumped:`, lancelet_ros.model.lumped) has lumped added mass and
+damping and a level-prism free surface; both kinds take `coefficients:` overrides
+(lancelet_ros.model.overrides), and both run the same numba kernels.
 
 tau_hydro is everything the water does besides the added-mass inertia (-C_A(nu_r) nu_r,
 damping, lift, fins; lancelet_ros.model.hydrodynamics). nu_r = nu - [R^T v_c; 0] with the ENU
