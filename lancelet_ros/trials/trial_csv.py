@@ -7,9 +7,10 @@ force), mx, my, mz (T), p_static, p_pitot (Pa), voltage (V, supply).
 truth.csv: `t, x, y, z, depth, qw, qx, qy, qz, roll, pitch, yaw, u, v, w, p, q, r` (ENU
 position of the CB, body->ENU quaternion, body velocities) then `thrust_<thruster>` (N).
 
-The reader is shared by every later step that takes a trial log (identify, gap): it names the
-missing column, the row and column of a bad value, and tolerates a truncated last line (a log
-cut off when the vehicle lost power) with a warning.
+`read_csv` is the parser under every trial log (trials/reader.py adds the column maps, the
+MCAP recordings, NaN rows and outliers): it names the missing column, the row and column of a
+bad value, and tolerates a truncated last line (a log cut off when the vehicle lost power)
+with a warning. An empty cell reads as NaN (a missing value, as pandas writes it).
 """
 from __future__ import annotations
 
@@ -48,10 +49,19 @@ def truth_columns(thrusters: Sequence[str]) -> list[str]:
 
 @dataclass
 class TrialLog:
-    """Columns of a CSV by name, each a float array of the same length."""
+    """Columns of a CSV by name, each a float array of the same length.
+
+    `warnings`: what the reader found and did (a dropped truncated line, skipped NaN rows,
+    outliers), one sentence each naming the file. `nan_rows`: rows skipped because a column
+    in use was NaN. `outliers`: channel -> times (s, values of `t`) of the single-sample
+    outliers found (trials/checks.py), still in the data: `without_outliers()` returns a copy
+    with them replaced by interpolation.
+    """
     columns: dict[str, np.ndarray]
     source: str = '<memory>'
     warnings: list[str] = field(default_factory=list)
+    nan_rows: int = 0
+    outliers: dict[str, list[float]] = field(default_factory=dict)
 
     @property
     def t(self) -> np.ndarray:
@@ -82,7 +92,25 @@ class TrialLog:
         return name in self.columns
 
     def __len__(self) -> int:
-        return len(self.t)
+        return len(next(iter(self.columns.values()))) if self.columns else 0
+
+    def without_outliers(self) -> TrialLog:
+        """A copy with each reported outlier replaced by linear interpolation in t between the
+        channel's neighbouring good samples (roll and yaw unwrapped first); `outliers` empty,
+        a warning saying what was replaced."""
+        from lancelet_ros.trials.checks import interpolate_over
+        columns = {k: v.copy() for k, v in self.columns.items()}
+        done = []
+        for name, times in self.outliers.items():
+            if times:
+                bad = np.isin(self.t, np.asarray(times, dtype=float))
+                columns[name] = interpolate_over(self.t, columns[name], bad, name)
+                done.append(f'{len(times)} in `{name}`')
+        notes = list(self.warnings)
+        if done:
+            notes.append(f'{self.source}: replaced outliers by interpolation: '
+                         f'{", ".join(done)}')
+        return TrialLog(columns, source=self.source, warnings=notes, nan_rows=self.nan_rows)
 
 
 def write_csv(path: str, columns: Mapping[str, np.ndarray],
@@ -101,10 +129,11 @@ def write_csv(path: str, columns: Mapping[str, np.ndarray],
 def read_csv(path: str, required: Sequence[str] = ('t',)) -> TrialLog:
     """Read a numeric CSV with a header row into a TrialLog.
 
-    Raises TrialFileError naming the file and: a missing required column, a duplicated column,
-    a row with the wrong number of values, a value that is not a number (row and column), or
-    `t` not increasing. A last line cut short (fewer values than the header, or a value that
-    does not parse with no final newline after it) is dropped with a warning.
+    Raises TrialFileError naming the file and: no header or no data row, a missing required
+    column, a duplicated column, a row with the wrong number of values, a value that is not a
+    number (row and column), or `t` not increasing. A last line cut short (fewer values than
+    the header, or a value that does not parse with no final newline after it) is dropped with
+    a warning. NaN (written `nan` or left empty) is kept: trials/reader.py skips those rows.
     """
     try:
         with open(path, newline='') as f:
@@ -137,7 +166,7 @@ def read_csv(path: str, required: Sequence[str] = ('t',)) -> TrialLog:
                                      f'the header has {len(header)}')
             for j, cell in enumerate(row):
                 try:
-                    data[i, j] = float(cell)
+                    data[i, j] = float(cell) if cell.strip() else np.nan
                 except ValueError:
                     raise TrialFileError(f'{path}: line {line}, column `{header[j]}`: '
                                          f'not a number: {cell!r}') from None
@@ -150,6 +179,9 @@ def read_csv(path: str, required: Sequence[str] = ('t',)) -> TrialLog:
                 break
             raise
     data = data[:n_ok]
+    if n_ok == 0:
+        raise TrialFileError(f'{path}: no data rows after the header'
+                             + (f' ({notes[-1]})' if notes else ''))
     log = TrialLog({c: data[:, j].copy() for j, c in enumerate(header)}, source=path,
                    warnings=notes)
     if 't' in log.columns and len(log) > 1:
