@@ -188,6 +188,11 @@ def test_haizhe_spikes_and_glitches_are_reported():
     assert all(log.nan_rows == 0 for log in logs)
 
 
+def test_a_foreign_csv_without_a_map_says_it_needs_one():
+    with pytest.raises(TrialFileError, match=r'Normal_5\.csv: missing column.*column map'):
+        read_trial(HAIZHE / 'Normal_5.csv')
+
+
 def test_haizhe_missing_column_names_it_and_the_map(tmp_path):
     lines = (HAIZHE / 'Normal_5.csv').read_text().splitlines()
     header = lines[0].split(',')

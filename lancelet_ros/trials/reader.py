@@ -50,7 +50,13 @@ def read_trial(path: str | os.PathLike, column_map: str | ColumnMap | Mapping | 
         return _checked(log.columns, np.arange(len(log)) + 1, path, log.warnings,
                         DEFAULT_OUTLIERS, 'row')
     if column_map is None:
-        log = read_trial_csv(path)
+        try:
+            log = read_trial_csv(path)
+        except TrialFileError as e:
+            if 'missing column' in str(e) or '`cmd_<actuator>`' in str(e):
+                raise TrialFileError(f'{e}; a CSV in another layout is read through a column '
+                                     'map (config/trials/)') from None
+            raise
         return _checked(log.columns, np.arange(len(log)) + 2, path, log.warnings,
                         DEFAULT_OUTLIERS)
     return _read_mapped(path, _column_map(column_map))
