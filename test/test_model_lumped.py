@@ -127,6 +127,20 @@ def test_floats_with_the_prism_draft_and_falls_out_of_the_air():
     assert tr.x[:, 2].min() < -h and tr.x[-1, 2] == pytest.approx(-h * (W / B - 0.5), abs=1e-3)
 
 
+def test_a_buoyancy_offset_is_a_weight_that_pulls_at_the_surface_too():
+    # an added weight of 0.3 N (buoyancy_offset = -0.3) sinks the float by 0.3 / B of the
+    # prism height: it does not shrink with the submerged part as buoyancy does
+    base = vehicle(**{'lumped.linear_damping': [-1.5, -2.5, -6.0, -0.2, -0.3, -0.25]})
+    heavy = vehicle(**{'lumped.linear_damping': [-1.5, -2.5, -6.0, -0.2, -0.3, -0.25],
+                       'mass.buoyancy_offset': -0.3})
+    h, W, B = base.params.lumped.height, base.W, base.B
+    assert heavy.B == B and heavy.W == pytest.approx(W + 0.3)
+    x0 = base.initial_state(position=(0.0, 0.0, -1.0))
+    z_base = base.simulate(x0, np.zeros((6000, 4)), 0.01).x[-1, 2]
+    z_heavy = heavy.simulate(x0, np.zeros((6000, 4)), 0.01).x[-1, 2]
+    assert z_base - z_heavy == pytest.approx(h * 0.3 / B, abs=1e-6)
+
+
 @pytest.mark.parametrize('path, value, match', [
     ('lumped.volume', -1.0e-3, r'`lumped\.volume` must be in \(0\.0'),
     ('lumped.height', 0.0, r'`lumped\.height` must be in \(0\.0'),

@@ -12,31 +12,29 @@ import numpy as np
 from lancelet_ros.model.params import VehicleParams
 
 
-def displaced_volume(params: VehicleParams) -> float | None:
-    """The displaced volume (m^3): a lumped vehicle's `lumped.volume`, else the hull's from
-    lancelet_ros.model.hull (None if not available)."""
+def displaced_volume(params: VehicleParams) -> float:
+    """The displaced volume (m^3): a lumped vehicle's `lumped.volume`, else the hull's."""
     if params.lumped is not None:
         return params.lumped.volume
-    try:
-        from lancelet_ros.model.hull import HullGeometry
-    except ImportError:
-        return None
+    from lancelet_ros.model.hull import HullGeometry
     return float(HullGeometry(params.hull).volume)
 
 
 def weight_and_buoyancy(params: VehicleParams) -> tuple[float, float]:
-    """(W, B) in N: W = m g; B = the file's buoyancy, else rho (V_hull + the appendages'
-    volumes) g; plus buoyancy_offset."""
+    """(W, B) in N: W = m g - buoyancy_offset; B = the file's buoyancy, else rho (V + the
+    appendages' volumes) g.
+
+    The offset (`--inject buoyancy_offset=N`, B - W grows by N) is a change of weight at the
+    CG, not of displaced volume: an added or lost weight pulls as hard with the vehicle at the
+    surface as below it, where buoyancy scales with the submerged part."""
     g = params.fluid.gravity
-    W = params.mass.m * g
+    W = params.mass.m * g - params.mass.buoyancy_offset
     if params.mass.buoyancy is not None:
         B = params.mass.buoyancy
     else:
-        V = displaced_volume(params)
-        # until the hull volume is known the vehicle is taken as neutrally buoyant
         V_app = sum(a.volume for a in params.appendages)
-        B = W if V is None else params.fluid.density * (V + V_app) * g
-    return W, B + params.mass.buoyancy_offset
+        B = params.fluid.density * (displaced_volume(params) + V_app) * g
+    return W, B
 
 
 def restoring_force(q: np.ndarray, W: float, B: float, r_G: np.ndarray,
