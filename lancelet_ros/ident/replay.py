@@ -1,0 +1,478 @@
+"""Multiple-shooting replay of trial logs through the batch kernel (thesis 4.1).
+
+A trial's logged commands are replayed in segments of `segment_length` seconds, each started
+from the measured state at its first sample (depth, attitude and rates from a local quadratic
+fit over `smooth_window` seconds of the channels, so one noisy sample does not set it), so a
+closed-loop or long trial cannot make the open-loop replay diverge. What is not measured at a
+segment start is a free value of the fit (`free_states`: by default the body velocities u, v,
+w: the pitot speed is too noisy at low speed to start from, v and w are not measured at all);
+the thruster lag states follow from the command history through the model's own first-order
+lag, integrated by the same RK4. Every segment of every trial, for every parameter set of an
+iteration (nominal and the finite-difference copies), is one row of ONE `Batch.simulate`
+call, which runs the rows in parallel (numba prange).
+
+Commands are held from their sample to the next (zero-order hold, as the trial writer logs
+them). A log coarser than `max_dt` is integrated in equal RK4 substeps.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from lancelet_ros.ident.observe import ACCEL, FITTED_CHANNELS, STATE_KEYS, WRAPPED, Observer
+from lancelet_ros.model.batch import Batch
+from lancelet_ros.model.params import VehicleParams
+from lancelet_ros.trials.trial_csv import CMD_PREFIX, TrialLog
+
+DEFAULT_SEGMENT = 2.0        # s
+DEFAULT_SMOOTH = 0.1         # s, half-width of the local fit of a segment's initial state
+DEFAULT_MAX_DT = 0.02        # s, longest RK4 step
+
+
+class ReplayError(ValueError):
+    """A trial that cannot be replayed through this vehicle (names the trial and why)."""
+
+
+@dataclass
+class Trial:
+    """A trial log on a uniform grid, commands in the vehicle's actuator order."""
+    name: str
+    t: np.ndarray                     # (N,) s
+    dt: float
+    U: np.ndarray                     # (N, n_u)
+    y: dict[str, np.ndarray]          # measured fitted channels, (N,) each
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def channels(self) -> list[str]:
+        return list(self.y)
+
+
+def prepare_trial(log: TrialLog, actuators: list[str]) -> Trial:
+    """Commands for every actuator and the channels of FITTED_CHANNELS a TrialLog (any
+    source) has, on a uniform time grid."""
+    name = log.source
+    missing = [a for a in actuators if CMD_PREFIX + a not in log]
+    if missing:
+        raise ReplayError(f'{name}: no command column for actuator(s) '
+                          f'{", ".join(CMD_PREFIX + a for a in missing)} of the vehicle '
+                          f'(have: {", ".join(log.names)})')
+    extra = [a for a in log.actuators if a not in actuators]
+    if extra:
+        raise ReplayError(f'{name}: command column(s) {", ".join(CMD_PREFIX + a for a in extra)}'
+                          f' are not actuators of the vehicle ({", ".join(actuators)})')
+    channels = [c for c in FITTED_CHANNELS if c in log]
+    if not channels:
+        raise ReplayError(f'{name}: none of the channels {", ".join(FITTED_CHANNELS)}')
+    t = np.asarray(log.t, dtype=float)
+    if len(t) < 10:
+        raise ReplayError(f'{name}: {len(t)} rows, too short to identify from')
+    U = np.column_stack([np.asarray(log[CMD_PREFIX + a], dtype=float) for a in actuators])
+    if not np.all(np.isfinite(U)):
+        raise ReplayError(f'{name}: non-finite commands')
+    y = {c: np.asarray(log[c], dtype=float) for c in channels}
+    notes = []
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if not dt > 0:
+        raise ReplayError(f'{name}: time does not increase')
+    if np.max(np.abs(steps - dt)) > 1e-3 * dt:
+        # resample onto a uniform grid: commands held, channels interpolated (angles unwrapped)
+        tg = t[0] + dt * np.arange(math.floor((t[-1] - t[0]) / dt + 1e-9) + 1)
+        idx = np.clip(np.searchsorted(t, tg + 1e-9 * dt, side='right') - 1, 0, len(t) - 1)
+        U = U[idx]
+        y = {c: _interp(tg, t, v, c in WRAPPED) for c, v in y.items()}
+        notes.append(f'{name}: time steps vary ({steps.min():.4g} to {steps.max():.4g} s); '
+                     f'resampled onto a {dt:.4g} s grid')
+        t = tg
+    return Trial(name=name, t=t - t[0], dt=dt, U=U, y=y,
+                 warnings=list(getattr(log, 'warnings', [])) + notes)
+
+
+def fit_channel_choice(present: list[str], requested=None) -> list[str]:
+    """The channels to fit among those the trials have. Default: all but roll, pitch and yaw
+    when the gyro rates are there: a log's attitude is an estimator's output from the same
+    gyro and accelerometer readings (the complementary filter in `lancelet trial`), so it
+    adds no information of its own, and its errors are slow and shaped by the motion, not
+    white: given weight, the fit bends the parameters to the estimator's errors. Requested
+    channels the trials lack are an error."""
+    if requested is not None:
+        requested = list(requested)
+        bad = [c for c in requested if c not in FITTED_CHANNELS]
+        if bad:
+            raise ReplayError(f'cannot fit channel(s) {", ".join(bad)} (fitted channels: '
+                              f'{", ".join(FITTED_CHANNELS)})')
+        absent = [c for c in requested if c not in present]
+        if absent:
+            raise ReplayError(f'channel(s) {", ".join(absent)} are in none of the trials '
+                              f'(they have: {", ".join(present)})')
+        return [c for c in FITTED_CHANNELS if c in requested]
+    rates = all(c in present for c in ('p', 'q', 'r'))
+    return [c for c in present if not (rates and c in ('roll', 'pitch', 'yaw'))]
+
+
+def _interp(tg, t, v, angle):
+    ok = np.isfinite(v)
+    vv = np.unwrap(v[ok]) if angle else v[ok]
+    out = np.interp(tg, t[ok], vv)
+    return (out + np.pi) % (2 * np.pi) - np.pi if angle else out
+
+
+def segments(n: int, dt: float, length: float) -> list[tuple[int, int]]:
+    """(k0, k1) sample ranges of about `length` s covering 0..n-1; consecutive ones share a
+    sample (k1 of one is k0 of the next). The last absorbs a remainder under half a segment."""
+    if not length > 0:
+        raise ValueError(f'segment length must be > 0 s, got {length}')
+    m = max(2, round(length / dt))
+    bounds = list(range(0, n - 1, m))
+    if len(bounds) > 1 and (n - 1 - bounds[-1]) < m / 2:
+        bounds.pop()
+    bounds.append(n - 1)
+    return list(itertools.pairwise(bounds))
+
+
+def _local_fit(t: np.ndarray, y: np.ndarray, k: int, h: int) -> float:
+    """Value at t[k] of a quadratic least-squares fit to y over k-h..k+h (NaNs skipped)."""
+    lo, hi = max(0, k - h), min(len(t), k + h + 1)
+    tt, yy = t[lo:hi] - t[k], y[lo:hi]
+    ok = np.isfinite(yy)
+    if ok.sum() < 3:
+        return float(y[k]) if np.isfinite(y[k]) else 0.0
+    A = np.vander(tt[ok], 3)
+    c = np.linalg.lstsq(A, yy[ok], rcond=None)[0]
+    return float(c[2])
+
+
+def _local_slope(t: np.ndarray, y: np.ndarray, k: int, h: int) -> float:
+    lo, hi = max(0, k - h), min(len(t), k + h + 1)
+    tt, yy = t[lo:hi] - t[k], y[lo:hi]
+    ok = np.isfinite(yy)
+    if ok.sum() < 3:
+        return 0.0
+    return float(np.linalg.lstsq(np.vander(tt[ok], 3), yy[ok], rcond=None)[0][1])
+
+
+def rk4_lag_factor(dt: float, tau: float, substeps: int = 1) -> float:
+    """s_(k+1) - d = a (s_k - d) of the model's first-order lag under RK4 steps of dt."""
+    if tau <= 0.0:
+        return 0.0
+    h = dt / substeps / tau
+    return (1.0 - h + h * h / 2.0 - h ** 3 / 6.0 + h ** 4 / 24.0) ** substeps
+
+
+@nb.njit(cache=True)
+def _lag_nb(d, a, out):
+    """out[k+1] = a out[k] + (1 - a) d[k], out[0] = d[0] (one column)."""
+    out[0] = d[0]
+    for k in range(d.shape[0] - 1):
+        out[k + 1] = a * out[k] + (1.0 - a) * d[k]
+
+
+def thruster_levels(U: np.ndarray, taus: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+    """(N, n_thr) lag states at the samples: settled at the first command, then the model's
+    lag s' = (clip(d) - s) / tau through its RK4."""
+    n_thr = len(taus)
+    d = np.ascontiguousarray(np.clip(U[:, :n_thr], -1.0, 1.0).T)
+    out = np.empty_like(d)
+    for i, tau in enumerate(taus):
+        _lag_nb(d[i], rk4_lag_factor(dt, float(tau), substeps), out[i])
+    return out.T
+
+
+@dataclass
+class Segment:
+    trial: int
+    k0: int
+    k1: int
+    fit_end: int                      # residual samples k0..fit_end-1
+
+
+class Replay:
+    """Segments of trials, their measured initial values, and the batch replay of many
+    parameter sets at once; `predict` returns flat predicted vectors aligned with `y`."""
+
+    def __init__(self, trials: list[Trial], segment_length: float = DEFAULT_SEGMENT,
+                 free_states=STATE_KEYS, smooth_window: float = DEFAULT_SMOOTH,
+                 max_dt: float = DEFAULT_MAX_DT, depth_at: str = 'cb', fit_channels=None,
+                 deep_below: float = 1.0, stride: int = 1):
+        """stride: keep every stride-th segment only (a cheaper problem for a warm start;
+        `seg_ids` are the kept ones' indices among all)."""
+        if not trials:
+            raise ValueError('no trials to replay')
+        self.trials = trials
+        self.segment_length = float(segment_length)
+        self.depth_at = depth_at
+        dts = {round(tr.dt, 12) for tr in trials}
+        if len(dts) > 1:
+            raise ReplayError('trials sampled at different rates cannot share one replay: '
+                              + ', '.join(f'{tr.name} {tr.dt:g} s' for tr in trials))
+        self.dt = trials[0].dt
+        self.substeps = max(1, math.ceil(self.dt / max_dt - 1e-9))
+        self.channels = [c for c in FITTED_CHANNELS if any(c in tr.y for tr in trials)]
+        self.fit_channels = fit_channel_choice(self.channels, fit_channels)
+        self.need_nu_dot = any(c in ACCEL for c in self.channels)
+        # what no trial measures at a segment start is free as well
+        free = list(free_states)
+        for key in ('depth', 'roll', 'pitch', 'p', 'q', 'r'):
+            if key not in free and any(key not in tr.y for tr in trials):
+                free.append(key)
+        bad = [k for k in free if k not in STATE_KEYS]
+        if bad:
+            raise ValueError(f'free_states: unknown {bad} (known: {", ".join(STATE_KEYS)})')
+        self.free_states = [k for k in STATE_KEYS if k in free]
+        self.segs: list[Segment] = []
+        for i, tr in enumerate(trials):
+            sg = segments(len(tr.t), tr.dt, self.segment_length)
+            for j, (k0, k1) in enumerate(sg):
+                last = j == len(sg) - 1
+                self.segs.append(Segment(i, k0, k1, k1 + 1 if last else k1))
+        stride = max(1, int(stride))
+        self.seg_ids = np.arange(0, len(self.segs), stride)
+        self.segs = [self.segs[g] for g in self.seg_ids]
+        self.n_seg = len(self.segs)
+        self.steps = max(s.k1 - s.k0 for s in self.segs)
+        n_u = trials[0].U.shape[1]
+        self.U = np.empty((self.n_seg, self.steps, n_u))
+        for g, s in enumerate(self.segs):
+            Ui = trials[s.trial].U[s.k0:s.k1]
+            self.U[g, :len(Ui)] = Ui
+            self.U[g, len(Ui):] = Ui[-1]
+        self.U_sim = np.repeat(self.U, self.substeps, axis=1) if self.substeps > 1 else self.U
+        # measured initial values (measurement terms) and the guesses of the free ones
+        h = max(2, round(smooth_window / self.dt))
+        self.initial = np.zeros((self.n_seg, len(STATE_KEYS)))
+        col = {k: j for j, k in enumerate(STATE_KEYS)}
+        for g, s in enumerate(self.segs):
+            tr = trials[s.trial]
+            for key in ('depth', 'roll', 'pitch', 'yaw', 'p', 'q', 'r', 'u'):
+                if key in tr.y:
+                    yv = np.unwrap(tr.y[key]) if key in WRAPPED else tr.y[key]
+                    self.initial[g, col[key]] = _local_fit(tr.t, yv, s.k0, h)
+            if 'depth' in tr.y and 'pitch' in tr.y and 'roll' in tr.y:
+                # heave guess from the depth rate with v = 0: -d' = R20 u + R22 w (ENU up)
+                rate = _local_slope(tr.t, tr.y['depth'], s.k0, 2 * h)
+                ph, rl = self.initial[g, col['pitch']], self.initial[g, col['roll']]
+                R20, R22 = -math.sin(ph), math.cos(ph) * math.cos(rl)
+                if abs(R22) > 0.3:
+                    self.initial[g, col['w']] = (-rate - R20 * self.initial[g, col['u']]) / R22
+        # flat layout of the fitted samples: per channel, (segment, step) and the measurement
+        self.index: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        ys, chs = [], []
+        for c in self.channels:
+            gi, ki, yv = [], [], []
+            for g, s in enumerate(self.segs):
+                tr = trials[s.trial]
+                if c not in tr.y:
+                    continue
+                k = np.arange(s.k0, s.fit_end)
+                v = tr.y[c][k]
+                ok = np.isfinite(v)
+                gi.append(np.full(ok.sum(), g))
+                ki.append((k - s.k0)[ok])
+                yv.append(v[ok])
+            self.index[c] = (np.concatenate(gi), np.concatenate(ki))
+            ys.append(np.concatenate(yv))
+            chs.append(np.full(len(ys[-1]), len(chs)))
+        self.y = np.concatenate(ys)
+        ends = np.cumsum([len(v) for v in ys])
+        self.slices = {c: slice(int(e - len(v)), int(e)) for c, v, e in
+                       zip(self.channels, ys, ends)}
+        self.channel_of = np.concatenate(chs)          # index into self.channels per sample
+        self.wrapped = np.isin(self.channel_of,
+                               [self.channels.index(c) for c in WRAPPED if c in self.channels])
+        self.fit_mask = np.isin(self.channel_of,
+                                [self.channels.index(c) for c in self.fit_channels])
+        # where each segment's command changes (the one-sided difference for nu_dot)
+        self._changed = np.zeros((self.n_seg, self.steps + 1), dtype=bool)
+        self._changed[:, 1:self.steps] = np.any(np.diff(self.U, axis=1) != 0.0, axis=2)
+        self._levels: dict[tuple, np.ndarray] = {}
+        # segments that stay far below the surface: there the initial depth only offsets the
+        # depth channel (d depth_k / d depth_0 = 1), no other channel
+        margin = float(deep_below) + 0.05
+        self.deep = np.array([
+            'depth' in trials[s.trial].y
+            and np.nanmin(trials[s.trial].y['depth'][s.k0:s.k1 + 1]) > margin
+            for s in self.segs])
+
+    # ---- initial states ----------------------------------------------------------------------
+
+    def free_guess(self) -> np.ndarray:
+        """(n_seg, n_free) starting values of the free initial-state components."""
+        col = [STATE_KEYS.index(k) for k in self.free_states]
+        return self.initial[:, col].copy()
+
+    def x0(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
+        """(n_seg, n_state) initial states for one parameter set and the free values."""
+        obs = Observer.from_params(params, self.depth_at)
+        values = self.initial.copy()
+        for j, k in enumerate(self.free_states):
+            values[:, STATE_KEYS.index(k)] = free[:, j]
+        n_thr = len(params.thrusters)
+        taus = np.array([t.time_constant for t in params.thrusters])
+        key = tuple(taus.tolist())
+        levels = self._levels.get(key)
+        if levels is None:
+            levels = np.empty((self.n_seg, n_thr))
+            per_trial = [thruster_levels(tr.U, taus, self.dt, self.substeps)
+                         for tr in self.trials]
+            for g, s in enumerate(self.segs):
+                levels[g] = per_trial[s.trial][s.k0]
+            if len(self._levels) > 64:
+                self._levels.clear()
+            self._levels[key] = levels
+        # the measured rates and depth are as read: the observer removes bias and scale
+        return obs.initial_state(values, levels)
+
+    def chain_guess(self, params: VehicleParams, S: np.ndarray,
+                    known: np.ndarray | None = None) -> np.ndarray:
+        """Free initial values with the body velocities carried over from the replay of the
+        segment before (one sequential pass, about one plain replay): u, v, w at a segment
+        start are then the model's, not zero or a noisy pitot reading. Rows where `known`
+        (bool, n_seg) is set are kept, and so is everything but u, v, w."""
+        from lancelet_ros.model.vehicle import Vehicle
+        carry = [self.free_states.index(k) for k in ('u', 'v', 'w') if k in self.free_states]
+        S = np.array(S, dtype=float)
+        if not carry:
+            return S
+        vehicle = Vehicle(params)
+        x_all = self.x0(params, S)
+        for g, seg in enumerate(self.segs):
+            nxt = g + 1
+            if nxt >= self.n_seg or self.segs[nxt].trial != seg.trial \
+                    or self.segs[nxt].k0 != seg.k1:
+                continue
+            if known is not None and known[nxt]:
+                continue
+            n = (seg.k1 - seg.k0) * self.substeps
+            try:
+                tr = vehicle.simulate(x_all[g], self.U_sim[g, :n], self.dt / self.substeps)
+            except ValueError:
+                continue                # diverged: keep the guess
+            end = tr.x[-1, 7:10]
+            for j, k in zip(carry, ('u', 'v', 'w')):
+                S[nxt, j] = end[('u', 'v', 'w').index(k)]
+            x_all[nxt] = self.x0(params, S)[nxt]
+        return S
+
+    # ---- the batch run -----------------------------------------------------------------------
+
+    def predict(self, params: list[VehicleParams], free: list[np.ndarray],
+                fit_only: bool = False) -> np.ndarray:
+        """(n_sets, M) predicted samples for parameter sets params[i] with free initial
+        values free[i] (n_seg, n_free); one Batch.simulate call over all their segments.
+        fit_only: compute the fitted channels only (the others read as measured)."""
+        n = len(params)
+        distinct: dict[int, int] = {}
+        uniq: list[VehicleParams] = []
+        for p in params:
+            if id(p) not in distinct:
+                distinct[id(p)] = len(uniq)
+                uniq.append(p)
+        which = np.repeat([distinct[id(p)] for p in params], self.n_seg)
+        X0 = np.concatenate([self.x0(p, f) for p, f in zip(params, free)])
+        U = np.broadcast_to(self.U_sim[None], (n,) + self.U_sim.shape).reshape(
+            (n * self.n_seg,) + self.U_sim.shape[1:])
+        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
+        if self.substeps > 1:
+            X = X[:, ::self.substeps]
+        X = X.reshape((n, self.n_seg) + X.shape[1:])
+        out = np.empty((n, len(self.y)))
+        names = self.fit_channels if fit_only else self.channels
+        for i, p in enumerate(params):
+            out[i] = self._observe(p, X[i], names)
+        return out
+
+    def _observe(self, params: VehicleParams, X: np.ndarray, names) -> np.ndarray:
+        obs = Observer.from_params(params, self.depth_at)
+        nu_dot = self._nu_dot(X[..., 7:13]) if any(c in ACCEL for c in names) else None
+        ch = obs.channels(X, nu_dot, names)
+        out = self.y.copy()
+        for c in names:
+            out[self.slices[c]] = ch[c][self.index[c]]
+        return out
+
+    def _nu_dot(self, nu: np.ndarray) -> np.ndarray:
+        """Body accelerations at the samples by second-order differences of the replayed
+        velocities (error ~ dt^2/6 nu''' where the input is held); one-sided forward where
+        the command changes at the sample, since nu_dot there belongs to the new command."""
+        dt = self.dt
+        nd = np.empty_like(nu)
+        nd[:, 1:-1] = (nu[:, 2:] - nu[:, :-2]) / (2.0 * dt)
+        nd[:, 0] = (-3.0 * nu[:, 0] + 4.0 * nu[:, 1] - nu[:, 2]) / (2.0 * dt)
+        nd[:, -1] = (3.0 * nu[:, -1] - 4.0 * nu[:, -2] + nu[:, -3]) / (2.0 * dt)
+        g, k = np.nonzero(self._changed[:, :-2])
+        if g.size:
+            nd[g, k] = (-3.0 * nu[g, k] + 4.0 * nu[g, k + 1] - nu[g, k + 2]) / (2.0 * dt)
+        return nd
+
+    # ---- per trial, for plots and fit figures --------------------------------------------------
+
+    def split(self, flat: np.ndarray) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """Per trial {channel: (t, values)} of a flat vector (predicted or measured)."""
+        out: list[dict] = [{} for _ in self.trials]
+        start = 0
+        for c in self.channels:
+            gi, ki = self.index[c]
+            v = flat[start:start + len(gi)]
+            start += len(gi)
+            trial = np.array([self.segs[g].trial for g in gi])
+            k = np.array([self.segs[g].k0 for g in gi]) + ki
+            for i, tr in enumerate(self.trials):
+                m = trial == i
+                if m.any():
+                    out[i][c] = (tr.t[k[m]], v[m])
+        return out
+
+
+def deep_below(params: VehicleParams) -> float:
+    """CB depth (m) below which no part of the vehicle reaches the free surface."""
+    from lancelet_ros.model.vehicle import Vehicle
+    surface = getattr(getattr(Vehicle(params), 'hydro', None), 'surface', None)
+    z_deep = getattr(surface, 'z_deep', None)
+    return 1.0 if z_deep is None else -float(z_deep)
+
+
+def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray,
+                  U: np.ndarray, dt: float) -> np.ndarray:
+    """Batch.simulate of rows whose vehicle is params[which[row]], each distinct parameter
+    set built once. Vehicles whose hydrodynamic geometry differs (which Batch refuses to
+    share, e.g. a changed C_dc) run one call per parameter set."""
+    try:
+        groups = [(Batch(params), np.arange(len(params)))]
+    except ValueError:
+        groups = [(Batch([p]), np.array([i])) for i, p in enumerate(params)]
+    X = np.empty((len(which), U.shape[1] + 1, X0.shape[1]))
+    for batch, members in groups:
+        rows = np.flatnonzero(np.isin(which, members))
+        local = np.searchsorted(members, which[rows])
+        X[rows] = _rows_batch(batch, local).simulate(X0[rows], np.ascontiguousarray(U[rows]),
+                                                      dt)
+    return X
+
+
+def _rows_batch(batch: Batch, index: np.ndarray) -> Batch:
+    """The batch with its vehicles repeated as `index` says, without rebuilding any vehicle:
+    every per-vehicle array (first axis = number of vehicles) is indexed, shared ones kept."""
+    import copy
+    n = len(batch.vehicles)
+    out = copy.copy(batch)
+    for name, value in vars(batch).items():
+        if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n \
+                and name != 'packed':
+            setattr(out, name, np.ascontiguousarray(value[index]))
+    out.vehicles = [batch.vehicles[i] for i in index]
+    return out
+
+
+def check_warnings(trials: list[Trial]) -> list[str]:
+    notes = []
+    for tr in trials:
+        notes.extend(tr.warnings)
+    for n in notes:
+        warnings.warn(n, stacklevel=2)
+    return notes
