@@ -437,3 +437,28 @@ def test_cli_bad_arguments_exit_2_naming_the_value(cli, tmp_path, argv, message)
     status, stdout, stderr = cli(*argv, '--out', str(tmp_path / 'out'))
     assert status == 2 and message in stderr and stdout == ''
     assert not (tmp_path / 'out').exists()
+
+
+def test_cli_bench_hands_cases_seed_jobs_and_progress_on_and_writes_the_scores(monkeypatch,
+                                                                               tmp_path):
+    withheld = pytest.importorskip('lancelet_ros.gap.withheld')
+    calls = []
+
+    def run_bench(cases, seed, jobs, progress):
+        calls.append((cases, seed, jobs))
+        progress('made case 1 of 3 (trial)')
+        return {'cases': cases, 'top1': 2 / 3, 'false_alarm_rate': 0.0, 'errors': 0,
+                'confusion': {'none': {'none': 1}}}
+
+    monkeypatch.setattr(withheld, 'run_bench', run_bench)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(['gap', 'bench', '--cases', '3', '--seed', '5', '--jobs', '2',
+                       '--json', str(tmp_path / 'b.json')])
+    assert status == 0 and calls == [(3, 5, 2)]
+    assert 'made case 1 of 3' in err.getvalue()
+    assert json.loads(out.getvalue())['top1'] == pytest.approx(2 / 3)
+    assert json.loads((tmp_path / 'b.json').read_text())['confusion'] == {'none': {'none': 1}}
+    with contextlib.redirect_stderr(err):
+        assert main(['gap', 'bench', '--cases', '0']) == 2
+    assert '--cases must be >= 1, got 0' in err.getvalue()

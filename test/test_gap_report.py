@@ -252,9 +252,11 @@ def test_a_plot_that_does_not_decode_is_caught_by_the_page(tmp_path):
     assert '1 of 3 plots did not load' in dom
 
 
-def test_the_report_of_the_json_document_is_the_same_report(tmp_path):
-    """A report written from the --json file (JSON round trip) equals the one from memory."""
-    doc = batch_doc([sinking_entry()])
+def test_the_report_of_the_json_file_drawn_on_two_processes_is_the_same_report(tmp_path):
+    """From the --json file (a JSON round trip) and with the plots drawn on 2 processes, the
+    report is byte for byte the one drawn here from memory."""
+    doc = batch_doc([sinking_entry(), normal_entry()])
     a = report.write_report(doc, str(tmp_path / 'a'))
-    b = report.write_report(json.loads(json.dumps(doc)), str(tmp_path / 'b'))
+    b = report.write_report(json.loads(json.dumps(doc)), str(tmp_path / 'b'), jobs=2)
     assert _read(a['md']) == _read(b['md'])
+    assert _read(a['html']) == _read(b['html'])

@@ -174,7 +174,8 @@ def series_plot(entry: Mapping):
     """The matplotlib Figure of `series_figure`."""
     series = entry.get('series') or {}
     channels = series.get('channels') or {}
-    t = np.asarray(series.get('t') or [], dtype=float)
+    t = series.get('t')
+    t = np.asarray([] if t is None else t, dtype=float)
     if not len(t) or not channels:
         return None
     shares = {c['channel']: c.get('share', 0.0)
@@ -290,11 +291,11 @@ def candidates_figure(entry: Mapping) -> bytes | None:
 def verdicts_figure(entries: Sequence[Mapping]) -> bytes | None:
     """How many trials got each verdict (a batch's first picture)."""
     from lancelet_ros.gap.batch import verdict_of
+    if len(entries) < 2:
+        return None
     counts: dict[str, int] = {}
     for e in entries:
         counts[verdict_of(e)] = counts.get(verdict_of(e), 0) + 1
-    if len(entries) < 2:
-        return None
     names = sorted(counts, key=lambda k: (-counts[k], k))
     fig = _figure(7.0, 0.9 + 0.35 * len(names), left=_label_inches(names), right=0.3,
                   bottom=0.5, top=0.3)
