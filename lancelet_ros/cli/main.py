@@ -10,6 +10,7 @@ SUBCOMMANDS = {
     'trial': 'trial',
     'bench': 'bench',
     'sim': 'sim',
+    'identify': 'identify',
     'gap': 'gap',
 }
 

@@ -71,6 +71,7 @@ class IdentResult:
     converged: bool
     iterations: int
     noise_std: dict[str, float] = field(default_factory=dict)
+    fit_warnings: list[str] = field(default_factory=list)    # the fit's (not the logs')
     history: list[dict] = field(default_factory=list)
     doc: dict | None = None                   # the vehicle document with the estimates in
     vehicle: VehicleParams | None = None
@@ -474,6 +475,34 @@ def fit_states(doc: dict, source: str, names: list[str], theta: np.ndarray, repl
     return e, S, out[3], Jx
 
 
+def fit_report(doc: dict, identified_doc: dict, source: str, names: list[str],
+               nominal: np.ndarray, estimate: np.ndarray, trials: Sequence,
+               validate: Sequence = (), segment_length: float = DEFAULT_SEGMENT,
+               depth_at: str = 'cb', channels: Sequence[str] | None = None):
+    """(fit, validation, traces, validation traces) of the nominal and the identified values
+    on training and validation trials, each replayed in segments with its own free initial
+    states fitted (the output-error protocol, for estimates made any other way)."""
+    params = vehicle_from_dict(doc, source)
+    actuators = list(params.actuators)
+    free = _useful_states(STATE_KEYS, params, names, channels)
+    below = deep_below(params)
+    out = []
+    for logs in (trials, validate):
+        logs = _as_trials(logs, actuators)
+        if not logs:
+            out += [{}, []]
+            continue
+        rep = Replay(logs, segment_length, free, depth_at=depth_at, fit_channels=channels,
+                     deep_below=below)
+        e_id, _S, _v, Jx = fit_states(identified_doc, source, names, estimate, rep)
+        e_nom = fit_states(doc, source, names, nominal, rep, Jx=Jx)[0]
+        a, b = _nrms(rep, e_nom), _nrms(rep, e_id)
+        out += [{c: {'nrms_nominal': a[c], 'nrms_identified': b[c]} for c in rep.channels},
+                _traces(rep, rep.y, rep.y - e_nom, rep.y - e_id)]
+    fit, traces, validation, vtraces = out
+    return fit, validation, traces, vtraces
+
+
 def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str = '<dict>',
              validate: Sequence = (), prior: Mapping[str, tuple[float, float]] | None = None,
              segment_length: float = DEFAULT_SEGMENT, free_states=STATE_KEYS,
@@ -507,9 +536,10 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     if not free_names:
         raise ParameterError('every parameter is fixed by its prior (std 0): nothing to fit')
     base_doc = set_values(doc, fixed, source) if fixed else doc
-    warn: list[str] = []
+    data_warn: list[str] = []
     for tr in train + held:
-        warn.extend(tr.warnings)
+        data_warn.extend(tr.warnings)
+    warn: list[str] = []            # the fit's own
     free_states = _useful_states(free_states, nominal_params, names, channels)
     below = deep_below(nominal_params)
     replay = Replay(train, segment_length, free_states, depth_at=depth_at,
@@ -529,8 +559,10 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
         stride = replay.n_seg // WARM_SEGMENTS
         sub = Replay(train, segment_length, free_states, depth_at=depth_at,
                      fit_channels=channels, deep_below=below, stride=stride)
+        staged = None if progress is None else \
+            (lambda h: progress(dict(h, stage='warm start')))
         warm = _Solver(_Problem(base_doc, source, free_names, sub, None), True, theta_prior,
-                       progress, max_iterations, tol_cost, 0.3, checks=False)
+                       staged, max_iterations, tol_cost, 0.3, checks=False)
         try:
             out = warm.solve(theta0, S0[sub.seg_ids])
         except (IdentificationError, np.linalg.LinAlgError):
@@ -600,7 +632,8 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
         vtraces = _traces(vrep, vrep.y, vrep.y - ev_nom, vrep.y - ev_id)
     return IdentResult(
         names=names, nominal=nominal, estimate=estimate, stderr=stderr, correlation=C,
-        fit=fit, validation=validation, warnings=warn, converged=converged,
+        fit=fit, validation=validation, warnings=data_warn + warn, fit_warnings=warn,
+        converged=converged,
         iterations=iterations,
         noise_std={c: float(math.sqrt(var[replay.channels.index(c)]))
                    for c in replay.fit_channels},

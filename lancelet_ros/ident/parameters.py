@@ -78,14 +78,19 @@ def _derived_default(keys: tuple[str, ...], doc: dict, source: str) -> tuple[boo
     if keys == ('environment', 'supply_voltage'):
         return True, vehicle_from_dict(doc, source).thrusters[0].nominal_voltage
     if len(keys) == 2 and keys[0] == 'coefficients':
-        # the geometry-derived term the override replaces (`lancelet model coefficients`)
-        from lancelet_ros.model.derivatives import KEYS, derivative_table
-        from lancelet_ros.model.hydrodynamics import HydroModel
-        if keys[1] not in KEYS:
+        # the model's own value of the term, which an override would replace (the first
+        # column of `lancelet model coefficients`)
+        from lancelet_ros.model.derivatives import derivative_table
+        from lancelet_ros.model.terms import NAMES
+        from lancelet_ros.model.vehicle import Vehicle
+        if keys[1] not in NAMES:
             raise ParameterError(f'parameter `{".".join(keys)}`: no hydrodynamic term '
-                                 f'`{keys[1]}` (known: {", ".join(KEYS)})')
-        return True, derivative_table(HydroModel(vehicle_from_dict(doc, source)))['total'][
-            keys[1]]
+                                 f'`{keys[1]}` (known: {", ".join(NAMES)})')
+        table = derivative_table(Vehicle(vehicle_from_dict(doc, source)).hydro)['total']
+        if keys[1] not in table:
+            raise ParameterError(f'parameter `{".".join(keys)}`: the derivative table has '
+                                 f'no `{keys[1]}` to start from; give it in the file')
+        return True, table[keys[1]]
     if keys == ('coefficients',):
         return True, {}
     return False, None
@@ -193,6 +198,15 @@ def set_values(doc: dict, values: Mapping[str, float], source: str = '<dict>') -
     for path, value in values.items():
         container, key = _number_at(work, path, source)
         container[key] = float(value)
+    return work
+
+
+def set_subtree(doc: dict, path: str, value: Any, source: str = '<dict>') -> dict:
+    """A deep copy of `doc` with the value at `path` replaced by `value` (any YAML value:
+    a whole thrust curve, say); the path must exist or be an optional key."""
+    work = copy.deepcopy(doc)
+    container, key = _locate(work, parse_path(path), source)
+    container[key] = copy.deepcopy(value)
     return work
 
 

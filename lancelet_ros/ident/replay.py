@@ -430,11 +430,13 @@ class Replay:
 
 
 def deep_below(params: VehicleParams) -> float:
-    """CB depth (m) below which no part of the vehicle reaches the free surface."""
-    from lancelet_ros.model.vehicle import Vehicle
-    surface = getattr(getattr(Vehicle(params), 'hydro', None), 'surface', None)
-    z_deep = getattr(surface, 'z_deep', None)
-    return 1.0 if z_deep is None else -float(z_deep)
+    """CB depth (m) below which no part of the vehicle reaches the free surface, whatever
+    its attitude: the farthest point of the hull (or a lumped vehicle's half height)."""
+    extent = getattr(params, 'extent', None)
+    if extent is None:
+        return 1.0
+    nose, tail, radius = extent
+    return float(max(abs(nose), abs(tail)) + radius)
 
 
 def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray,

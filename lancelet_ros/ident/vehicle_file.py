@@ -15,6 +15,7 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import yaml
 
 from lancelet_ros.ident.parameters import ParameterError, get_value, parse_path
@@ -59,7 +60,26 @@ def _position(parent, key) -> tuple[int, int]:
 
 
 def _replace_token(lines: list[str], pos: tuple[int, int], new: str) -> None:
+    """Replace the value starting at pos: a plain scalar, or a flow list / mapping up to its
+    matching bracket (which may be on a later line)."""
     line, col = pos
+    if lines[line][col:col + 1] in ('[', '{'):
+        depth, i, j = 0, line, col
+        while i < len(lines):
+            ch = lines[i][j] if j < len(lines[i]) else '\n'
+            if ch in '[{':
+                depth += 1
+            elif ch in ']}':
+                depth -= 1
+                if depth == 0:
+                    rest = lines[i][j + 1:]
+                    lines[line] = lines[line][:col] + new + rest
+                    del lines[line + 1:i + 1]
+                    return
+            j += 1
+            if j >= len(lines[i]):
+                i, j = i + 1, 0
+        raise ValueError(f'line {line + 1}: unclosed bracket')
     m = _TOKEN.match(lines[line], col)
     if m is None:
         raise ValueError(f'line {line + 1}: no value at column {col + 1}')
@@ -141,15 +161,26 @@ def edit_vehicle_text(text: str, identified: dict, paths: Iterable[str],
     return text
 
 
-def write_vehicle_file(source_path: str, identified: dict, values: Mapping[str, float],
+def write_vehicle_file(source_path: str, identified: dict, values: Mapping[str, Any],
                        out_path: str, header: Sequence[str] = ()) -> str:
-    """Write `out_path`: the file at `source_path` with `values` (path -> number, as set in
-    `identified`) written in; checked by reading it back. Returns out_path."""
+    """Write `out_path`: the file at `source_path` with the values at the paths of `values`
+    (path -> number or a whole YAML value, as set in `identified`) written in; checked by
+    reading it back. Returns out_path."""
     with open(source_path) as f:
         text = f.read()
     out = edit_vehicle_text(text, identified, list(values), header)
     back = yaml.safe_load(out)
     for path, v in values.items():
+        if not isinstance(v, (int, float)):
+            got, want = _at(back, parse_path(path)), _at(identified, parse_path(path))
+            try:
+                ok = bool(np.allclose(np.asarray(got, float), np.asarray(want, float),
+                                      rtol=1e-9, atol=1e-15))
+            except (TypeError, ValueError):
+                ok = got == want
+            if not ok:
+                raise ValueError(f'{out_path}: `{path}` does not read back as written')
+            continue
         got = get_value(back, path, out_path)
         if not math.isclose(got, float(v), rel_tol=1e-9, abs_tol=1e-15):
             raise ValueError(f'{out_path}: `{path}` reads back as {got!r}, wrote {v!r}')
