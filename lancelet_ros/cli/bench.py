@@ -10,6 +10,7 @@ BENCHMARKS = {
     'estimator': 'estimator',
     'stack': 'stack',
     'control': 'control',
+    'identify': 'identify',
 }
 
 

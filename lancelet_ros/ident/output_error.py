@@ -47,6 +47,9 @@ from lancelet_ros.model.vehicle import SimulationError
 from lancelet_ros.trials.trial_csv import TrialLog
 
 CORRELATION_WARNING = 0.95
+# the nominal model's fit (a report figure): chord iterations from the identified states
+NOMINAL_ITERATIONS = 8
+CHORD_BELOW = 2.0            # standard errors: a step this short is followed by a chord step
 WARM_SEGMENTS = 4            # segments of the warm start (every k-th of a long problem)
 STATE_PRIOR_STD = 1.0        # m, rad, m/s, rad/s: weak prior on free initial states
 _NOISE_FLOOR = 1e-9          # channel units: a noise-free channel keeps a finite weight
@@ -301,14 +304,20 @@ class _Solver:
 
     # ---- the iteration ----------------------------------------------------------------------
 
-    def solve(self, theta: np.ndarray, S: np.ndarray, Jx: np.ndarray | None = None):
+    def solve(self, theta: np.ndarray, S: np.ndarray, Jx: np.ndarray | None = None,
+              chord: bool = False):
         """Iterate from (theta, S); returns (theta, S, e, var, information about theta,
         converged, iterations, history, Jx).
 
-        Sensitivities by finite differences at every iteration. Given Jx (states only,
+        Sensitivities by finite differences at every iteration, except that after a step of
+        less than CHORD_BELOW standard errors the next one first reuses them (a chord
+        step, one run): if it is below tol_step the fit has converged, with sensitivities
+        from within a couple of standard errors of the optimum for the information; if not,
+        finite differences again. Given Jx (states only,
         fit_theta False), the state sensitivities are taken as they are and each iteration
         costs only its trial steps: for the fit at nominal parameters next to a converged
-        one (a chord method; each step is still kept only if it lowers the cost)."""
+        one (a chord method; each step is still kept only if it lowers the cost); `chord`:
+        the same from the sensitivities of the first iteration."""
         e, cost = self.evaluate(theta, S)
         if e is None:
             raise IdentificationError('the model cannot replay the trials at the starting '
@@ -319,13 +328,17 @@ class _Solver:
         converged = False
         it = 0
         Jt = np.zeros((int(self.mask.sum()), 0))
+        reuse = False
         while it < self.max_iterations:
             it += 1
             var, _ = self.variance(e)
-            if not fixed_x:
+            trying_chord = reuse
+            reuse = False
+            if not fixed_x and not trying_chord:
                 Jt, Jx, dY = self.jacobian(theta, S, e)
                 if it == 1 and self.fit_theta and self.checks:
                     self.check_sensitivity(dY)
+                fixed_x = chord and not self.fit_theta
             blocks = self.normal_equations(Jt, Jx, e, var, theta, S)
             if it == 1 and self.fit_theta and self.checks:
                 self.check_singular(self.information(blocks))
@@ -343,6 +356,9 @@ class _Solver:
                     accepted = True
                     break
                 lam *= 10.0
+            if not accepted and trying_chord:
+                it -= 1                       # the old sensitivities do not help: renew them
+                continue
             if not accepted:
                 converged = True              # no step lowers the cost: at the optimum
                 history.append({'iteration': it, 'cost': cost, 'step': 0.0, 'lambda': lam})
@@ -359,6 +375,7 @@ class _Solver:
             if drop < self.tol_cost or step < self.tol_step:
                 converged = True
                 break
+            reuse = self.fit_theta and not trying_chord and step < CHORD_BELOW
         # the information at the optimum: the last sensitivities (the last step moved no
         # parameter by more than tol_step of its standard error), the noise at the optimum
         var, _ = self.variance(e)
@@ -461,14 +478,14 @@ def _useful_states(free_states, params: VehicleParams, names, channels) -> list[
 
 def fit_states(doc: dict, source: str, names: list[str], theta: np.ndarray, replay: Replay,
                Jx: np.ndarray | None = None, S0: np.ndarray | None = None,
-               max_iterations: int = 12):
+               max_iterations: int = 12, chord: bool = False):
     """Fit only the segments' free initial states at fixed parameters: (e of every channel,
     S, var, Jx). With Jx (the state sensitivities of a nearby fit) given, it is reused:
     each iteration is then a single replay."""
     prob = _Problem(doc, source, names, replay, None)
     solver = _Solver(prob, False, {}, None, max_iterations, 1e-3, 1e-2)
     theta = np.asarray(theta, float)
-    out = solver.solve(theta, solver.guess if S0 is None else S0, Jx=Jx)
+    out = solver.solve(theta, solver.guess if S0 is None else S0, Jx=Jx, chord=chord)
     S, Jx = out[1], out[8]
     # every channel at the fitted states (the iterations computed the fitted ones only)
     e = prob.residual(prob.predict([theta], [S])[0])
@@ -494,8 +511,9 @@ def fit_report(doc: dict, identified_doc: dict, source: str, names: list[str],
             continue
         rep = Replay(logs, segment_length, free, depth_at=depth_at, fit_channels=channels,
                      deep_below=below)
-        e_id, _S, _v, Jx = fit_states(identified_doc, source, names, estimate, rep)
-        e_nom = fit_states(doc, source, names, nominal, rep, Jx=Jx)[0]
+        e_id, S_id, _v, Jx = fit_states(identified_doc, source, names, estimate, rep)
+        e_nom = fit_states(doc, source, names, nominal, rep, Jx=Jx, S0=S_id,
+                           max_iterations=NOMINAL_ITERATIONS)[0]
         a, b = _nrms(rep, e_nom), _nrms(rep, e_id)
         out += [{c: {'nrms_nominal': a[c], 'nrms_identified': b[c]} for c in rep.channels},
                 _traces(rep, rep.y, rep.y - e_nom, rep.y - e_id)]
@@ -580,7 +598,8 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     iterations += len([h for h in history if h.get('stage')])
     e = prob.residual(prob.predict([theta], [S])[0])       # every channel, fitted or not
     # the nominal model's fit: its own free initial states, the same protocol
-    e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx)[0]
+    e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
+                       max_iterations=NOMINAL_ITERATIONS)[0]
     n_t = len(free_names)
     cov = np.linalg.inv(F) if n_t else np.zeros((0, 0))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -624,8 +643,9 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     if held:
         vrep = Replay(held, segment_length, free_states, depth_at=depth_at,
                       fit_channels=channels, deep_below=below)
-        ev_id, _S, _v, Jv = fit_states(doc, source, names, estimate, vrep)
-        ev_nom = fit_states(doc, source, names, nominal, vrep, Jx=Jv)[0]
+        ev_id, S_v, _v, Jv = fit_states(doc, source, names, estimate, vrep)
+        ev_nom = fit_states(doc, source, names, nominal, vrep, Jx=Jv, S0=S_v,
+                            max_iterations=NOMINAL_ITERATIONS)[0]
         vn, vi = _nrms(vrep, ev_nom), _nrms(vrep, ev_id)
         validation = {c: {'nrms_nominal': vn[c], 'nrms_identified': vi[c]}
                       for c in vrep.channels}

@@ -439,16 +439,34 @@ def deep_below(params: VehicleParams) -> float:
     return float(max(abs(nose), abs(tail)) + radius)
 
 
+_BATCHES: dict[int, tuple[VehicleParams, Batch]] = {}
+
+
+def _single(p: VehicleParams) -> Batch:
+    """A one-vehicle Batch of p, kept while p is (an identification revisits its current
+    parameters at every iteration; building a Vehicle costs ~2 ms)."""
+    hit = _BATCHES.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    if len(_BATCHES) > 64:
+        _BATCHES.clear()
+    b = Batch([p])
+    _BATCHES[id(p)] = (p, b)
+    return b
+
+
 def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray,
                   U: np.ndarray, dt: float) -> np.ndarray:
-    """Batch.simulate of rows whose vehicle is params[which[row]], each distinct parameter
-    set built once. Vehicles whose hydrodynamic geometry differs (which Batch refuses to
-    share, e.g. a changed C_dc) run one call per parameter set."""
-    try:
-        groups = [(Batch(params), np.arange(len(params)))]
-    except ValueError:
-        groups = [(Batch([p]), np.array([i])) for i, p in enumerate(params)]
+    """Batch.simulate of rows whose vehicle is params[which[row]], in one call: each
+    distinct parameter set's vehicle is built once (and kept for the next call), and their
+    per-vehicle arrays are stacked row by row. Vehicles whose hydrodynamic geometry differs
+    (which a batch cannot share, e.g. a changed C_dc) run one call per parameter set."""
+    singles = [_single(p) for p in params]
     X = np.empty((len(which), U.shape[1] + 1, X0.shape[1]))
+    try:
+        groups = [(_stacked(singles), np.arange(len(params)))]
+    except ValueError:
+        groups = [(b, np.array([i])) for i, b in enumerate(singles)]
     for batch, members in groups:
         rows = np.flatnonzero(np.isin(which, members))
         local = np.searchsorted(members, which[rows])
@@ -457,16 +475,42 @@ def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray
     return X
 
 
+def _per_vehicle(batch: Batch) -> list[str]:
+    """Names of the batch's per-vehicle arrays (first axis = number of vehicles)."""
+    n = len(batch.vehicles)
+    return [name for name, value in vars(batch).items()
+            if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n
+            and name != 'packed']
+
+
+def _stacked(batches: list[Batch]) -> Batch:
+    """One batch of the vehicles of several one-vehicle batches; ValueError when their
+    shared (geometry) arrays or array shapes differ."""
+    import copy
+    first = batches[0]
+    if len(batches) == 1:
+        return first
+    for b in batches[1:]:
+        if len(b.packed) != len(first.packed) or not all(
+                np.array_equal(x, y) for x, y in zip(b.packed, first.packed)):
+            raise ValueError('different hydrodynamic geometry')
+    out = copy.copy(first)
+    for name in _per_vehicle(first):
+        parts = [getattr(b, name) for b in batches]
+        if any(p.shape[1:] != parts[0].shape[1:] for p in parts):
+            raise ValueError(f'per-vehicle array {name} differs in shape')
+        setattr(out, name, np.concatenate(parts))
+    out.vehicles = [b.vehicles[0] for b in batches]
+    return out
+
+
 def _rows_batch(batch: Batch, index: np.ndarray) -> Batch:
     """The batch with its vehicles repeated as `index` says, without rebuilding any vehicle:
-    every per-vehicle array (first axis = number of vehicles) is indexed, shared ones kept."""
+    every per-vehicle array is indexed, the shared ones kept."""
     import copy
-    n = len(batch.vehicles)
     out = copy.copy(batch)
-    for name, value in vars(batch).items():
-        if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n \
-                and name != 'packed':
-            setattr(out, name, np.ascontiguousarray(value[index]))
+    for name in _per_vehicle(batch):
+        setattr(out, name, np.ascontiguousarray(getattr(batch, name)[index]))
     out.vehicles = [batch.vehicles[i] for i in index]
     return out
 
