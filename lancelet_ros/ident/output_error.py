@@ -217,6 +217,12 @@ class _Solver:
         for j in range(n_t):
             t = theta.copy()
             t[j] += h_t[j]
+            try:
+                self.prob.params(t)
+            except (VehicleFileError, ParameterError):
+                # at a bound of the loader (a damping term at 0 must stay <= 0): backwards
+                h_t[j] = -h_t[j]
+                t[j] = theta[j] + h_t[j]
             thetas.append(t)
             frees.append(S)
         h_s = 1e-6
@@ -553,7 +559,8 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     free_names = [n for n in names if n not in fixed]
     if not free_names:
         raise ParameterError('every parameter is fixed by its prior (std 0): nothing to fit')
-    base_doc = set_values(doc, fixed, source) if fixed else doc
+    # every path written in (a default the file leaves out is computed once, here)
+    base_doc = set_values(doc, {**dict(zip(names, nominal)), **fixed}, source)
     data_warn: list[str] = []
     for tr in train + held:
         data_warn.extend(tr.warnings)
