@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 from lancelet_ros.ident.replay import DEFAULT_SEGMENT
 
@@ -133,10 +134,21 @@ def _run_output_error(args, doc, path, train, held) -> int:
 def _run_least_squares(args, doc, path, train, held) -> int:
     import numpy as np
 
+    from lancelet_ros.cli.main import CommandError
     from lancelet_ros.ident.least_squares import identified_document, regress_vertical_plane
     from lancelet_ros.ident.output_error import IdentResult, fit_report
+    from lancelet_ros.ident.parameters import split_names
     from lancelet_ros.ident.report import summary, write_outputs
-    regs = regress_vertical_plane(doc, train, path)
+    terms = None
+    if args.params:
+        names = split_names(args.params)
+        bad = [n for n in names if not n.startswith('coefficients.')]
+        if bad:
+            raise CommandError(f'--method least-squares regresses `coefficients.<term>` '
+                               f'parameters, not {", ".join(bad)}')
+        terms = [n.split('.', 1)[1] for n in names]
+    t0 = time.perf_counter()
+    regs = regress_vertical_plane(doc, train, path, terms=terms)
     out_doc, values = identified_document(doc, regs, path)
     names = list(values)
     nominal = np.concatenate([r.current for r in regs])
@@ -162,6 +174,7 @@ def _run_least_squares(args, doc, path, train, held) -> int:
     result = IdentResult(names=names, nominal=nominal, estimate=estimate, stderr=stderr,
                          correlation=corr, fit=fit, validation=validation, warnings=warn,
                          converged=True, iterations=1, doc=out_doc, method='least-squares',
+                         seconds=time.perf_counter() - t0,
                          traces=traces, validation_traces=vtraces,
                          trial_names=[t.source for t in train],
                          validation_names=[t.source for t in held])

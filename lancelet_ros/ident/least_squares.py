@@ -5,7 +5,8 @@ the log has it), the heave velocity and the accelerations are obtained by numeri
 differentiation (Savitzky-Golay fits over `smooth` seconds):
 
     w = (-depth' + u sin(theta)) / (cos(theta) cos(phi))     (depth' = -(R nu)_z, v = 0)
-    w', q' from the smoothed w and q
+    q' from the smoothed q; u', w' from the accelerometer where the log has it
+    (f = v' + omega x v + g up_body), else by differentiating u and w
 
 Everything the model already knows (rigid body, added mass, restoring, thrust through the
 lag and curves, its own damping) is moved to the other side by the model itself: the force
@@ -15,6 +16,11 @@ quadratic w|w|, q|q|; speed |u| w, |u| q, when the trials move forward), so a te
 identified value is the model's current value plus its regression coefficient, which is the
 value a `coefficients:` override sets (lancelet_ros.model.overrides). Standard errors are
 those of ordinary least squares, sigma^2 (X^T X)^-1 with sigma^2 the residual variance.
+
+The regressors (w from the depth rate above all) are measured, not known: their noise
+biases the estimates toward zero (errors in variables), by more than the standard errors
+say, unless the smoothing window spans the noise but not the motion (`smooth`, about the
+shortest period of the manoeuvre). Output error (the default method) has no such bias.
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
 HEAVE_TERMS = ('Z_w', 'Z_q', 'Z_ww', 'Z_qq', 'Z_uw', 'Z_uq')
 PITCH_TERMS = ('M_w', 'M_q', 'M_ww', 'M_qq', 'M_uw', 'M_uq')
-DEFAULT_SMOOTH = 0.3          # s, Savitzky-Golay window
+DEFAULT_SMOOTH = 0.8          # s, Savitzky-Golay window (about the motion's shortest period)
 
 
 class RegressionError(ValueError):
@@ -69,16 +75,31 @@ def vertical_plane_signals(trial: Trial, params: VehicleParams, smooth: float = 
 
     def sg(y, d=0):
         return savgol_filter(np.asarray(y, float), win, 3, deriv=d, delta=dt)
+    from lancelet_ros.ident.observe import Observer
+    obs = Observer.from_params(params)
     theta = sg(trial.y['pitch'])
     phi = sg(trial.y['roll']) if 'roll' in trial.y else np.zeros(n)
-    q = sg(trial.y['q'])
-    q_dot = sg(trial.y['q'], 1)
+    q_true = (trial.y['q'] - obs.gyro_bias[1]) / (1.0 + obs.gyro_scale)   # the gyro's error
+    q = sg(q_true)
+    q_dot = sg(q_true, 1)
     u = np.maximum(sg(trial.y['u']), 0.0) if 'u' in trial.y else np.zeros(n)
     depth_dot = sg(trial.y['depth'], 1)
     c = np.cos(theta) * np.cos(phi)
     w = (-depth_dot + u * np.sin(theta)) / np.where(np.abs(c) > 0.2, c, np.nan)
-    w_dot = np.gradient(w, dt)
-    u_dot = np.gradient(u, dt)
+    if 'ax' in trial.y and 'az' in trial.y:
+        # the accelerometer reads the accelerations without a second differentiation:
+        # f = v' + omega x v + g up_body (sensors.imu.specific_force), in the plane v = p = r = 0
+        fx = (sg(trial.y['ax']) - obs.accel_bias[0]) / (1.0 + obs.accel_scale)
+        fz = (sg(trial.y['az']) - obs.accel_bias[2]) / (1.0 + obs.accel_scale)
+        rx, _ry, rz = obs.r_imu          # an IMU off the CB: alpha x r + omega x (omega x r)
+        fx = fx - (q_dot * rz - q * q * rx)
+        fz = fz - (-q_dot * rx - q * q * rz)
+        g = params.fluid.gravity
+        u_dot = fx - q * w + g * np.sin(theta)          # up_body = (-sin th, ., cos th cos ph)
+        w_dot = fz + q * u - g * np.cos(theta) * np.cos(phi)
+    else:
+        w_dot = np.gradient(w, dt)
+        u_dot = np.gradient(u, dt)
     yaw = trial.y['yaw'] if 'yaw' in trial.y else np.zeros(n)
     return {'t': trial.t, 'depth': sg(trial.y['depth']), 'theta': theta, 'phi': phi,
             'yaw': np.unwrap(yaw), 'u': u, 'w': w, 'q': q, 'u_dot': u_dot, 'w_dot': w_dot,
@@ -175,7 +196,18 @@ def regress_vertical_plane(doc: dict, logs: Sequence, source: str = '<dict>',
 def identified_document(doc: dict, regressions: Sequence[Regression], source: str = '<dict>'
                         ) -> tuple[dict, dict[str, float]]:
     """(the document with the regressed terms in `coefficients:`, {path: value})."""
+    from lancelet_ros.model.params import VehicleFileError
     values = {f'coefficients.{n}': float(v) for r in regressions
               for n, v in zip(r.names, r.estimate)}
-    return set_values(doc, values, source), values
+    out = set_values(doc, values, source)
+    try:
+        vehicle_from_dict(out, source)
+    except VehicleFileError as e:
+        se = {f'coefficients.{n}': s for r in regressions for n, s in zip(r.names, r.stderr)}
+        bad = [n for n in values if f'`{n}`' in str(e)]
+        why = '; '.join(f'{n} = {values[n]:.4g} +- {se[n]:.2g}' for n in bad)
+        raise RegressionError(f'the regression gives {why or "values"} that a vehicle file '
+                              f'cannot hold ({e}); leave the term out or give trials that '
+                              'excite it better') from None
+    return out, values
 

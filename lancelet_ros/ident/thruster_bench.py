@@ -14,8 +14,8 @@ Bench CSV (a header row, one reading a row, SI):
 
 Per unit and side (forward: duty > 0, reverse: duty < 0, magnitudes) the curve is the
 vehicle file's kind: zero up to the dead zone d0, then piecewise linear through knots at the
-file's own knot duties above d0 (those the bench reached). d0 is found by a golden-section
-search of the least-squares fit over d0, the knot thrusts by non-negative least squares on
+file's own knot duties above d0 (those the bench reached). d0 is found by a grid and then
+a bounded search of the least-squares fit over d0, the knot thrusts by non-negative least squares on
 their increments (thrust never falls as duty rises, which the loader requires). Both curves
 start at deadband = min(d0_forward, d0_reverse), the side with the larger dead zone with a
 second zero point at its own d0, so the model's duty remap is the identity and each side
@@ -133,14 +133,16 @@ def _fit_side(d: np.ndarray, f: np.ndarray, knots_file: np.ndarray) -> SideFit:
         res = f - B @ inc
         return float(res @ res), knots, inc
 
-    lo = 0.0
+    # the error is not smooth in d0 (knots enter and leave the curve as d0 passes them):
+    # a grid, then a bounded search within one grid step of its best point
     hi = max(min(d_max - 0.05, 0.9), 1e-3)
-    best = minimize_scalar(lambda x: fit(x)[0], bounds=(lo, hi), method='bounded',
+    grid = np.linspace(0.0, hi, 181)
+    sse = [fit(x)[0] for x in grid]
+    k = int(np.argmin(sse))
+    lo_k, hi_k = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    best = minimize_scalar(lambda x: fit(x)[0], bounds=(lo_k, hi_k), method='bounded',
                            options={'xatol': 1e-4})
-    d0 = float(best.x)
-    # the bounded search misses a dead zone at the bound itself: compare with 0
-    if fit(0.0)[0] <= best.fun:
-        d0 = 0.0
+    d0 = float(best.x) if best.fun < sse[k] else float(grid[k])
     sse, knots, inc = fit(d0)
     thrust = np.cumsum(inc)
     curve = np.column_stack([np.concatenate([[d0], knots]), np.concatenate([[0.0], thrust])])
@@ -171,8 +173,9 @@ def fit_bench(bench: dict[str, np.ndarray], params: VehicleParams, source: str =
         t = units[name]
         d, f = bench['duty'][m], bench['force'][m]
         fit = UnitFit(name, None, None)
-        for side, sel, knots in (('forward', d > 0, t.curve_forward[:, 0]),
-                                 ('reverse', d < 0, t.curve_reverse[:, 0])):
+        # the file's knot duties past its own dead zone (its first point)
+        for side, sel, knots in (('forward', d > 0, t.curve_forward[1:, 0]),
+                                 ('reverse', d < 0, t.curve_reverse[1:, 0])):
             if sel.sum() >= 4:
                 setattr(fit, side, _fit_side(np.abs(d[sel]), np.abs(f[sel]), knots))
                 if getattr(fit, side).max_duty < 0.95:
