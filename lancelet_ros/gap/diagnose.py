@@ -1,0 +1,515 @@
+"""The sim-to-real gap of one trial (or one group of trials): where, which effect, how far.
+
+    entry = diagnose_path(['trial.csv'], 'lancelet_4jet', DiagnoseOptions())
+
+Each trial is split in time: the first `1 - holdout` is the training part, the rest is held
+out, and nothing is fitted on it but the initial states of its replay segments (state
+estimation, the same for every candidate and for the nominal model).
+
+1. Replay: the nominal model on the logged commands (lancelet_ros.ident: the batch kernel,
+   segments of `segment_length` s whose initial states are fitted, so a closed-loop or
+   unstable trial cannot make the replay diverge, while an effect of realistic size still
+   builds up within a segment). A channel's NRMS is RMS(residual) / scale, the scale being
+   the RMS of its measured deviation from the start in quadrature with its noise, floored at
+   SCALE_FLOOR; only channels that move beyond their noise and floor take part. The overall
+   gap weights each channel by its share of the nominal model's squared NRMS: the channels
+   where the gap is.
+2. Where: channels, time segments (input regimes) and degrees of freedom by their share of
+   the normalised residual (gap.where); the degrees of freedom from the force and moment the
+   nominal model misses at the measured motion, M (nu_dot_measured - nu_dot_model).
+3. Which: every plant effect of the library identified on the training part (ident.identify
+   with the effect's vehicle-file parameters, `effect_paths`) and scored on the held-out part;
+   every sensor effect by the consistency of channels that measure the same thing
+   (gap.consistency: depth against the static pressure, attitude against the accelerometer's
+   tilt and the integrated gyro), which a plant effect cannot break. A candidate's score is an
+   information criterion on the held-out part, n ln(gap_after^2 / gap_before^2) + k ln(n),
+   n the held-out segments times the channels. The best two plant effects are also fitted
+   together when neither closes most of the gap alone.
+4. How far: the held-out gap before and after, overall and per channel. Verdict: a visible
+   sensor inconsistency first; else the best plant candidate whose score is below
+   -`significance` and which closes at least `min_shrink` of the gap; else `none` (no
+   candidate is significant, or the gap is within what the reference trials show,
+   `none_gap`) or `unexplained` (a significant candidate exists but closes too little).
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lancelet_ros.gap import consistency, where
+from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
+from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
+from lancelet_ros.ident.output_error import IdentificationError, fit_states, identify
+from lancelet_ros.ident.replay import Replay, Trial, prepare_trial, simulate_rows
+from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
+
+# channels a sensor effect may act on (the trial CSV's, as the replay fits them)
+# s: replay segment. An open-loop replay of a trial flown closed loop drifts off (the finless
+# hull's Munk moment makes pitch and yaw unstable at speed), so segments restart with fitted
+# initial states; shorter ones follow the trial more closely but absorb the effect into their
+# starts (2 s segments left 16% of a 0.2 N buoyancy offset's gap to explain on a dive, 10 s
+# segments 67%; a doubled drag closes 95% of the gap of a zigzag with 10 s segments).
+SEGMENT = 10.0
+# every initial state of a segment is fitted (ident's default): a segment's start then
+# carries no sensor error, and what is left over the segment is the dynamics
+FREE_STATES = STATE_KEYS
+# the smallest scale a channel's residual is divided by: what a user would call a visible
+# difference (1 degree, 2 cm, 0.5 deg/s, ...), so a channel that hardly moves in the trial is
+# not ranked by the model's small wiggles in it
+SCALE_FLOOR = {'depth': 0.02, 'roll': 0.0175, 'pitch': 0.0175, 'yaw': 0.0175, 'p': 0.0087,
+               'q': 0.0087, 'r': 0.0087, 'u': 0.02, 'ax': 0.05, 'ay': 0.05, 'az': 0.05}
+UNITS = {'depth': 'm', 'roll': 'rad', 'pitch': 'rad', 'yaw': 'rad', 'p': 'rad/s',
+         'q': 'rad/s', 'r': 'rad/s', 'u': 'm/s', 'ax': 'm/s^2', 'ay': 'm/s^2', 'az': 'm/s^2'}
+
+
+@dataclass
+class DiagnoseOptions:
+    """How a trial is diagnosed (picklable: it travels to pool and Dask workers)."""
+    column_map: str | None = None
+    group: bool = False
+    calibration: dict | None = None      # a vehicle document replacing the file's (--reference)
+    none_gap: float | None = None        # held-out gap the reference trials reach (none below)
+    holdout: float = 0.35                # fraction of each trial's time held out (the end)
+    segment_length: float | None = None  # s; None: SEGMENT
+    min_shrink: float = 0.3              # a verdict closes at least this of the held-out gap
+    significance: float = 10.0           # a candidate's score must be below -significance
+    pairs: int = 2                       # best single candidates combined in pairs
+    max_iterations: int = 10
+    pressure_relation: consistency.PressureRelation | None = None   # from the references
+    channels: tuple[str, ...] | None = None   # channels to use (default: all fitted ones)
+    extra: dict = field(default_factory=dict)
+
+
+class DiagnosisError(ValueError):
+    """A trial that cannot be diagnosed with this vehicle (names the trial and why)."""
+
+
+# ---- the replay ------------------------------------------------------------------------------
+
+class _Replay(Replay):
+    """ident's replay, which also hands out the replayed states (for the DOF residual)."""
+
+    def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
+        """(n_seg, steps + 1, n_state) replayed states of one parameter set."""
+        X0 = self.x0(params, free)
+        X = simulate_rows([params], np.zeros(self.n_seg, dtype=int), X0, self.U_sim,
+                          self.dt / self.substeps)
+        return X[:, ::self.substeps] if self.substeps > 1 else X
+
+
+# ---- DOF residual --------------------------------------------------------------------------
+
+def _dof_residual(rp: _Replay, nominal: VehicleParams, S: np.ndarray) -> np.ndarray:
+    """(N, 6) generalised force the nominal model misses at the measured motion, over all
+    segments: M (nu_dot_measured - nu_dot_model(x_hybrid, u)), x_hybrid the replayed state
+    with the measured depth, attitude and rates in (and the pitot speed where measured)."""
+    from lancelet_ros.model import quaternion as Q
+    from lancelet_ros.model.vehicle import Vehicle
+    vehicle = Vehicle(nominal)
+    X = rp.states(nominal, S)
+    rows = []
+    g = nominal.fluid.gravity
+    for gidx, seg in enumerate(rp.segs):
+        tr = rp.trials[seg.trial]
+        k = np.arange(seg.k0, seg.fit_end)
+        Xs = X[gidx, k - seg.k0].copy()
+        y = tr.y
+        if all(c in y for c in ('roll', 'pitch', 'yaw')):
+            Xs[:, 3:7] = Q.from_euler(y['roll'][k], y['pitch'][k], y['yaw'][k])
+        for j, c in enumerate(('p', 'q', 'r')):
+            if c in y:
+                Xs[:, 10 + j] = y[c][k]
+        if 'u' in y:
+            Xs[:, 7] = y['u'][k]
+        U = tr.U[k]
+        nd_model = np.array([vehicle.accelerations(x, u)[0] for x, u in zip(Xs, U)])
+        nd_meas = np.full_like(nd_model, np.nan)
+        dt = tr.dt
+        for j, c in enumerate(('p', 'q', 'r')):
+            if c in y and len(k) > 5:
+                nd_meas[:, 3 + j] = _smooth_derivative(y[c][k], dt)
+        if all(c in y for c in ('ax', 'ay', 'az')):
+            f = np.column_stack([y['ax'][k], y['ay'][k], y['az'][k]])
+            up = Q.rotate_inverse(Xs[:, 3:7], np.array([0.0, 0.0, 1.0]))
+            # f = v_dot + omega x v - R^T (0, 0, -g)  =>  v_dot = f - g up - omega x v
+            nd_meas[:, :3] = f - g * up - np.cross(Xs[:, 10:13], Xs[:, 7:10])
+        rows.append((nd_meas - nd_model) @ vehicle.M.T)
+    return np.concatenate(rows) if rows else np.zeros((0, 6))
+
+
+def _smooth_derivative(y: np.ndarray, dt: float, half: int = 3) -> np.ndarray:
+    """Derivative by a local linear fit over 2 half + 1 samples (Savitzky-Golay, order 1)."""
+    from scipy.signal import savgol_filter
+    n = len(y)
+    window = min(2 * half + 1, n - (1 - n % 2))
+    if window < 3:
+        return np.gradient(y, dt)
+    return savgol_filter(y, window, 1, deriv=1, delta=dt, mode='interp')
+
+
+
+
+# ---- splitting, scales and the gap ---------------------------------------------------------
+
+def _split(tr: Trial, holdout: float) -> tuple[Trial, Trial]:
+    """(training part, held-out part) of a trial: before and after (1 - holdout) of its time."""
+    t_split = (1.0 - holdout) * tr.t[-1]
+    k = int(np.searchsorted(tr.t, t_split))
+    if k < 10 or len(tr.t) - k < 10:
+        raise DiagnosisError(f'{tr.name}: {len(tr.t)} samples are too few to hold '
+                             f'{holdout:.0%} out')
+
+    def part(sl: slice, name: str) -> Trial:
+        return Trial(name=f'{tr.name} ({name})', t=tr.t[sl] - tr.t[sl][0], dt=tr.dt,
+                     U=tr.U[sl], y={c: v[sl] for c, v in tr.y.items()})
+    return part(slice(0, k), 'training'), part(slice(k, None), 'held out')
+
+
+def _scales(trials: Sequence[Trial], keep: Sequence[str] | None) -> tuple[dict, list[str]]:
+    """Each channel's scale (gap.where.channel_scale, floored at SCALE_FLOOR) and the channels
+    that move more than their noise and floor (the informative ones, which the gap is over)."""
+    scale, informative = {}, []
+    channels = [c for c in trials[0].y if all(c in tr.y for tr in trials)]
+    for c in channels:
+        yc = np.concatenate([np.unwrap(tr.y[c]) if c in WRAPPED else tr.y[c] for tr in trials])
+        noise = where.noise_level(yc)
+        raw = where.channel_scale(yc, noise)
+        dev = math.sqrt(max(raw * raw - noise * noise, 0.0))
+        scale[c] = max(raw, SCALE_FLOOR.get(c, 0.0))
+        if (keep is None or c in keep) and dev > max(2.0 * noise, SCALE_FLOOR.get(c, 0.0)):
+            informative.append(c)
+    return scale, informative
+
+
+def _gap(traces: list[dict], which: int, scale: dict, channels: Sequence[str],
+         weights: dict | None = None) -> tuple:
+    """(overall gap, {channel: NRMS}) of traces [{channel: (t, measured, nominal, model)}]
+    (which = 2: the nominal model, 3: the fitted one); NRMS = RMS / scale. The overall gap
+    weights each channel by `weights` (default: its own share of the squared NRMS, so the
+    channels where the gap is count, not those that stay within their noise either way);
+    pass the nominal model's weights to compare a candidate with it."""
+    per = {}
+    for c in channels:
+        errs = []
+        for tr in traces:
+            if c in tr:
+                e = tr[c][1] - tr[c][which]
+                errs.append(wrap(e) if c in WRAPPED else e)
+        if errs:
+            e = np.concatenate(errs)
+            per[c] = math.sqrt(float(np.mean(e * e))) / scale[c]
+    if not per:
+        return 0.0, per
+    w = weights if weights is not None else gap_weights(per)
+    return math.sqrt(sum(w.get(c, 0.0) * v * v for c, v in per.items())), per
+
+
+def gap_weights(per: dict[str, float]) -> dict[str, float]:
+    """Each channel's share of the summed squared NRMS."""
+    total = sum(v * v for v in per.values())
+    n = len(per)
+    return {c: (v * v / total if total > 0 else 1.0 / n) for c, v in per.items()}
+
+
+def _score(n_eff: float, gap_after: float, gap_before: float, k: int) -> float:
+    """Information criterion of a candidate on the held-out part (0 for the nominal model)."""
+    if gap_before <= 0:
+        return 0.0
+    return n_eff * math.log(max(gap_after, 1e-12) ** 2 / gap_before ** 2) + k * math.log(n_eff)
+
+
+# ---- plant candidates: the effect library through identification ----------------------------
+
+def effect_paths(effect: Effect, params: VehicleParams) -> list[str]:
+    """The vehicle-file parameters (dotted paths) a plant effect changes."""
+    e = effect.effect
+    if e == 'buoyancy_offset':
+        return ['mass.buoyancy_offset']
+    if e == 'cg_offset':
+        return ['mass.r_G.0', 'mass.r_G.1', 'mass.r_G.2']
+    if e == 'thrust_loss':
+        return [f'thrusters.units.{effect.target}.gain']
+    if e == 'thruster_lag':
+        return ['thrusters.defaults.time_constant']
+    if e == 'thruster_deadband':
+        return ['thrusters.defaults.deadband']
+    if e == 'current':
+        return ['environment.current.0', 'environment.current.1']
+    if e == 'drag_scale':
+        return ['hydrodynamics.scales.drag']
+    if e == 'added_mass_scale':
+        return ['hydrodynamics.scales.added_mass']
+    raise ValueError(f'{e}: not a plant effect')
+
+
+def effect_from_estimates(effect: Effect, nominal: np.ndarray,
+                          estimate: np.ndarray) -> Effect:
+    """The effect, in the library's words, that moves the parameters from nominal to
+    estimate (the inverse of effect_paths)."""
+    e, d = effect.effect, estimate - nominal
+    if e == 'buoyancy_offset':
+        vals = {'force': d[0]}
+    elif e == 'cg_offset':
+        vals = {'x': d[0], 'y': d[1], 'z': d[2]}
+    elif e == 'thrust_loss':
+        vals = {'fraction': 1.0 - estimate[0] / nominal[0] if nominal[0] else 0.0}
+    elif e == 'thruster_lag':
+        vals = {'time_constant': estimate[0]}
+    elif e == 'thruster_deadband':
+        vals = {'deadband': estimate[0]}
+    elif e == 'current':
+        vals = {'x': d[0], 'y': d[1], 'z': 0.0}
+    else:
+        vals = {'factor': estimate[0] / nominal[0] if nominal[0] else 1.0}
+    kind = effect.kind
+    return Effect(e, effect.target, {f: min(max(float(v), kind.lo), kind.hi)
+                                     for f, v in vals.items()})
+
+
+def plant_candidates(params: VehicleParams) -> list[Effect]:
+    """Every plant effect of the library for this vehicle (values are placeholders)."""
+    out = []
+    for name, kind in KINDS.items():
+        if kind.sensor:
+            continue
+        targets = [t.name for t in params.thrusters] if kind.target == 'actuator' else [None]
+        for target in targets:
+            out.append(Effect(name, target, {f: (1.0 if f == 'factor' else 0.0)
+                                             for f in kind.fields}))
+    return out
+
+
+def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nominal_params,
+               ctx: dict, opt: DiagnoseOptions) -> dict | None:
+    """One plant candidate (one effect, or a pair) identified on the training parts and
+    scored on the held-out parts; None when the trials do not identify it."""
+    paths = [p for e in effects for p in effect_paths(e, nominal_params)]
+    try:
+        res = identify(doc, train, paths, source=source, validate=held,
+                       segment_length=ctx['segment'], channels=ctx['channels'],
+                       max_iterations=opt.max_iterations)
+    except (IdentificationError, ValueError) as err:
+        ctx['skipped'].append(f'{" + ".join(str(e) for e in effects)}: {err}')
+        return None
+    fitted, k = [], 0
+    for e in effects:
+        n = len(effect_paths(e, nominal_params))
+        fitted.append(effect_from_estimates(e, res.nominal[k:k + n], res.estimate[k:k + n]))
+        k += n
+    gap_after, per = _gap(res.validation_traces, 3, ctx['scale'], ctx['channels'],
+                          ctx['weights'])
+    return {'effects': fitted, 'gap_before': ctx['gap_before'], 'gap_after': gap_after,
+            'shrink': 1.0 - gap_after / ctx['gap_before'] if ctx['gap_before'] > 0 else 0.0,
+            'score': _score(ctx['n_eff'], gap_after, ctx['gap_before'], len(paths)),
+            'k': len(paths), 'check': 'replay', 'per_channel_after': per,
+            'replays': float(len(res.history) * (len(paths) + 1)),
+            'doc': res.doc}
+
+
+# ---- the diagnosis ---------------------------------------------------------------------------
+
+def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
+             source: str = '<dict>', names: Sequence[str] | None = None) -> dict:
+    """The JSON entry (gap_plan / issue 9 shape) of one trial, or of one group of trials."""
+    opt = options or DiagnoseOptions()
+    t0 = time.perf_counter()
+    doc = opt.calibration or doc
+    nominal = vehicle_from_dict(doc, source)
+    full = [prepare_trial(log, list(nominal.actuators)) for log in logs]
+    parts = [_split(tr, opt.holdout) for tr in full]
+    train, held = [p[0] for p in parts], [p[1] for p in parts]
+    scale, channels = _scales(full, opt.channels)
+    if not channels:
+        raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
+                             'to diagnose')
+    segment = opt.segment_length or SEGMENT
+
+    # 1. replay: the nominal model on the held-out parts (initial states fitted, no parameter)
+    vrep = Replay(held, segment, FREE_STATES, fit_channels=channels)
+    e_held = fit_states(doc, source, [], np.zeros(0), vrep)[0]
+    held_traces = _traces_of(vrep, e_held)
+    gap_before, per_before = _gap(held_traces, 2, scale, channels)
+    weights = gap_weights(per_before)
+    n_eff = max(2.0, sum(1 for s in vrep.segs) * len(channels))
+    ctx = {'segment': segment, 'channels': channels, 'scale': scale, 'weights': weights,
+           'gap_before': gap_before, 'n_eff': n_eff, 'skipped': []}
+
+    # 2. where: on the whole trial
+    frep = _Replay(full, segment, FREE_STATES, fit_channels=channels)
+    e_full, S_full, _, _ = fit_states(doc, source, [], np.zeros(0), frep)
+    where_doc = _where(frep, e_full, S_full, nominal, scale, channels, full)
+
+    # 3. which: the plant effects by identification, the sensor effects by consistency
+    results = []
+    for effect in plant_candidates(nominal):
+        r = _fit_plant(doc, source, train, held, [effect], nominal, ctx, opt)
+        if r is not None:
+            results.append(r)
+    results.sort(key=lambda r: r['score'])
+    plant_ranked = list(results)
+    if len(plant_ranked) >= 2 and plant_ranked[0]['shrink'] < 0.8 and opt.pairs > 1:
+        a, b = plant_ranked[0]['effects'][0], plant_ranked[1]['effects'][0]
+        if a.effect != b.effect:
+            r = _fit_plant(doc, source, train, held, [a, b], nominal, ctx, opt)
+            if r is not None:
+                results.append(r)
+    sensors = []
+    for log, tr in zip(logs, full):
+        t = tr.t
+        t_split = (1.0 - opt.holdout) * t[-1]
+        sensors += consistency.sensor_candidates(
+            _aligned(log, tr), nominal, t, t < t_split, t >= t_split, scale,
+            opt.pressure_relation, SCALE_FLOOR)
+    results += sensors
+    results.sort(key=lambda r: r['score'])
+    verdict = _verdict(results, gap_before, opt)
+
+    entry = {
+        'trial': [log.source for log in logs] if opt.group else logs[0].source,
+        'where': where_doc,
+        'candidates': [_public(r) for r in results],
+        'verdict': verdict,
+        'gap_per_channel': per_before,
+        'skipped': ctx['skipped'],
+        'series': _series(frep, e_full, full[0], results, verdict, doc, source, channels),
+        'timing': {'seconds': time.perf_counter() - t0},
+    }
+    if names is not None:
+        entry['trial'] = list(names) if opt.group else names[0]
+    return entry
+
+
+def _traces_of(rep: Replay, e: np.ndarray) -> list[dict]:
+    m, n = rep.split(rep.y), rep.split(rep.y - e)
+    return [{c: (m[i][c][0], m[i][c][1], n[i][c][1], n[i][c][1]) for c in m[i]}
+            for i in range(len(rep.trials))]
+
+
+def _aligned(log, tr: Trial) -> dict:
+    """The log's columns on the prepared trial's grid (same rows unless it was resampled)."""
+    t = np.asarray(log.t, float)
+    t = t - t[0]
+    out = {}
+    for c in log.names:
+        v = np.asarray(log[c], float)
+        out[c] = v if len(v) == len(tr.t) else np.interp(tr.t, t, v)
+    out['t'] = tr.t
+    return out
+
+
+def _where(rep: _Replay, e: np.ndarray, S: np.ndarray, nominal: VehicleParams, scale: dict,
+           channels: Sequence[str], full: Sequence[Trial]) -> dict:
+    split = rep.split(e)
+    resid = {c: np.concatenate([sp[c][1] for sp in split if c in sp]) for c in channels}
+    timed = {c: (np.concatenate([sp[c][0] for sp in split if c in sp]), resid[c])
+             for c in channels}
+    segs = where.regimes(full[0].t, full[0].U)
+    try:
+        dof = where.dof_shares(_dof_residual(rep, nominal, S))
+    except ValueError:
+        dof = []
+    return {'channels': where.channel_shares(resid, scale),
+            'segments': where.segment_shares(timed, scale, segs), 'dof': dof}
+
+
+def _public(r: dict) -> dict:
+    e = r['effects'][0]
+    out = {'effect': e.effect, 'target': e.target, 'params': dict(e.params),
+           'gap_before': r['gap_before'], 'gap_after': r['gap_after'], 'shrink': r['shrink'],
+           'score': r['score'], 'check': r['check'],
+           'describe': ' and '.join(describe_effect(x) for x in r['effects'])}
+    if len(r['effects']) > 1:
+        o = r['effects'][1]
+        out['also'] = {'effect': o.effect, 'target': o.target, 'params': dict(o.params)}
+    return out
+
+
+def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> dict:
+    """The best candidate if it is significant and closes enough of the gap, a consistency
+    failure before any plant effect (a plant effect cannot make channels disagree), else
+    `none` (gap within the reference trials' or no candidate significant) or `unexplained`."""
+    def ok(r):
+        return r['score'] < -opt.significance and r['shrink'] >= opt.min_shrink
+
+    # a sensor inconsistency counts when it is larger than a healthy sensor's (the floor)
+    sensor = [r for r in results if r['check'] == 'consistency' and ok(r)
+              and r['shrink'] >= 0.5 and r.get('visible', False)]
+    plant = [r for r in results if r['check'] == 'replay']
+    scores = np.array([r['score'] for r in plant] + [0.0])
+    weights = np.exp(-0.5 * (scores - scores.min()))
+    weights /= weights.sum()
+    none_gap = opt.none_gap
+    if sensor:
+        best = sensor[0]
+        pub = _public(best)
+        return {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
+                                    'shrink')} | {'confidence': 1.0 - math.exp(
+                                        min(0.0, best['score']) / 2.0), 'check': 'consistency'}
+    within = none_gap is not None and gap_before <= none_gap
+    if plant and ok(plant[0]) and not within:
+        pub = _public(plant[0])
+        v = {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
+                                 'shrink')}
+        v['confidence'] = float(weights[0])
+        v['check'] = 'replay'
+        if 'also' in pub:
+            v['also'] = pub['also']
+        return v
+    best = plant[0] if plant else None
+    if within or best is None or best['score'] >= -opt.significance:
+        return {'effect': 'none', 'target': None, 'params': {}, 'gap_before': gap_before,
+                'gap_after': gap_before, 'shrink': 0.0, 'confidence': float(weights[-1]),
+                'none_gap': none_gap}
+    return {'effect': 'unexplained', 'target': None, 'params': {}, 'gap_before': gap_before,
+            'gap_after': best['gap_after'], 'shrink': best['shrink'],
+            'confidence': 1.0 - float(weights[0]),
+            'best_candidate': _public(best)['describe']}
+
+
+def _series(rep: Replay, e_nom: np.ndarray, trial: Trial, results: list[dict], verdict: dict,
+            doc: dict, source: str, channels: Sequence[str]) -> dict:
+    """Measured, nominal and corrected channels of the first trial, for the report's plots."""
+    measured = rep.split(rep.y)[0]
+    nominal = rep.split(rep.y - e_nom)[0]
+    corrected = nominal
+    if verdict['effect'] not in ('none', 'unexplained') and results:
+        best = results[0]
+        if best['check'] == 'replay' and best.get('doc') is not None:
+            e_c = fit_states(best['doc'], source, [], np.zeros(0), rep)[0]
+            corrected = rep.split(rep.y - e_c)[0]
+        else:
+            cols = {c: v[1] for c, v in nominal.items()}
+            t = next(iter(nominal.values()))[0]
+            moved = apply_to_channels(t, cols, best['effects'])
+            corrected = {c: (nominal[c][0], moved[c]) for c in nominal}
+    split = float((1.0 - DiagnoseOptions.holdout) * trial.t[-1])
+    out = {'t': trial.t.tolist(), 'split': split, 'channels': {}}
+    for c in channels:
+        if c in measured:
+            out['channels'][c] = {'t': measured[c][0].tolist(),
+                                  'measured': measured[c][1].tolist(),
+                                  'nominal': nominal[c][1].tolist(),
+                                  'corrected': corrected[c][1].tolist(),
+                                  'unit': UNITS.get(c, '')}
+    return out
+
+
+def diagnose_path(paths: Sequence[str], vehicle: str,
+                  options: DiagnoseOptions | None = None) -> dict:
+    """Read the trial file(s) and diagnose them (one trial, or one group with options.group);
+    raises the reader's errors (TrialFileError...) for a bad file."""
+    from lancelet_ros.paths import read_yaml, vehicle_path
+    from lancelet_ros.trials.reader import read_trial
+    opt = options or DiagnoseOptions()
+    vpath = vehicle_path(vehicle)
+    doc = read_yaml(vpath, 'vehicle file')
+    logs = [read_trial(p, opt.column_map) for p in paths]
+    logs = [log.without_outliers() if log.outliers else log for log in logs]
+    try:
+        return diagnose(logs, doc, opt, source=vpath, names=list(paths))
+    except ValueError as e:
+        raise DiagnosisError(f'{", ".join(paths)}: {e}') from e

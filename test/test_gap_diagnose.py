@@ -1,0 +1,78 @@
+"""The gap diagnosis on Lancelet trials whose effect the test knows: the verdict names the
+injected effect with its size and closes most of the held-out gap; a clean trial is `none`;
+a depth sensor fault is told from a plant effect by the channels' consistency; where the gap
+lives is ranked; a log too short to hold a part out is refused by name."""
+import numpy as np
+import pytest
+
+from lancelet_ros.gap.diagnose import DiagnoseOptions, DiagnosisError, diagnose
+from lancelet_ros.paths import read_yaml, vehicle_path
+from lancelet_ros.trials.runner import run_trial
+from lancelet_ros.trials.trial_csv import TrialLog
+
+VEHICLE = vehicle_path('lancelet_4jet')
+
+
+def _diagnose(maneuver, inject=(), seed=3, **options):
+    r = run_trial(VEHICLE, maneuver, seed=seed, inject=list(inject))
+    log = TrialLog(r.trial, source=f'{maneuver} {" ".join(inject)}')
+    return diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions(**options))
+
+
+@pytest.fixture(scope='module')
+def doubled_drag():
+    return _diagnose('zigzag', ['drag_scale=2'])
+
+
+def test_doubled_drag_is_named_with_its_size_and_closes_the_gap(doubled_drag):
+    v = doubled_drag['verdict']
+    assert (v['effect'], v['target']) == ('drag_scale', None)
+    assert v['params']['factor'] == pytest.approx(2.0, rel=0.05)
+    assert v['shrink'] >= 0.8 and v['gap_after'] < v['gap_before']
+    # the ranking puts it first, and the JSON carries the issue's keys
+    first = doubled_drag['candidates'][0]
+    assert first['effect'] == 'drag_scale'
+    assert set(first) >= {'effect', 'target', 'params', 'gap_before', 'gap_after', 'shrink',
+                          'score'}
+
+
+def test_where_the_gap_lives_is_ranked_and_adds_up(doubled_drag):
+    where = doubled_drag['where']
+    for key, name in (('channels', 'channel'), ('dof', 'dof')):
+        shares = [row['share'] for row in where[key]]
+        assert shares == sorted(shares, reverse=True)
+        assert sum(shares) == pytest.approx(1.0)
+        assert all(name in row for row in where[key])
+    assert where['segments'] and all(row['t_end'] > row['t_start'] for row in where['segments'])
+    # the plot series spans the trial and marks the held-out part
+    series = doubled_drag['series']
+    assert 0.0 < series['split'] < series['t'][-1]
+    assert all(len(ch['measured']) == len(ch['nominal']) == len(ch['corrected'])
+               for ch in series['channels'].values())
+
+
+def test_a_buoyancy_offset_on_a_dive_is_found_with_its_sign():
+    v = _diagnose('dive', ['buoyancy_offset=-0.2'])['verdict']
+    assert v['effect'] == 'buoyancy_offset'
+    assert v['params']['force'] == pytest.approx(-0.2, abs=0.03)
+    assert v['shrink'] > 0.3
+
+
+def test_a_clean_trial_has_no_effect():
+    v = _diagnose('turn_in_place')['verdict']
+    assert v['effect'] == 'none'
+
+
+def test_a_depth_sensor_bias_is_a_sensor_fault_not_a_plant_effect():
+    entry = _diagnose('turn_in_place', ['sensor_bias:depth=0.1'])
+    v = entry['verdict']
+    assert (v['effect'], v['target']) == ('sensor_bias', 'depth')
+    assert v['params']['bias'] == pytest.approx(0.1, abs=0.01)
+    assert v['check'] == 'consistency'
+
+
+def test_a_trial_too_short_to_hold_out_is_refused_by_name():
+    r = run_trial(VEHICLE, 'turn_in_place', seed=1)
+    short = TrialLog({k: np.asarray(v)[:12] for k, v in r.trial.items()}, source='short.csv')
+    with pytest.raises(DiagnosisError, match=r'short\.csv.*too few'):
+        diagnose([short], read_yaml(VEHICLE, 'vehicle file'))
