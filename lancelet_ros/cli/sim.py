@@ -56,6 +56,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--realtime', action='store_true',
                         help='run on the wall clock instead of sim time as fast as possible')
     parser.add_argument('--seed', type=int, default=0, help='sensor noise seed (default 0)')
+    parser.add_argument('--inject', action='append', default=[], metavar='SPEC',
+                        help='a plant effect the truth has and the onboard nodes do not know '
+                             '(gap.effects vocabulary, e.g. buoyancy_offset=-0.1; repeat for '
+                             'more), for `lancelet gap diagnose` to find in the recording')
     parser.add_argument('--out', required=True, metavar='DIR', help='output folder')
     parser.add_argument('--domain-id', type=int, default=None, metavar='N',
                         help='ROS domain of the run (default: ROS_DOMAIN_ID); two runs at once '
@@ -163,6 +167,15 @@ def _check_inputs(args):
         mission = load_mission(args.mission, params=params)
     except (OSError, ValueError) as e:
         raise ValueError(f'--mission {args.mission}: {e}') from None
+    from lancelet_ros.gap.effects import parse_effects
+    try:
+        effects = parse_effects(args.inject, params)
+    except ValueError as e:
+        raise ValueError(f'--inject: {e}') from None
+    sensor = [str(e) for e in effects if e.is_sensor]
+    if sensor:
+        raise ValueError(f'--inject {", ".join(sensor)}: the node stack takes plant effects '
+                         'only (the sensor board has no channel faults); use lancelet trial')
     return vpath, params, mission
 
 
@@ -199,7 +212,9 @@ def _run(args) -> int:
     error = None
     try:
         stack = build_stack(graph, vehicle=vpath, mission=mission.source, seed=args.seed,
-                            record=mcap_path, overrides={'main_control_node': {
+                            record=mcap_path, overrides={
+                                'plant_node': {'inject': list(args.inject)},
+                                'main_control_node': {
                                 'diagnostics_period': CONTROL_DIAG_PERIOD}})
         t0_ns = stack.plant.now_ns
         watch = _Watch(graph, stack, t0_ns, duration, args.quiet)
@@ -291,6 +306,7 @@ def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch,
                     'segments_planned': [s.name for s in mission.segments],
                     'segments': watch.segments, 'failsafe': watch.failsafe},
         'seed': args.seed, 'clock': 'wall' if args.realtime else 'sim',
+        'inject': list(args.inject),
         'stopped_by': stopped, 'sim_s': round(sim_s, 4), 'wall_s': round(wall_s, 3),
         'rtf': round(sim_s / wall_s, 3) if wall_s and wall_s > 0 else None,
         'tracking': tracking_errors(a, watch.segments),
