@@ -16,7 +16,9 @@ file:
 Figures: `seconds` (the identification's wall time: the whole `ident.identify` call, nominal
 fit figures included), `replay_seconds` (one plain replay of the same trial: Vehicle.simulate
 of its commands, best of `--replays`, measured before and after in the same run),
-`replay_equivalents` = seconds / replay_seconds (machine-free; target <= 100), `n_params`,
+`replay_equivalents` = seconds / replay_seconds (machine-free; target <= 100),
+`simulated_replays` (the kernel's work alone: trial replays simulated over all batch calls,
+independent of the machine's load), `n_params`,
 `iterations`, `max_rel_error` (estimates against the truth, target <= 0.05), and per
 parameter the estimate, its Cramer-Rao standard error and (estimate - truth) / stderr.
 Wall-clock figures: other work on the machine slows them (`load_average_1min`).
@@ -97,6 +99,8 @@ def run(args) -> dict:
         'rate_hz': float(args.rate), 'samples': len(log), 'trial_build_seconds': t_trial,
         'seconds': seconds, 'replay_seconds': replay,
         'replay_equivalents': seconds / replay, 'n_params': len(names),
+        # the batch kernel's share, machine-free: trial replays simulated (rows x steps)
+        'simulated_replays': res.replays,
         'iterations': res.iterations, 'converged': res.converged,
         'max_rel_error': float(np.max(rel)),
         'params': {n: {'truth': float(t), 'nominal': float(a), 'estimate': float(b),

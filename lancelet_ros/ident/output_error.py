@@ -51,6 +51,7 @@ CORRELATION_WARNING = 0.95
 NOMINAL_ITERATIONS = 8
 CHORD_BELOW = 2.0            # standard errors: a step this short is followed by a chord step
 WARM_SEGMENTS = 4            # segments of the warm start (every k-th of a long problem)
+WARM_TOL_STEP = 1.0          # its standard errors: it only has to bring the full fit near
 STATE_PRIOR_STD = 1.0        # m, rad, m/s, rad/s: weak prior on free initial states
 _NOISE_FLOOR = 1e-9          # channel units: a noise-free channel keeps a finite weight
 
@@ -75,6 +76,8 @@ class IdentResult:
     iterations: int
     noise_std: dict[str, float] = field(default_factory=dict)
     fit_warnings: list[str] = field(default_factory=list)    # the fit's (not the logs')
+    # kernel work: log intervals replayed over all batch calls / those of the training trials
+    replays: float = 0.0
     history: list[dict] = field(default_factory=list)
     doc: dict | None = None                   # the vehicle document with the estimates in
     vehicle: VehicleParams | None = None
@@ -587,7 +590,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
         staged = None if progress is None else \
             (lambda h: progress(dict(h, stage='warm start')))
         warm = _Solver(_Problem(base_doc, source, free_names, sub, None), True, theta_prior,
-                       staged, max_iterations, tol_cost, 0.3, checks=False)
+                       staged, max_iterations, tol_cost, WARM_TOL_STEP, checks=False)
         try:
             out = warm.solve(theta0, S0[sub.seg_ids])
         except (IdentificationError, np.linalg.LinAlgError):
@@ -604,6 +607,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     history += hist
     iterations += len([h for h in history if h.get('stage')])
     e = prob.residual(prob.predict([theta], [S])[0])       # every channel, fitted or not
+    warm_work = sub.samples_simulated if replay.n_seg >= 2 * WARM_SEGMENTS else 0
     # the nominal model's fit: its own free initial states, the same protocol
     e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
                        max_iterations=NOMINAL_ITERATIONS)[0]
@@ -666,4 +670,6 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
                    for c in replay.fit_channels},
         history=history, doc=out_doc, vehicle=vehicle, seconds=time.perf_counter() - t_start,
         traces=traces, validation_traces=vtraces, trial_names=[t.name for t in train],
-        validation_names=[t.name for t in held])
+        validation_names=[t.name for t in held],
+        replays=(replay.samples_simulated + warm_work)
+        / max(1, sum(len(t.t) - 1 for t in train)))

@@ -291,6 +291,7 @@ class Replay:
         self._changed = np.zeros((self.n_seg, self.steps + 1), dtype=bool)
         self._changed[:, 1:self.steps] = np.any(np.diff(self.U, axis=1) != 0.0, axis=2)
         self._levels: dict[tuple, np.ndarray] = {}
+        self.samples_simulated = 0        # log intervals replayed, all calls (work counter)
         # segments that stay far below the surface: there the initial depth only offsets the
         # depth channel (d depth_k / d depth_0 = 1), no other channel
         margin = float(deep_below) + 0.05
@@ -378,6 +379,7 @@ class Replay:
         U = np.broadcast_to(self.U_sim[None], (n,) + self.U_sim.shape).reshape(
             (n * self.n_seg,) + self.U_sim.shape[1:])
         X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
+        self.samples_simulated += n * sum(s.k1 - s.k0 for s in self.segs)
         if self.substeps > 1:
             X = X[:, ::self.substeps]
         X = X.reshape((n, self.n_seg) + X.shape[1:])
