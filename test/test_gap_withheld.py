@@ -26,7 +26,8 @@ def test_a_case_file_holds_the_trial_and_nothing_of_its_label(tmp_path):
     case = Case(0, 'turn_in_place', 'buoyancy_offset', None, {'force': -0.2}, seed=1)
     path = write_case(case, str(tmp_path / 'c0'))
     assert os.listdir(tmp_path / 'c0') == ['trial.csv']
-    text = open(path).read()
+    with open(path) as f:
+        text = f.read()
     assert 'buoyancy' not in text and '-0.2' not in text.splitlines()[0]
 
 
