@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.thrusters import ThrusterSet, allocation_matrix
@@ -32,7 +33,7 @@ from lancelet_ros.model.thrusters import ThrusterSet, allocation_matrix
 AXES = {'X': 0, 'M': 4, 'N': 5}     # rows of tau = [X, Y, Z, K, M, N]
 
 
-class ManeuverError(ValueError):
+class ManeuverError(InputError):
     """A manoeuvre that cannot run on this vehicle or a bad manoeuvre file (names the key)."""
 
 

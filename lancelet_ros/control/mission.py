@@ -43,9 +43,10 @@ from lancelet_ros.control.setpoint import (
     validate_setpoint,
     wrap_angle,
 )
+from lancelet_ros.errors import InputError
 
 
-class MissionError(ValueError):
+class MissionError(InputError):
     """A bad mission file or segment; the message names the file, the segment and the key."""
 
 

@@ -16,10 +16,11 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.model import quaternion as quat
 
 
-class SetpointError(ValueError):
+class SetpointError(InputError):
     """A setpoint refused by validation; the message names the field and the bad value."""
 
     def __init__(self, message: str, field: str = ''):

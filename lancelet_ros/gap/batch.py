@@ -38,6 +38,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from lancelet_ros.errors import InputError
+
 # fn(paths, vehicle, options) -> entry: the signature of gap.diagnose.diagnose_path
 DiagnoseFn = Callable[[list, str, Any], dict]
 Progress = Callable[[str], None]
@@ -48,7 +50,7 @@ _THREAD_VARS = ('NUMBA_NUM_THREADS', 'OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS',
 CONNECT_TIMEOUT = 20.0      # s, to reach a Dask scheduler
 
 
-class BatchError(ValueError):
+class BatchError(InputError):
     """A batch that cannot start (bad jobs, no scheduler at the address); names the value."""
 
 

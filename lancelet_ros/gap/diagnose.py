@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.gap import consistency, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
 from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
@@ -84,7 +85,7 @@ class DiagnoseOptions:
     extra: dict = field(default_factory=dict)
 
 
-class DiagnosisError(ValueError):
+class DiagnosisError(InputError):
     """A trial that cannot be diagnosed with this vehicle (names the trial and why)."""
 
 

@@ -29,10 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.model.params import VehicleParams
 
 
-class EffectError(ValueError):
+class EffectError(InputError):
     """A spec that does not parse or does not fit the vehicle; the message names the spec."""
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.ident.parameters import get_value, set_values
 from lancelet_ros.ident.replay import Trial, prepare_trial, thruster_levels
 from lancelet_ros.model import quaternion as Q
@@ -40,7 +41,7 @@ PITCH_TERMS = ('M_w', 'M_q', 'M_ww', 'M_qq', 'M_uw', 'M_uq')
 DEFAULT_SMOOTH = 0.8          # s, Savitzky-Golay window (about the motion's shortest period)
 
 
-class RegressionError(ValueError):
+class RegressionError(InputError):
     """A regression the trials cannot support (names the trial or the term, and why)."""
 
 

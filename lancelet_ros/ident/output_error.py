@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
 from lancelet_ros.ident.parameters import (
     ParameterError,
@@ -56,7 +57,7 @@ STATE_PRIOR_STD = 1.0        # m, rad, m/s, rad/s: weak prior on free initial st
 _NOISE_FLOOR = 1e-9          # channel units: a noise-free channel keeps a finite weight
 
 
-class IdentificationError(ValueError):
+class IdentificationError(InputError):
     """A fit that cannot be made: a parameter the trials do not identify (names it, and
     why), or a model that cannot replay the trials."""
 

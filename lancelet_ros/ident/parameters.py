@@ -20,10 +20,11 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
 
-class ParameterError(ValueError):
+class ParameterError(InputError):
     """A parameter path that does not name a number of the vehicle file (names the path)."""
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.ident.observe import ACCEL, FITTED_CHANNELS, STATE_KEYS, WRAPPED, Observer
 from lancelet_ros.model.batch import Batch
 from lancelet_ros.model.params import VehicleParams
@@ -34,7 +35,7 @@ DEFAULT_SMOOTH = 0.1         # s, half-width of the local fit of a segment's ini
 DEFAULT_MAX_DT = 0.02        # s, longest RK4 step
 
 
-class ReplayError(ValueError):
+class ReplayError(InputError):
     """A trial that cannot be replayed through this vehicle (names the trial and why)."""
 
 

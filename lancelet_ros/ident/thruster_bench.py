@@ -31,11 +31,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar, nnls
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.ident.parameters import get_value, set_subtree, set_values
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
 
-class BenchFileError(ValueError):
+class BenchFileError(InputError):
     """A bench CSV that cannot be used (names the file, the line or column, and why)."""
 
 

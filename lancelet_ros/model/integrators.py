@@ -14,6 +14,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from lancelet_ros.model import fast
+from lancelet_ros.model.quaternion import to_rotation_matrix
+from lancelet_ros.model.types import SimulationError, Trajectory
 
 Deriv = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -61,9 +63,8 @@ def _steps(u, dt: float, steps: int | None, t_end: float | None) -> int:
 
 
 def simulate(vehicle, x0: np.ndarray, u, dt: float, steps: int | None = None,
-             t_end: float | None = None, method: str = 'rk4'):
+             t_end: float | None = None, method: str = 'rk4') -> Trajectory:
     """See `Vehicle.simulate`. Returns a Trajectory of steps + 1 samples."""
-    from lancelet_ros.model.vehicle import SimulationError, Trajectory
     if method not in ('rk4', 'scipy'):
         raise ValueError(f"method must be 'rk4' or 'scipy', got {method!r}")
     steps = _steps(u, dt, steps, t_end)
@@ -117,7 +118,6 @@ def _ok(vehicle, t: float, x: np.ndarray, u: np.ndarray) -> bool:
 
 
 def _nu_r(vehicle, x: np.ndarray) -> np.ndarray:
-    from lancelet_ros.model.quaternion import to_rotation_matrix
     R = to_rotation_matrix(x[3:7] / np.linalg.norm(x[3:7]))
     return x[7:13] - np.concatenate([R.T @ vehicle.current, np.zeros(3)])
 
@@ -125,7 +125,6 @@ def _nu_r(vehicle, x: np.ndarray) -> np.ndarray:
 def _scipy_step(vehicle, t: float, x: np.ndarray, u: np.ndarray, dt: float,
                 rtol: float = 1e-9, atol: float = 1e-11) -> np.ndarray:
     """Adaptive RK45 over one hold interval (the input is discontinuous between them)."""
-    from lancelet_ros.model.vehicle import SimulationError
     sol = solve_ivp(lambda tt, xx: vehicle.derivatives_fast(tt, xx, u), (t, t + dt), x,
                     method='RK45', rtol=rtol, atol=atol)
     if not sol.success:

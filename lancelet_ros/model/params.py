@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.model import terms
 
 
-class VehicleFileError(ValueError):
+class VehicleFileError(InputError):
     """A vehicle file that is missing a key or holds a bad value; the message names both."""
 
 

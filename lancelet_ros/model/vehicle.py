@@ -20,40 +20,17 @@ depend on a uniform current. State and input layouts: /tmp/model_api.md, repeate
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
-from lancelet_ros.model import fast, terms
+from lancelet_ros.model import fast, integrators, terms
 from lancelet_ros.model import quaternion as quat
 from lancelet_ros.model.hydrodynamics import water_model
 from lancelet_ros.model.params import VehicleFileError, VehicleParams
 from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
 from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
 from lancelet_ros.model.thrusters import ThrusterSet, inflow_coefficient
-
-
-class SimulationError(ValueError):
-    """A NaN/inf input or state, or a diverged integration; names the time and the state."""
-
-    def __init__(self, message: str, t: float, x: np.ndarray, u: np.ndarray | None = None):
-        self.t, self.x, self.u = float(t), np.array(x, dtype=float), u
-        state = np.array2string(self.x, precision=4, max_line_width=200)
-        text = f'{message} at t = {self.t:.6g} s; state x = {state}'
-        if u is not None:
-            text += f'; input u = {np.array2string(np.asarray(u), precision=4)}'
-        super().__init__(text)
-
-
-@dataclass
-class Trajectory:
-    """Samples of a simulation; u[k] is the input held from t[k] to t[k+1]."""
-    t: np.ndarray            # (N,) s
-    x: np.ndarray            # (N, n_state)
-    u: np.ndarray            # (N, n_u)
-    nu_dot: np.ndarray       # (N, 6) body accelerations at the samples
-    thrust: np.ndarray       # (N, n_thr) N
-    nu_r: np.ndarray         # (N, 6) velocity relative to the water
+from lancelet_ros.model.types import SimulationError, Trajectory
 
 
 class Vehicle:
@@ -188,8 +165,7 @@ class Vehicle:
         """Simulate from x0 with u (steps, n_u) held per step, or u(t, x) -> (n_u,) sampled
         every dt; `method` 'rk4' (fixed step, numba) or 'scipy' (adaptive solve_ivp per step).
         """
-        from lancelet_ros.model.integrators import simulate
-        return simulate(self, x0, u, dt, steps=steps, t_end=t_end, method=method)
+        return integrators.simulate(self, x0, u, dt, steps=steps, t_end=t_end, method=method)
 
 
 def pack(vehicle: Vehicle) -> tuple:

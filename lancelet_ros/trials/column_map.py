@@ -33,11 +33,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.trials.checks import DEFAULT_THRESHOLD
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, UNITS
 
 
-class ColumnMapError(ValueError):
+class ColumnMapError(InputError):
     """A column map that cannot be used; the message names the file and the entry."""
 
 

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
+
 MEASURED_CHANNELS = ('depth', 'roll', 'pitch', 'yaw', 'p', 'q', 'r', 'u', 'ax', 'ay', 'az',
                      'mx', 'my', 'mz', 'p_static', 'p_pitot', 'voltage')
 TRUTH_STATE_COLUMNS = ('t', 'x', 'y', 'z', 'depth', 'qw', 'qx', 'qy', 'qz', 'roll', 'pitch',
@@ -35,7 +37,7 @@ THRUST_PREFIX = 'thrust_'
 _FMT = '%.10g'
 
 
-class TrialFileError(ValueError):
+class TrialFileError(InputError):
     """A trial or truth file that cannot be read; the message names the file and the fault."""
 
 
