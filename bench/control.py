@@ -36,9 +36,12 @@ def run(args) -> dict:
     from lancelet_ros.control.allocation import JetAllocator
     from lancelet_ros.control.main_control import MainControl
     from lancelet_ros.control.setpoint import Estimate, Setpoint
+    from lancelet_ros.errors import CommandError
     from lancelet_ros.model.params import load_vehicle
     from lancelet_ros.model.vehicle import Vehicle
 
+    if args.steps < 1:
+        raise CommandError(f'--steps must be >= 1, got {args.steps}')
     params = load_vehicle(args.vehicle)
     ja = JetAllocator(params)
     al = ja.allocator

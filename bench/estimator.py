@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from lancelet_ros.control.maneuvers import Maneuver
+from lancelet_ros.errors import CommandError
 from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_attitude
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.paths import vehicle_path
@@ -156,10 +157,7 @@ class _MissionManeuver(Maneuver):
         super().__init__(params, duration)
 
     def __call__(self, t: float, est) -> np.ndarray:
-        from lancelet_ros.control.setpoint import Estimate
-        e = Estimate(stamp=t, depth=est.depth, depth_rate=est.depth_rate, q=est.q,
-                     omega=est.nu[3:6], speed=float(est.nu[0]))
-        duty, _, status = self.control.update(t, e)
+        duty, _, status = self.control.update(t, est)
         self._enter(t, status.segment or status.mode)
         self.done = status.mode in ('done', 'aborted', 'failsafe')
         return duty
@@ -191,8 +189,8 @@ def trajectory(name: str, vehicle: str = 'lancelet_4jet') -> dict:
         return synthetic_trajectory()
     if name in PLANT_TRAJECTORIES:
         return plant_trajectory(name, vehicle)
-    raise ValueError(f'--trajectories: unknown trajectory {name!r}; known: '
-                     f'{", ".join(TRAJECTORIES)}')
+    raise CommandError(f'--trajectories: unknown trajectory {name!r}; known: '
+                       f'{", ".join(TRAJECTORIES)}')
 
 
 def imu_readings(traj: dict, vehicle: dict, seed: int) -> dict:
@@ -307,11 +305,11 @@ def run(args) -> dict:
     vehicle = load_vehicle_dict(vname)
     repeats = int(getattr(args, 'repeats', 3))
     if repeats < 1:
-        raise ValueError(f'--repeats must be >= 1, got {repeats}')
+        raise CommandError(f'--repeats must be >= 1, got {repeats}')
     names = [n.strip() for n in str(getattr(args, 'trajectories', 'synthetic')).split(',')
              if n.strip()]
     if not names:
-        raise ValueError('--trajectories: give at least one trajectory')
+        raise CommandError('--trajectories: give at least one trajectory')
     trajs = {n: trajectory(n, vname) for n in names}
     errs: dict[str, dict[str, list]] = {k: {n: [] for n in names} for k in FILTERS}
     us: dict[str, list] = {k: [] for k in FILTERS}

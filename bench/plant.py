@@ -35,6 +35,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from lancelet_ros.errors import CommandError
 from lancelet_ros.model.batch import Batch
 from lancelet_ros.model.integrators import reference_rk4
 from lancelet_ros.model.params import load_vehicle
@@ -174,6 +175,10 @@ def measure(params, args) -> dict:
 
 
 def run(args) -> dict:
+    for name in ('steps', 'batch', 'batch_steps', 'reference_steps', 'repeats'):
+        if getattr(args, name) < 1:
+            raise CommandError(f'--{name.replace("_", "-")} must be >= 1, '
+                               f'got {getattr(args, name)}')
     started = time.perf_counter()
     params = load_vehicle(args.vehicle)
     hull = measure(params, args)

@@ -123,9 +123,14 @@ def test_command_round_trip(proto, duties):
 
 
 def test_command_quantisation_is_half_a_bit(proto):
-    # 0.00074 lies 0.48 bit above 1 bit: rounds to 0.0005, error under half a bit (0.00025).
-    frame = proto.decode(proto.encode_command([0.00074, -0.00074, 0.0, 0.0], 0))
-    assert frame.duties[:2] == pytest.approx((0.0005, -0.0005), abs=1e-12)
+    # 1.52 bits (0.00076) rounds to 2 bits (0.001): the error is under half a bit (0.00025).
+    # Truncation would give 1 bit on the positive side (toward zero or floor alike) and 1 bit
+    # on the negative side toward zero, an error of 0.52 bit; 1.48 bits round to 1 bit.
+    bit = proto.duty_resolution
+    assert bit == pytest.approx(0.0005)
+    frame = proto.decode(proto.encode_command([1.52 * bit, -1.52 * bit, 1.48 * bit,
+                                               -1.48 * bit], 0))
+    assert frame.duties == pytest.approx((2 * bit, -2 * bit, bit, -bit), abs=1e-12)
 
 
 def test_three_jet_command_sends_zero_for_jet_3(proto):

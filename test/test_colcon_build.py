@@ -71,9 +71,6 @@ def test_colcon_install_is_found_like_ros2_run(install):
         assert os.path.isfile(ros2_run_lookup('lancelet_ros', n, env))
 
 
-@pytest.mark.skipif(not os.path.exists(os.path.join(REPO, 'lancelet_ros', 'nodes',
-                                                    'motor_driver_node.py')),
-                    reason='lancelet_ros/nodes/motor_driver_node.py does not exist yet')
 def test_installed_node_runs_as_its_own_process_and_publishes(install):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray

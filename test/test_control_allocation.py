@@ -162,10 +162,14 @@ def test_reach_is_what_the_plant_gives_at_full_duty(name):
 
 
 def test_three_jet_layout_pitches_and_yaws():
-    try:
-        B = thr.allocation_matrix(load_vehicle('lancelet_3jet').thrusters)
-    except FileNotFoundError:
-        B = _three_jet_B()
+    # the vehicle file's layout, and the same geometry written out by hand (jets at 120
+    # degrees on a 0.03 m circle): both pitch and yaw with differential thrust
+    B_file = thr.allocation_matrix(load_vehicle('lancelet_3jet').thrusters)
+    for B in (B_file, _three_jet_B()):
+        _pitches_and_yaws(B)
+
+
+def _pitches_and_yaws(B):
     al = Allocator(B, default_weights(B))
     assert set(al.dof_names) == {'X', 'M', 'N'}
     lo, hi = -0.69 * np.ones(3), 1.15 * np.ones(3)

@@ -7,7 +7,7 @@ import yaml
 
 from lancelet_ros.control.maneuvers import (
     BUILTIN,
-    Allocator,
+    Authority,
     ManeuverError,
     UserManeuver,
     make_maneuver,
@@ -47,35 +47,62 @@ def _wrench(alloc, u):
 
 
 def test_four_jet_roles_from_geometry(p4):
-    al = Allocator(p4)
+    """Jet pairs 0.06 m apart, 1.15 N forward and 0.69 N reverse at full duty (the curves'
+    ends). Full authority on a moment is the pair's least-squares pattern up to the reverse
+    limit, 0.06 m 0.69 N with no surge force; with the surge force let go, each jet of the
+    pair at its own end and the other pair reversing to cancel it, 0.03 m (1.15 + 0.69) N."""
+    al = Authority(p4)
+    balanced, free = 0.06 * 0.69, 0.03 * (1.15 + 0.69)
     # nose up = negative M (FLU): the bottom jet (jet3, z < 0) pushes, the top one reverses
     u = al.command(M=-1.0)
-    assert u[2] > 0.5 and u[0] < -0.5 and abs(u[1]) < 1e-12 and abs(u[3]) < 1e-12
+    assert u[2] > 0.5 and u[0] == pytest.approx(-1.0, abs=1e-5)
+    assert abs(u[1]) < 1e-12 and abs(u[3]) < 1e-12
     # nose to port = positive N: the starboard jet (jet4, y < 0) pushes
     u = al.command(N=1.0)
-    assert u[3] > 0.5 and u[1] < -0.5
+    assert u[3] > 0.5 and u[1] < -0.99
     # balanced: a pure moment makes no surge force (the thesis's turn at zero speed)
-    for cmd in ({'M': -1.0}, {'N': 1.0}, {'N': -0.4}):
+    for cmd in ({'M': -1.0}, {'N': 1.0}, {'N': -0.4}, {'M': 0.5}):
         tau = _wrench(al, al.command(**cmd))
-        assert abs(tau[0]) < 1e-9
         axis = 4 if 'M' in cmd else 5
-        assert np.sign(tau[axis]) == np.sign(next(iter(cmd.values())))
-    # free_X lets each jet reach its own limit: more moment than the balanced pair
-    assert abs(_wrench(al, al.command(M=-1.0, free_X=True))[4]) > \
-        abs(_wrench(al, al.command(M=-1.0))[4]) * 1.2
-    np.testing.assert_allclose(al.command(X=1.0), 1.0)
+        frac = next(iter(cmd.values()))
+        assert abs(tau[0]) < 1e-6 and abs(tau[9 - axis]) < 1e-6, (cmd, tau)
+        assert tau[axis] == pytest.approx(frac * balanced, rel=1e-3), (cmd, tau)
+    # free_X lets each jet reach its own limit: a third more moment than the balanced pair
+    assert _wrench(al, al.command(M=-1.0, free_X=True))[4] == pytest.approx(-free, rel=1e-3)
+    # the whole surge reach, all four jets at full duty
+    np.testing.assert_allclose(al.command(X=1.0), 1.0, atol=1e-6)
+    assert _wrench(al, al.command(X=1.0))[0] == pytest.approx(4 * 1.15, rel=1e-3)
+    # both moments at full authority with no surge asked for: the bounded allocator gives
+    # each its full share (the side pair reverses for the yaw, the top/bottom one pitches)
+    # and holds the surge force at zero
+    tau = _wrench(al, al.command(M=1.0, N=1.0))
+    assert abs(tau[0]) < 1e-3
+    assert tau[4] == pytest.approx(balanced, rel=1e-3) and tau[5] == pytest.approx(balanced,
+                                                                                   rel=1e-3)
+    # moments first: a full surge request on top of full pitch keeps the pitch moment (to the
+    # weights' trade, 1/1000) and gets the surge force the jets have left
+    tau = _wrench(al, al.command(X=1.0, M=1.0))
+    assert tau[4] == pytest.approx(balanced, rel=3e-3) and 0.5 * 4.6 < tau[0] < 4.6
 
 
 def test_three_jet_roles_from_geometry(p3):
-    al = Allocator(p3)
+    al = Authority(p3)
     for axis, k in (('M', 4), ('N', 5)):
         for sign in (1.0, -1.0):
             tau = _wrench(al, al.command(**{axis: sign}))
             assert np.sign(tau[k]) == sign, (axis, sign, tau)
-            assert abs(tau[0]) < 1e-9
+            assert abs(tau[0]) < 1e-6
             other = 5 if k == 4 else 4
-            assert abs(tau[other]) < 1e-9 * max(1.0, abs(tau[k]))
+            assert abs(tau[other]) < 1e-6 * max(1.0, abs(tau[k]))
     assert al.can('M') and al.can('N')
+    # nose up: the top jet (z = +0.03 m) reverses against the lower two (z = -0.015 m);
+    # balanced, the reverse limit (0.69 N) binds: 0.045 m 0.69 N. With the surge force let go,
+    # each jet runs to its own end: 0.03 m 0.69 N + 2 0.015 m 1.15 N, 1.78 times more.
+    balanced = _wrench(al, al.command(M=-1.0))
+    free = _wrench(al, al.command(M=-1.0, free_X=True))
+    assert balanced[4] == pytest.approx(-0.045 * 0.69, rel=1e-3)
+    assert free[4] == pytest.approx(-(0.03 * 0.69 + 0.03 * 1.15), rel=0.01)
+    assert free[0] > 1.0                            # the forward thrust it did not cancel
 
 
 def test_fins_serve_the_axis_they_act_on(p4):
@@ -92,7 +119,7 @@ def test_fins_serve_the_axis_they_act_on(p4):
              normal=[0, 0, 1], actuator='elevator'),
     ]
     p = vehicle_from_dict(doc, 'finned')
-    al = Allocator(p)
+    al = Authority(p)
     assert p.actuators == ['prop', 'rudder', 'elevator']
     assert not al.can('N') and al.has_fins('N') and al.has_fins('M')
     u = al.command(X=0.5, M=1.0, N=-1.0)
@@ -103,10 +130,59 @@ def test_fins_serve_the_axis_they_act_on(p4):
         make_maneuver('turn_in_place', p)
 
 
-def test_builtins_run_on_the_three_jet(p3):
-    for name in BUILTIN:
-        m = make_maneuver(name, p3)
-        assert m.actuators == ['pump_a', 'pump_b', 'pump_c']
+def _elevation_deg(tr):
+    """Angle of the nose above the horizontal, from the true quaternion: (R e_x)_z."""
+    return np.degrees(np.arcsin(np.clip(2 * (tr['qx'] * tr['qz'] - tr['qw'] * tr['qy']),
+                                         -1, 1)))
+
+
+@pytest.mark.parametrize('vehicle', ['p3', 'p4'])
+@pytest.mark.parametrize('name', sorted(BUILTIN))
+def test_each_builtin_does_what_it_is_for_on_the_plant(request, vehicle, name):
+    """Each built-in flown open loop on the plant (the 3-jet, whose jet roles come from the
+    geometry alone, and the 4-jet): the motion its trial is meant to produce."""
+    from lancelet_ros.trials.runner import run_trial
+    p = request.getfixturevalue(vehicle)
+    m = make_maneuver(name, p)
+    assert m.actuators == list(p.actuators)
+    r = run_trial(p, m, seed=0)
+    tr = r.truth
+    t, u, depth = tr['t'], tr['u'], tr['depth']
+    phases = [ph for _, ph in m.phases]
+    if name == 'surge':
+        # all jets forward get it going, reverse thrust brakes it to a stop, then it coasts
+        assert phases == ['rest', 'accelerate', 'decelerate', 'coast']
+        assert u.max() > 0.4 and abs(u[-1]) < 0.05 * u.max()
+    elif name == 'turn_in_place':
+        # 180 degrees on the spot: no forward speed, no drift, held at the end
+        turn = np.degrees(np.unwrap(tr['yaw']))
+        assert abs(abs(turn[-1] - turn[0]) - 180.0) < 15.0
+        assert np.max(np.abs(u)) < 0.1
+        assert math.hypot(tr['x'][-1], tr['y'][-1]) < p.hull.length
+        assert phases[-1] == 'hold' and abs(tr['r'][-1]) < 0.05
+    elif name == 'pitch_in_place':
+        # nose up to vertical, then a vertical climb to the surface, where it stops
+        assert _elevation_deg(tr).max() > 80.0
+        assert phases == ['pitch_up', 'climb', 'surfaced'] and m.done
+        assert depth[-1] < 0.1 and depth[0] - depth[-1] > 1.5
+        # in place: it goes up further than it goes forward (the 3-jet's free surge force
+        # while pitching moves it about a metre)
+        assert math.hypot(tr['x'][-1], tr['y'][-1]) < depth[0] - depth[-1]
+    elif name == 'dive':
+        # nose down under thrust to 1.5 m below the start, held there until thrust is cut
+        hold = (t > 0.45 * m.duration) & (t < 0.8 * m.duration)
+        assert np.mean(depth[hold]) - depth[0] == pytest.approx(m.depth_change, abs=0.3)
+        assert np.degrees(tr['pitch']).max() > 20.0
+        assert 'hold' in phases and phases[-1] == 'stop'
+    elif name == 'zigzag':
+        # identification: yaw both ways several times, pitch moved, and the surge speed
+        # following the four levels (0.03, 0.06, 0.02, 0.05 of the surge reach, finless)
+        r_big = tr['r'][np.abs(tr['r']) > 0.02]
+        assert np.sum(np.diff(np.sign(r_big)) != 0) >= 4
+        assert np.degrees(np.std(tr['pitch'])) > 2.0
+        q = m.duration / 4
+        mean_u = [np.mean(u[(t > (k + 0.5) * q) & (t < (k + 1) * q)]) for k in range(4)]
+        assert mean_u[1] > mean_u[3] > mean_u[0] > mean_u[2] > 0.1, mean_u
 
 
 def test_unknown_maneuver_lists_builtins(p4):
@@ -164,7 +240,7 @@ def test_remus_fin_roles_turn_and_pitch_the_right_way():
     port (yaw grows), +M pitches the nose down (pitch grows, FLU)."""
     from lancelet_ros.trials.runner import run_trial
     p = load_vehicle('remus100')
-    al = Allocator(p)
+    al = Authority(p)
     for kw, col in (({'N': 0.5}, 'yaw'), ({'N': -0.5}, 'yaw'), ({'M': 0.5}, 'pitch'),
                     ({'M': -0.5}, 'pitch')):
         u = al.command(X=0.8, **kw)
@@ -175,11 +251,3 @@ def test_remus_fin_roles_turn_and_pitch_the_right_way():
         sign = np.sign(next(iter(kw.values())))
         # FLU: yaw rate is r; pitch angle grows with q at zero roll
         assert np.sign(np.mean(rate[len(rate) // 2:])) == sign, (kw, np.mean(rate))
-
-
-def test_turn_in_place_on_three_jets(p3):
-    from lancelet_ros.trials.runner import run_trial
-    r = run_trial(p3, 'turn_in_place', seed=0)
-    turn = np.degrees(np.unwrap(r.truth['yaw']))
-    assert abs(abs(turn[-1] - turn[0]) - 180.0) < 15.0
-    assert math.hypot(r.truth['x'][-1], r.truth['y'][-1]) < p3.hull.length

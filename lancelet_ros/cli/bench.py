@@ -11,19 +11,16 @@ BENCHMARKS = {
     'stack': 'stack',
     'control': 'control',
     'identify': 'identify',
+    'gap': 'gap',
 }
 
 
 def add_arguments(parser):
     sub = parser.add_subparsers(dest='benchmark', required=True)
     for name, module in BENCHMARKS.items():
-        try:
-            mod = importlib.import_module(f'lancelet_ros.bench.{module}')
-        except ModuleNotFoundError as e:
-            if e.name != f'lancelet_ros.bench.{module}':
-                raise
-            continue
-        p = sub.add_parser(name, help=(mod.__doc__ or '').strip().splitlines()[0:1])
+        mod = importlib.import_module(f'lancelet_ros.bench.{module}')
+        doc = (mod.__doc__ or '').strip()
+        p = sub.add_parser(name, help=doc.splitlines()[0] if doc else None)
         p.add_argument('--json', metavar='OUT', help='also write the figures to this file')
         mod.add_arguments(p)
         p.set_defaults(bench_run=mod.run)

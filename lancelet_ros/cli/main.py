@@ -4,6 +4,10 @@ import importlib
 import os
 import sys
 
+from lancelet_ros.errors import CommandError, InputError
+
+__all__ = ['CommandError', 'build_parser', 'main']
+
 # subcommand -> module in lancelet_ros.cli; each module has add_arguments(parser) and run(args)
 SUBCOMMANDS = {
     'model': 'model',
@@ -20,20 +24,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog='lancelet', description='Lancelet micro AUV: model, trials, stack, sim-to-real gap.')
     sub = parser.add_subparsers(dest='command', required=True)
     for name, module in SUBCOMMANDS.items():
-        try:
-            mod = importlib.import_module(f'lancelet_ros.cli.{module}')
-        except ModuleNotFoundError as e:
-            if e.name != f'lancelet_ros.cli.{module}':
-                raise
-            continue  # a subcommand whose step has not landed yet
+        mod = importlib.import_module(f'lancelet_ros.cli.{module}')
         p = sub.add_parser(name, help=mod.__doc__.strip().splitlines()[0] if mod.__doc__ else '')
         mod.add_arguments(p)
         p.set_defaults(run=mod.run)
     return parser
-
-
-class CommandError(Exception):
-    """A user error: printed as one line, exit status 2, no traceback."""
 
 
 def main(argv=None) -> int:
@@ -42,7 +37,9 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args) or 0
-    except (CommandError, ValueError, FileNotFoundError) as e:
+    except (InputError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
+        # the project's own errors (CommandError among them) and a path that cannot be read
+        # or written name what is wrong: one line. Anything else is a bug: its traceback.
         print(f'lancelet {args.command}: error: {e}', file=sys.stderr)
         return 2
 

@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import json
 
+from lancelet_ros.errors import CommandError
 from lancelet_ros.model.added_mass import added_mass
 from lancelet_ros.model.derivatives import KEYS, PRESTERO_REMUS100, UNITS, derivative_table
 from lancelet_ros.model.hydrodynamics import water_model
@@ -31,7 +32,7 @@ def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
     """
     params = load_vehicle(vehicle)
     if speed is not None and not speed > 0:
-        raise ValueError(f'--speed must be > 0 m/s, got {speed}')
+        raise CommandError(f'--speed must be > 0 m/s, got {speed}')
     model = water_model(params, trim_speed=speed)
     table = derivative_table(model, speed)
     doc = {

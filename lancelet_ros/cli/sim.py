@@ -149,33 +149,35 @@ class _Watch:
 
 def _check_inputs(args):
     from lancelet_ros.control.mission import load_mission
+    from lancelet_ros.errors import CommandError, InputError
+    from lancelet_ros.gap.effects import parse_effects
     from lancelet_ros.model.params import load_vehicle
     from lancelet_ros.paths import vehicle_path
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ValueError(f'--duration must be a positive number of seconds, got {args.duration}')
+        raise CommandError(f'--duration must be a positive number of seconds, '
+                           f'got {args.duration}')
     if args.seed < 0:
-        raise ValueError(f'--seed must be >= 0, got {args.seed}')
+        raise CommandError(f'--seed must be >= 0, got {args.seed}')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise ValueError(f'--domain-id must be in [0, 232], got {args.domain_id}')
+        raise CommandError(f'--domain-id must be in [0, 232], got {args.domain_id}')
     try:
         vpath = vehicle_path(args.vehicle)
         params = load_vehicle(vpath)
-    except (OSError, ValueError) as e:
-        raise ValueError(f'--vehicle {args.vehicle}: {e}') from None
+    except (OSError, InputError) as e:
+        raise CommandError(f'--vehicle {args.vehicle}: {e}') from None
     try:
         mission = load_mission(args.mission, params=params)
-    except (OSError, ValueError) as e:
-        raise ValueError(f'--mission {args.mission}: {e}') from None
-    from lancelet_ros.gap.effects import parse_effects
+    except (OSError, InputError) as e:
+        raise CommandError(f'--mission {args.mission}: {e}') from None
     try:
         effects = parse_effects(args.inject, params)
-    except ValueError as e:
-        raise ValueError(f'--inject: {e}') from None
+    except InputError as e:
+        raise CommandError(f'--inject: {e}') from None
     sensor = [str(e) for e in effects if e.is_sensor]
     if sensor:
-        raise ValueError(f'--inject {", ".join(sensor)}: the node stack takes plant effects '
-                         'only (the sensor board has no channel faults); use lancelet trial')
+        raise CommandError(f'--inject {", ".join(sensor)}: the node stack takes plant effects '
+                           'only (the sensor board has no channel faults); use lancelet trial')
     return vpath, params, mission
 
 
@@ -217,6 +219,8 @@ def _run(args) -> int:
                                 'main_control_node': {
                                 'diagnostics_period': CONTROL_DIAG_PERIOD}})
         t0_ns = stack.plant.now_ns
+        # trial.csv's grid is the control period: main control's `rate` parameter
+        period = 1.0 / float(stack.main_control.get_parameter('rate').value)
         watch = _Watch(graph, stack, t0_ns, duration, args.quiet)
         if not args.quiet:
             print(f'lancelet sim: {params.name}, mission {mission.name} (up to {length:.0f} s), '
@@ -240,7 +244,7 @@ def _run(args) -> int:
             stack.close()
         graph.shutdown()
     summary = write_outputs(out, mcap_path, params, mission, args, stats, watch, can_stats,
-                            t0_ns, stopped, error)
+                            t0_ns, period, stopped, error)
     if not args.quiet:
         m = summary['mission']
         print(f'lancelet sim: mission {m["result"]} at {summary["sim_s"]:.1f} s, RTF '
@@ -272,13 +276,14 @@ def _topic_counts(mcap_path: str) -> dict:
 
 
 def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch, can_stats,
-                  t0_ns: int, stopped: str | None = None, error: str | None = None) -> dict:
-    """trial.csv, truth.csv, summary.json and plots.png from the finished recording.
+                  t0_ns: int, period: float, stopped: str | None = None,
+                  error: str | None = None) -> dict:
+    """trial.csv, truth.csv, summary.json and plots.png from the finished recording, the CSVs
+    on the grid of `period` (s, the control period).
 
     `stopped` overrides `stats.stopped_by` (a SIGINT outside the run, an error); `error` is
     the message of the error that ended the run."""
     from lancelet_ros.trials.trial_csv import write_csv
-    period = 1.0 / 50.0
     jets = [th.name for th in params.thrusters]
     a = recorded_arrays(mcap_path, t0_ns, jets)
     trial, truth, notes = trial_and_truth(a, params, args.seed, period)

@@ -7,12 +7,13 @@ surface vertically), `dive` (pitch down under thrust to a depth, then hold it) a
 (identification: surge level steps, a 20/20 yaw zigzag and a multisine pitch reference).
 A user manoeuvre is a YAML file of timed commands (`UserManeuver`, config/maneuvers/).
 
-Jet roles come from the thruster layout, never from names: `Allocator` takes the allocation
-matrix B = [d_i; r_i x d_i] of the nominal vehicle and finds the thrust pattern that makes a
-pure surge force X, pitch moment M or yaw moment N (least squares, then scaled to the curves'
-limits), so the 3-jet, the 4-jet and REMUS (propeller for X, elevator and rudder fins for M and
-N) run the same scripts. Scripts speak in fractions of authority in [-1, 1] per axis; the
-inverse thruster curve turns thrust into duty.
+Jet roles come from the thruster layout, never from names: `Authority` turns fractions of
+authority in [-1, 1] on the surge force X, pitch moment M and yaw moment N into a wrench
+(each fraction times what that axis reaches on its own, `JetAllocator.pure_capacity`) and
+hands it to the main loop's bounded allocator (control/allocation.py: moments first, thrust
+within each jet's curve, duty through the inverse curve), so the 3-jet, the 4-jet and REMUS
+(propeller for X, elevator and rudder fins for M and N) run the same scripts.
+The scripts see the state through `control.setpoint.Estimate`, as the main loop does.
 
 Sign conventions (FLU body, ENU earth, ZYX Euler): positive M pitches the nose DOWN and
 positive pitch is nose down; positive N and positive yaw turn the nose to port (left).
@@ -21,14 +22,14 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 
 import numpy as np
 
+from lancelet_ros.control.allocation import JetAllocator, default_weights
+from lancelet_ros.control.setpoint import Estimate
 from lancelet_ros.errors import InputError
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams
-from lancelet_ros.model.thrusters import ThrusterSet, allocation_matrix
 
 AXES = {'X': 0, 'M': 4, 'N': 5}     # rows of tau = [X, Y, Z, K, M, N]
 
@@ -37,58 +38,21 @@ class ManeuverError(InputError):
     """A manoeuvre that cannot run on this vehicle or a bad manoeuvre file (names the key)."""
 
 
-# ---- what a manoeuvre sees ------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Estimate:
-    """The state a manoeuvre may look at: depth (m, down), q body->ENU, rpy (rad, ZYX),
-    nu = [u, v, w, p, q, r] (m/s, rad/s, body)."""
-    t: float
-    depth: float
-    q: np.ndarray
-    rpy: np.ndarray
-    nu: np.ndarray
-
-    @classmethod
-    def from_state(cls, t: float, x: np.ndarray) -> Estimate:
-        """From a plant state x (model API layout); used as the stand-in measured state."""
-        x = np.asarray(x, dtype=float)
-        q = x[3:7] / math.sqrt(float(x[3:7] @ x[3:7]))
-        w, qx, qy, qz = (float(c) for c in q)
-        # ZYX Euler as in model.quaternion.to_euler, in scalar maths (called every tick)
-        rpy = np.array([math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
-                        math.asin(max(-1.0, min(1.0, 2 * (w * qy - qx * qz)))),
-                        math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))])
-        return cls(t=float(t), depth=float(-x[2]), q=q, rpy=rpy, nu=x[7:13].copy())
-
-    @property
-    def yaw(self) -> float:
-        return float(self.rpy[2])
-
-    @property
-    def pitch(self) -> float:
-        return float(self.rpy[1])
-
-    @property
-    def depth_rate(self) -> float:
-        """d(depth)/dt, m/s, positive going down: -(R v_body)_z."""
-        return -float(Q.rotate(self.q, self.nu[:3])[2])
-
-    @property
-    def elevation(self) -> float:
-        """Angle of the nose above the horizontal, rad (+pi/2: pointing straight up)."""
-        w, x, y, z = (float(c) for c in self.q)
-        return math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))   # (R e_x)_z
-
-
 # ---- allocation from the layout -------------------------------------------------------------
 
-class Allocator:
-    """Fractions of authority (X, M, N in [-1, 1]) -> actuator commands, from the geometry.
+class Authority:
+    """Fractions of authority (X, M, N in [-1, 1]) -> actuator commands (duty, fin rad).
 
-    Thrusters: for each axis the least-squares thrust pattern pinv(B_XMN) e_axis, scaled until
-    one thruster reaches its curve's end (forward or reverse, whichever binds); moments take
-    priority, and X is added only as far as the thrusters stay within their limits.
+    Thrusters: the fraction of an axis times its reach makes the wrench, which the bounded
+    allocator of control/allocation.py turns into thrust and duty (zero inflow). An axis's
+    reach is the largest pure value the allocator makes before a jet reaches the end of its
+    curve (its least-squares thrust pattern scaled up: what the scripts' gains were tuned on);
+    past it, with several axes at once, the allocator gives up what it must. With no surge
+    asked for, the surge force is held as firmly as the moments (a turn in place stays in
+    place, as in MainControl); otherwise the moments come first and X gets what is left.
+    `free_X` scales the moments to what they reach when the surge force is let go
+    (`JetAllocator.pure_capacity` with X free: each jet at its own curve's end, forward thrust
+    being stronger than reverse) and lets them make one.
     Fins: a deflection about the span axis turns the lift toward (sign * span) x e_x at the
     fin's position; each fin actuator serves the moment axis it acts on most, with full
     authority at its max deflection.
@@ -98,30 +62,25 @@ class Allocator:
         self.params = params
         self.actuators = list(params.actuators)
         self.n_thr = len(params.thrusters)
-        self.thrusters = ThrusterSet(params)
-        B = allocation_matrix(params.thrusters)
-        self.B = B
-        rows = [AXES[a] for a in ('X', 'M', 'N')]
-        self._pinv = np.linalg.pinv(B[rows]) if self.n_thr else np.zeros((0, 3))
-        v2 = [(params.environment.supply_voltage / t.nominal_voltage) ** 2
-              for t in params.thrusters]
-        self.T_max = np.array([t.curve_forward[-1, 1] * t.gain * s
-                               for t, s in zip(params.thrusters, v2)])
-        self.T_min = -np.array([t.curve_reverse[-1, 1] * t.gain * s
-                                for t, s in zip(params.thrusters, v2)])
-        # unit patterns and what each axis can reach with thrust alone
-        self.pattern, self.capacity = {}, {}
-        for j, axis in enumerate(('X', 'M', 'N')):
-            e = np.zeros(3)
-            e[j] = 1.0
-            T = self._pinv @ e
-            T[np.abs(T) < 1e-9 * max(np.max(np.abs(T), initial=0.0), 1e-300)] = 0.0
-            achieved = (B[rows] @ T)[j] if self.n_thr else 0.0
-            if abs(achieved) < 1e-9 or np.max(np.abs(T), initial=0.0) < 1e-12:
-                self.pattern[axis], self.capacity[axis] = np.zeros(self.n_thr), (0.0, 0.0)
-                continue
-            self.pattern[axis] = T
-            self.capacity[axis] = (self._reach(T), self._reach(-T))   # (+, -) in N or N m
+        zero = {axis: (0.0, 0.0) for axis in AXES}
+        self.capacity, self.capacity_free_X = dict(zero), dict(zero)   # (+, -) in N or N m
+        if self.n_thr:
+            # the scripts steer X, M and N: Y, Z and K (a propeller's reaction torque) weigh
+            # nothing, so they neither cost thrust nor hold the capacities at zero
+            w = default_weights(JetAllocator(params).B)
+            w[1:4] = 0.0
+            self.jets = JetAllocator(params, weights=w)              # moments first
+            w_in_place, w_free = w.copy(), w.copy()
+            w_in_place[0] = w[4:].max()
+            self.jets_in_place = JetAllocator(params, weights=w_in_place)   # surge held too
+            w_free[0] = 0.0
+            free = JetAllocator(params, weights=w_free).pure_capacity()     # surge let go
+            for axis, dof in AXES.items():
+                self.capacity[axis] = self._linear_reach(dof)
+                lo, hi = free.get(dof, (0.0, 0.0))
+                self.capacity_free_X[axis] = (hi, -lo)
+            self.B = self.jets.B
+            self.thrusters = self.jets.thrusters
         # fins: moment per rad of input (direction only), and the axis each serves
         self.fins = []
         for k, name in enumerate(self.actuators[self.n_thr:]):
@@ -139,19 +98,27 @@ class Allocator:
                 continue
             self.fins.append((self.n_thr + k, axis, sign, max_def))
 
-    def _reach(self, T: np.ndarray) -> float:
-        """Largest s >= 0 with T_min <= s T <= T_max."""
-        s = math.inf
-        for Ti, lo, hi in zip(T, self.T_min, self.T_max):
-            if Ti > 1e-12:
-                s = min(s, hi / Ti)
-            elif Ti < -1e-12:
-                s = min(s, lo / Ti)
-        return 0.0 if s is math.inf else s
+    def _linear_reach(self, dof: int) -> tuple[float, float]:
+        """(+, -) reach of a DOF before a jet is on a bound: the allocator's thrust for a small
+        pure request (inside the box, so its unconstrained least-squares answer), scaled."""
+        if dof not in self.jets.dofs:
+            return (0.0, 0.0)
+        lo, hi = self.jets.thrust_bounds(0.0)
+        tau = np.zeros(6)
+        tau[dof] = 1e-6
+        T = self.jets.allocator.allocate(tau, lo, hi).thrust / 1e-6
+        self.jets.reset()
+        T[np.abs(T) < 1e-9 * max(float(np.max(np.abs(T))), 1e-300)] = 0.0
+        reach = []
+        for P in (T, -T):
+            with np.errstate(divide='ignore'):
+                s = np.where(P > 0, hi / P, np.where(P < 0, lo / P, np.inf))
+            reach.append(float(np.min(s)) if np.any(P != 0) else 0.0)
+        return reach[0], reach[1]
 
     def can(self, axis: str) -> bool:
         """Whether the vehicle has authority on this axis at zero forward speed (thrust)."""
-        return max(self.capacity[axis]) > 0.0
+        return max(self.capacity[axis]) > 1e-9
 
     def has_fins(self, axis: str) -> bool:
         return any(f[1] == axis for f in self.fins)
@@ -160,42 +127,22 @@ class Allocator:
                 free_X: bool = False) -> np.ndarray:
         """Actuator commands (duty for thrusters, rad for fins) for fractions of authority.
 
-        `free_X`: the moments may make a net surge force, so each thruster of the moment
-        pattern may run to its own limit (forward thrust is stronger than reverse); used where
-        the largest moment matters more than standing still (pitching up against the CG).
+        `free_X`: the moments may make a net surge force, so they reach further (used where
+        the largest moment matters more than standing still: pitching up against the CG).
         """
         X, M, N = (max(-1.0, min(1.0, float(v))) for v in (X, M, N))
         u = np.zeros(len(self.actuators))
         if self.n_thr:
-            T = np.zeros(self.n_thr)
-            for axis, frac in (('M', M), ('N', N)):
-                P = frac * self.pattern[axis]
-                if free_X and np.any(P):
-                    big = np.max(np.abs(P))
-                    T += np.where(P > 0, self.T_max, -self.T_min) * P / big * abs(frac)
-                else:
-                    T += P * self.capacity[axis][0 if frac >= 0 else 1]
-            # moments first: if both together exceed a limit, scale them down together
-            s = self._headroom(np.zeros(self.n_thr), T)
-            T = T * min(1.0, s)
-            if X != 0.0:
-                cap = self.capacity['X'][0 if X > 0 else 1]
-                dT = X * cap * self.pattern['X'] if X > 0 else -X * cap * -self.pattern['X']
-                T = T + min(1.0, self._headroom(T, dT)) * dT
-            u[:self.n_thr] = self.thrusters.duty_for_thrust(T, u_in=0.0)
+            moments = self.capacity_free_X if free_X else self.capacity
+            tau = np.zeros(6)
+            tau[0] = X * self.capacity['X'][0 if X >= 0 else 1]
+            tau[4] = M * moments['M'][0 if M >= 0 else 1]
+            tau[5] = N * moments['N'][0 if N >= 0 else 1]
+            jets = self.jets_in_place if X == 0.0 and not free_X else self.jets
+            u[:self.n_thr], _ = jets.allocate(tau)
         for idx, axis, sign, max_def in self.fins:
             u[idx] = sign * max_def * (M if axis == 'M' else N)
         return u
-
-    def _headroom(self, T0: np.ndarray, dT: np.ndarray) -> float:
-        """Largest a >= 0 with T_min <= T0 + a dT <= T_max (T0 assumed within)."""
-        a = math.inf
-        for t0, d, lo, hi in zip(T0, dT, self.T_min, self.T_max):
-            if d > 1e-12:
-                a = min(a, (hi - t0) / d)
-            elif d < -1e-12:
-                a = min(a, (lo - t0) / d)
-        return max(a, 0.0)
 
 
 # ---- manoeuvres -----------------------------------------------------------------------------
@@ -231,11 +178,11 @@ class Maneuver:
 
 
 class _Scripted(Maneuver):
-    """A manoeuvre written in fractions of authority on X, M, N through an Allocator."""
+    """A manoeuvre written in fractions of authority on X, M, N through an Authority."""
     needs: tuple[str, ...] = ()        # axes that need thrust authority at zero speed
 
     def __init__(self, params: VehicleParams, duration: float | None = None):
-        self.alloc = Allocator(params)
+        self.alloc = Authority(params)
         for axis in self.needs:
             if not self.alloc.can(axis):
                 raise ManeuverError(
@@ -258,12 +205,12 @@ class _Scripted(Maneuver):
         """(M, N) fractions of PDs holding pitch and heading (a finless hull is directionally
         unstable under way, so even the open-loop trials keep the attitude)."""
         e_yaw = (yaw_ref - est.yaw + math.pi) % (2 * math.pi) - math.pi
-        return (self._pitch_to(est, pitch_ref), 2.0 * e_yaw - 2.0 * est.nu[5])
+        return (self._pitch_to(est, pitch_ref), 2.0 * e_yaw - 2.0 * est.omega[2])
 
     def _pitch_to(self, est: Estimate, pitch_ref: float, kp: float = 3.0,
                   kd: float = 1.5) -> float:
         """M fraction of a PD on ZYX pitch (for |pitch| well below 90 degrees)."""
-        return kp * (pitch_ref - est.pitch) - kd * est.nu[4]
+        return kp * (pitch_ref - est.pitch) - kd * est.omega[1]
 
 
 class Surge(_Scripted):
@@ -293,7 +240,7 @@ class Surge(_Scripted):
         if t < t_brake:
             self._enter(t, 'accelerate')
             return self._u(X=self._level(*self.levels), M=M, N=N)
-        if self.phase in ('accelerate', 'decelerate') and est.nu[0] > 0.03:
+        if self.phase in ('accelerate', 'decelerate') and est.speed > 0.03:
             self._enter(t, 'decelerate')
             return self._u(X=-self._level(*self.levels), M=M, N=N)
         self._enter(t, 'coast')
@@ -322,7 +269,7 @@ class TurnInPlace(_Scripted):
         self._turned += (est.yaw - self._last + math.pi) % (2 * math.pi) - math.pi
         self._last = est.yaw
         err = self.angle - self._turned
-        r = est.nu[5]
+        r = est.omega[2]
         if self.phase != 'hold' and abs(err) < math.radians(3.0) and abs(r) < 0.05:
             self._enter(t, 'hold')
         elif self.phase not in ('turn', 'hold'):
@@ -348,8 +295,8 @@ class PitchInPlace(_Scripted):
         """
         up_b = Q.rotate_inverse(est.q, [0.0, 0.0, 1.0])
         err = np.cross([1.0, 0.0, 0.0], up_b)          # body axis of the needed rotation
-        return (self.kp * err[1] - self.kd * est.nu[4],
-                self.kp * err[2] - self.kd * est.nu[5])
+        return (self.kp * err[1] - self.kd * est.omega[1],
+                self.kp * err[2] - self.kd * est.omega[2])
 
     def reset(self) -> None:
         super().reset()
@@ -406,7 +353,7 @@ class Dive(_Scripted):
 
 
 class Zigzag(_Scripted):
-    """Identification run: surge level steps, a 20/20 yaw zigzag (full yaw authority reversed
+    """Identification run: surge level steps, a 20/20 yaw zigzag (a fixed yaw moment reversed
     each time the heading passes +-20 degrees from the start) and a three-tone multisine pitch
     reference (+-12 degrees) tracked by a PD, plus a small pitch-moment dither."""
     name = 'zigzag'

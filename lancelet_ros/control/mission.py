@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -355,13 +355,9 @@ class MissionRunner:
         seg = segs[self.index]
         elapsed = now - self._t0
         if seg.kind == 'maneuver':
-            from lancelet_ros.control.maneuvers import Estimate as ManeuverEstimate
-            from lancelet_ros.model import quaternion as quat
-            u = est.speed if speed is None or not math.isfinite(speed) else float(speed)
-            nu = np.array([u, 0.0, 0.0, *est.omega])
-            m_est = ManeuverEstimate(t=now, depth=est.depth, q=est.q, rpy=quat.to_euler(est.q),
-                                     nu=nu)
-            duty = np.asarray(self._maneuver(elapsed, m_est), dtype=float)
+            if speed is not None and math.isfinite(speed):
+                est = replace(est, speed=float(speed))
+            duty = np.asarray(self._maneuver(elapsed, est), dtype=float)
             return MissionStep('maneuver', None, duty, seg.name, self.index, elapsed, self.note)
         return MissionStep('setpoint', self._setpoint, None, seg.name, self.index, elapsed,
                            self.note)

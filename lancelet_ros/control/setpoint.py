@@ -107,6 +107,29 @@ class Estimate:
             bad.append('omega')
         return bad
 
+    @property
+    def rpy(self) -> np.ndarray:
+        """ZYX Euler angles (roll, pitch, yaw), rad, from R (as model.quaternion.to_euler)."""
+        R = self.R
+        return np.array([math.atan2(R[2, 1], R[2, 2]),
+                         math.asin(max(-1.0, min(1.0, -R[2, 0]))),
+                         math.atan2(R[1, 0], R[0, 0])])
+
+    @property
+    def yaw(self) -> float:
+        """ZYX yaw, rad: the ENU heading of the body x axis (undefined when it is vertical)."""
+        return math.atan2(self.R[1, 0], self.R[0, 0])
+
+    @property
+    def pitch(self) -> float:
+        """ZYX pitch, rad, positive nose down (for |pitch| well below 90 degrees)."""
+        return math.asin(max(-1.0, min(1.0, -self.R[2, 0])))
+
+    @property
+    def elevation(self) -> float:
+        """Angle of the nose above the horizontal, rad (+pi/2: pointing straight up)."""
+        return math.asin(max(-1.0, min(1.0, self.R[2, 0])))          # (R e_x)_z
+
     @classmethod
     def from_state(cls, x: np.ndarray, stamp: float) -> Estimate:
         """Truth as an estimate, from the plant state x of model/vehicle.py (still water)."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from lancelet_ros.model import quaternion as Q
-from lancelet_ros.sensors.noise import spec_number
+from lancelet_ros.sensors.noise import SensorSpecError, spec_number
 
 
 class AttitudeSensor:
@@ -17,7 +17,7 @@ class AttitudeSensor:
 
     def __init__(self, name: str, spec: dict, rng: np.random.Generator):
         if not isinstance(spec, dict):
-            raise ValueError(f'sensor spec {name}: must be a mapping')  # noqa: TRY004 (a config error)
+            raise SensorSpecError(f'sensor spec {name}: must be a mapping')
         self.name = name
         self.rate = spec_number(spec, 'rate', name, lo=0.0, lo_open=True)    # Hz
         self.noise_std = spec_number(spec, 'noise', name)                   # rad

@@ -18,6 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
+
+
+class SensorSpecError(InputError):
+    """A bad `sensors:` entry of a vehicle file; the message names the key and the value."""
+
 
 def _name(where: str, key: str) -> str:
     return f'{where}.{key}' if where else key
@@ -25,20 +31,20 @@ def _name(where: str, key: str) -> str:
 
 def spec_number(spec: dict, key: str, where: str, default: Any = ..., *, lo: float = 0.0,
                 lo_open: bool = False) -> float:
-    """A finite number >= lo (or > lo); ValueError naming `where.key` otherwise."""
+    """A finite number >= lo (or > lo); SensorSpecError naming `where.key` otherwise."""
     if key not in spec or spec[key] is None:
         if default is ...:
-            raise ValueError(f'sensor spec {_name(where, key)}: missing key')
+            raise SensorSpecError(f'sensor spec {_name(where, key)}: missing key')
         return default
     try:
         v = float(spec[key])
     except (TypeError, ValueError):
-        raise ValueError(f'sensor spec {_name(where, key)}: must be a number, '
-                         f'got {spec[key]!r}') from None
+        raise SensorSpecError(f'sensor spec {_name(where, key)}: must be a number, '
+                              f'got {spec[key]!r}') from None
     if not math.isfinite(v) or v < lo or (lo_open and v == lo):
         rel = '>' if lo_open else '>='
-        raise ValueError(f'sensor spec {_name(where, key)}: must be finite and {rel} {lo}, '
-                         f'got {spec[key]!r}')
+        raise SensorSpecError(f'sensor spec {_name(where, key)}: must be finite and {rel} {lo}, '
+                              f'got {spec[key]!r}')
     return v
 
 
@@ -46,20 +52,21 @@ def spec_vector(spec: dict, key: str, where: str, dim: int, default: Any = ...) 
     """A scalar (broadcast) or a list of `dim` finite numbers."""
     if key not in spec or spec[key] is None:
         if default is ...:
-            raise ValueError(f'sensor spec {_name(where, key)}: missing key')
+            raise SensorSpecError(f'sensor spec {_name(where, key)}: missing key')
         return np.broadcast_to(np.asarray(default, dtype=float), (dim,)).copy()
     try:
         v = np.asarray(spec[key], dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f'sensor spec {_name(where, key)}: must be numbers, '
-                         f'got {spec[key]!r}') from None
+        raise SensorSpecError(f'sensor spec {_name(where, key)}: must be numbers, '
+                              f'got {spec[key]!r}') from None
     if v.ndim == 0:
         v = np.full(dim, float(v))
     if v.shape != (dim,):
-        raise ValueError(f'sensor spec {_name(where, key)}: must have {dim} values, '
-                         f'got shape {v.shape}')
+        raise SensorSpecError(f'sensor spec {_name(where, key)}: must have {dim} values, '
+                              f'got shape {v.shape}')
     if not np.all(np.isfinite(v)):
-        raise ValueError(f'sensor spec {_name(where, key)}: must be finite, got {spec[key]!r}')
+        raise SensorSpecError(f'sensor spec {_name(where, key)}: must be finite, '
+                              f'got {spec[key]!r}')
     return v
 
 
@@ -68,8 +75,8 @@ class NoiseModel:
 
     def __init__(self, spec: dict, dim: int, rng: np.random.Generator, where: str = ''):
         if not isinstance(spec, dict):
-            raise ValueError(f'sensor spec {where or "<sensor>"}: must be a mapping, '  # noqa: TRY004 (a config error)
-                             f'got {type(spec).__name__}')
+            raise SensorSpecError(f'sensor spec {where or "<sensor>"}: must be a mapping, '
+                                  f'got {type(spec).__name__}')
         self.dim = dim
         self.where = where
         self.rate = spec_number(spec, 'rate', where, lo=0.0, lo_open=True)         # Hz

@@ -23,7 +23,7 @@ import numpy as np
 
 from lancelet_ros.sensors.attitude import AttitudeSensor
 from lancelet_ros.sensors.imu import Accelerometer, Gyro, Magnetometer
-from lancelet_ros.sensors.noise import spec_number, spec_vector
+from lancelet_ros.sensors.noise import SensorSpecError, spec_number, spec_vector
 from lancelet_ros.sensors.pressure import PitotPort, StaticPort
 
 # fixed order: each name owns one child stream of the suite's Generator whatever else is present
@@ -99,7 +99,7 @@ def _section(obj: Any, name: str) -> dict:
         return obj
     if hasattr(obj, '__dataclass_fields__'):
         return {k: getattr(obj, k) for k in obj.__dataclass_fields__}
-    raise ValueError(f'{name}: must be a mapping, got {type(obj).__name__}')
+    raise SensorSpecError(f'{name}: must be a mapping, got {type(obj).__name__}')
 
 
 def as_generator(rng: np.random.Generator | int | None) -> np.random.Generator:
@@ -130,8 +130,8 @@ class SensorSuite:
         B = spec_vector(env, 'magnetic_field', 'environment', 3)
         unknown = sorted(set(sensors) - set(SENSOR_NAMES) - {'link_latency'})
         if unknown:
-            raise ValueError(f'sensor spec sensors.{unknown[0]}: unknown sensor '
-                             f'(known: {", ".join(SENSOR_NAMES)}, link_latency)')
+            raise SensorSpecError(f'sensor spec sensors.{unknown[0]}: unknown sensor '
+                                  f'(known: {", ".join(SENSOR_NAMES)}, link_latency)')
         latency = spec_number(sensors, 'link_latency', 'sensors', 0.0)
         streams = dict(zip(SENSOR_NAMES, as_generator(rng).spawn(len(SENSOR_NAMES))))
         build = {

@@ -23,7 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lancelet_ros.control.maneuvers import Estimate, Maneuver, make_maneuver
+from lancelet_ros.control.maneuvers import Maneuver, ManeuverError, make_maneuver
+from lancelet_ros.control.setpoint import Estimate
+from lancelet_ros.errors import InputError
 from lancelet_ros.gap.effects import (
     Effect,
     apply_to_channels,
@@ -35,6 +37,7 @@ from lancelet_ros.gap.effects import (
 )
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams, load_vehicle
+from lancelet_ros.sensors.noise import SensorSpecError
 from lancelet_ros.trials.trial_csv import (
     CMD_PREFIX,
     MEASURED_CHANNELS,
@@ -91,21 +94,21 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     man = maneuver if isinstance(maneuver, Maneuver) else make_maneuver(maneuver, nominal,
                                                                         duration)
     if man.actuators != list(nominal.actuators):
-        raise ValueError(f'{man.name}: built for actuators {man.actuators}, but '
-                         f'{nominal.name} has {list(nominal.actuators)}')
+        raise ManeuverError(f'{man.name}: built for actuators {man.actuators}, but '
+                            f'{nominal.name} has {list(nominal.actuators)}')
     if duration is not None and isinstance(maneuver, Maneuver):
         man.duration = float(duration)
     man.reset()
     for name, v in (('rate', rate), ('dt', dt), ('control_rate', control_rate)):
         if not (v > 0 and math.isfinite(v)):
-            raise ValueError(f'{name} must be positive, got {v}')
+            raise InputError(f'{name} must be positive, got {v}')
     sub = 1.0 / (control_rate * dt)
     if abs(sub - round(sub)) > 1e-6:
-        raise ValueError(f'dt = {dt} s must divide the control period 1/{control_rate} s')
+        raise InputError(f'dt = {dt} s must divide the control period 1/{control_rate} s')
     sub = round(sub)
     every = 1.0 / (rate * dt)
     if abs(every - round(every)) > 1e-6:
-        raise ValueError(f'--rate {rate} Hz: the log period must be a multiple of dt = {dt} s')
+        raise InputError(f'--rate {rate} Hz: the log period must be a multiple of dt = {dt} s')
     every = round(every)
 
     plant = Vehicle(truth_params)
@@ -117,10 +120,10 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     last = None
     for k in range(n_ticks):
         t = k * sub * dt
-        u = np.asarray(man(t, Estimate.from_state(t, x)), dtype=float)
+        u = np.asarray(man(t, Estimate.from_state(x, t)), dtype=float)
         if u.shape != (plant.n_u,) or not np.all(np.isfinite(u)):
-            raise ValueError(f'{man.name}: command at t = {t:.3f} s must be {plant.n_u} finite '
-                             f'values for {plant.actuators}, got {u}')
+            raise ManeuverError(f'{man.name}: command at t = {t:.3f} s must be {plant.n_u} '
+                                f'finite values for {plant.actuators}, got {u}')
         traj = plant.simulate(x, np.tile(u, (sub, 1)), dt)
         ts.append(traj.t[:-1] + t)
         xs.append(traj.x[:-1])
@@ -152,8 +155,8 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     ch['voltage'] = np.full(len(tg), truth_params.environment.supply_voltage)
     missing = [c for c in MEASURED_CHANNELS if c not in ch]
     if missing:
-        raise ValueError(f'{truth_params.source}: the sensors section gives no '
-                         f'{", ".join(missing)} channel(s)')
+        raise SensorSpecError(f'{truth_params.source}: the sensors section gives no '
+                              f'{", ".join(missing)} channel(s)')
     ch = apply_to_channels(tg, {c: ch[c] for c in MEASURED_CHANNELS}, sensor_effects(effects))
 
     trial = {'t': tg}
