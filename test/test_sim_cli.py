@@ -107,6 +107,75 @@ def test_csv_reads_back_in_the_trial_format(short_run):
     assert np.any(np.abs(log.commands) > 0.05)                  # the mission drives the jets
 
 
+def _recorded(path):
+    """{topic: [message]} of the topics the summary's errors come from, by mcap_ros2 alone."""
+    out = {}
+    for m in read_ros2_messages(str(path), topics=['/truth/odom', '/estimate/odom',
+                                                    '/imu/data', '/diagnostics']):
+        out.setdefault(m.channel.topic, []).append(m.ros_msg)
+    return out
+
+
+def _xyzw(o):
+    return [o.x, o.y, o.z, o.w]
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def test_summary_errors_are_the_recordings_errors(short_run):
+    """The summary's estimator and tracking errors against the same errors worked out here
+    from the recorded messages (truth and estimate paired by stamp, Euler angles by scipy): a
+    wrong sign or a wrong pairing changes them by far more than the tolerance."""
+    from scipy.spatial.transform import Rotation
+    s = json.loads((short_run / 'summary.json').read_text())
+    rec = _recorded(short_run / 'trial.mcap')
+    truth = {_stamp_ns(m): m for m in rec['/truth/odom']}
+    t0 = min(truth)
+    settle = s['estimator']['settle_s'] * 1e9
+    # estimator depth (m, down) against the true depth at the same stamps, after the settle
+    pairs = [(m, truth[_stamp_ns(m)]) for m in rec['/estimate/odom']
+             if _stamp_ns(m) in truth and _stamp_ns(m) - t0 >= settle]
+    e = [(-a.pose.pose.position.z) - (-b.pose.pose.position.z) for a, b in pairs]
+    assert len(e) > 300
+    assert s['estimator']['rms_depth_m'] == pytest.approx(_rms(e), rel=0.02, abs=1e-5)
+    assert s['estimator']['max_abs_depth_m'] == pytest.approx(np.max(np.abs(e)), abs=1e-5)
+    # attitude (imu/data) against the truth, ZYX, wrapped; the dive stays well off vertical
+    pairs = [(m, truth[_stamp_ns(m)]) for m in rec['/imu/data']
+             if _stamp_ns(m) in truth and _stamp_ns(m) - t0 >= settle]
+    est = Rotation.from_quat([_xyzw(a.orientation) for a, _ in pairs]).as_euler('ZYX')
+    tru = Rotation.from_quat([_xyzw(b.pose.pose.orientation) for _, b in pairs]).as_euler('ZYX')
+    assert np.degrees(np.max(np.abs(tru[:, 1]))) < 60.0
+    d = np.degrees((est - tru + np.pi) % (2 * np.pi) - np.pi)
+    for k, name in ((2, 'roll'), (1, 'pitch'), (0, 'yaw')):
+        assert s['estimator'][f'rms_{name}_deg'] == pytest.approx(_rms(d[:, k]), rel=0.02), name
+    # tracking: the loop's depth error is setpoint minus estimate, and the summary's true one
+    # setpoint minus the true depth (latest truth sample at each status): 6 s into the dive to
+    # 1 m from the surface, the vehicle is still above the setpoint, so both are positive
+    t_truth = np.array(sorted(truth))
+    z_true = np.array([-truth[k].pose.pose.position.z for k in t_truth])
+    setpoint, own, true, t = [], [], [], []
+    for arr in rec['/diagnostics']:
+        for st in arr.status:
+            kv = {x.key: x.value for x in st.values}
+            if st.name == 'main_control_node: control' and 'setpoint_depth' in kv:
+                t.append(_stamp_ns(arr))
+                k = np.searchsorted(t_truth, t[-1], side='right') - 1
+                setpoint.append(float(kv['setpoint_depth']))
+                own.append(float(kv['error_depth']))
+                true.append(setpoint[-1] - z_true[k])
+    assert set(setpoint) == {1.0} and len(own) == s['tracking']['all']['depth']['samples']
+    assert min(own) > 0.3 and min(true) > 0.3
+    settled = np.array(t) - t0 >= settle                  # once the estimate is near the truth
+    np.testing.assert_allclose(np.array(own)[settled], np.array(true)[settled], atol=0.02)
+    depth = s['tracking']['all']['depth']
+    assert depth['rms_m'] == pytest.approx(_rms(own), rel=1e-4)
+    assert depth['rms_true_m'] == pytest.approx(_rms(true), rel=1e-3)
+    assert depth['max_abs_true_m'] == pytest.approx(max(true), rel=1e-3)
+    assert s['tracking']['segments']['dive']['depth'] == depth
+
+
 def test_summary_has_the_keys(short_run):
     s = json.loads((short_run / 'summary.json').read_text())
     for k in SUMMARY_KEYS:
@@ -114,12 +183,28 @@ def test_summary_has_the_keys(short_run):
     assert s['mission']['name'] == 'default' and s['mission']['segments'][0]['segment'] == 'dive'
     assert s['stopped_by'] == 'duration' and s['sim_s'] == pytest.approx(6.0)
     assert s['rtf'] > 0
-    for k in ('rms_roll_deg', 'rms_pitch_deg', 'rms_yaw_deg', 'rms_depth_m'):
-        assert s['estimator'][k] is not None and s['estimator'][k] >= 0, k
-    assert 'depth' in s['tracking']['all']
     d = s['can']['motor_driver']
     assert d['tx_commands'] > 0.9 * 6.0 * 50.0 and d['rx_status'] > 0 and d['rx_malformed'] == 0
     assert s['can']['motor_board']['rx_commands'] >= d['tx_commands'] - 1
+
+
+def test_csv_grid_is_main_controls_rate_parameter(tmp_path, monkeypatch):
+    # main control at 25 Hz: trial.csv and truth.csv follow its period, not a fixed 50 Hz
+    import lancelet_ros.nodes.stack as stack_module
+    build = stack_module.build_stack
+
+    def build_at_25_hz(graph, **kw):
+        kw['overrides'] = dict(kw.get('overrides') or {})
+        kw['overrides']['main_control_node'] = dict(kw['overrides'].get('main_control_node',
+                                                                        {}), rate=25.0)
+        return build(graph, **kw)
+    monkeypatch.setattr(stack_module, 'build_stack', build_at_25_hz)
+    assert lancelet(['sim', '--duration', '2', '--out', str(tmp_path), '--quiet']) == 0
+    for name in ('trial.csv', 'truth.csv'):
+        t = np.loadtxt(tmp_path / name, delimiter=',', skiprows=1, usecols=0)
+        assert np.allclose(np.diff(t), 0.04), name
+    duty = _topics(tmp_path / 'trial.mcap')['/motor/duty']
+    assert duty == pytest.approx(2.0 * 25.0, abs=2)          # the loop ran at 25 Hz
 
 
 def test_bad_mission_is_a_user_error_naming_it(tmp_path, capsys):
