@@ -49,7 +49,45 @@ def test_parse_and_round_trip(spec):
     assert (e.effect, e.target, dict(e.params)) == (name, target, values)
     assert parse_effect(format_effect(e)) == e
     assert format_effect(e) == spec  # the specs above are written in the shortest form
-    assert describe_effect(e)
+
+
+DESCRIBED = {
+    'buoyancy_offset=-0.1': 'net buoyancy B - W -0.1 N',
+    'cg_offset=0,0,-0.002': 'CG moved by (+0, +0, -0.002) m (body FLU)',
+    'thrust_loss:jet2=0.3': 'jet2 loses 30% of its thrust',
+    'thruster_lag=0.4': 'thruster time constant 0.4 s',
+    'thruster_deadband=0.12': 'thruster dead zone 0.12 duty',
+    'current=0.05,-0.02,0': 'water current (+0.05, -0.02, +0) m/s (ENU)',
+    'drag_scale=1.3': 'damping times 1.3',
+    'added_mass_scale=0.8': 'added mass times 0.8',
+    'sensor_bias:depth=0.02': 'depth reads 0.02 m too high',
+    'sensor_gain:u=1.1': 'u reads 1.1 times the truth',
+    'sensor_latency:pitch=0.1': 'pitch arrives 0.1 s late',
+}
+
+
+@pytest.mark.parametrize('spec', sorted(GOOD))
+def test_description_gives_the_numbers_and_units(spec):
+    assert set(DESCRIBED) == set(GOOD)
+    text = describe_effect(parse_effect(spec))
+    assert text == DESCRIBED[spec]
+    # each number of the effect is in it (a fraction as a percentage), with the kind's unit
+    kind = KINDS[GOOD[spec][0]]
+    for v in GOOD[spec][2].values():
+        shown = f'{100 * v:g}%' if kind.name == 'thrust_loss' else f'{abs(v):g}'
+        assert shown in text, (spec, shown)
+    if kind.unit not in ('1', 'channel units'):
+        assert f' {kind.unit}' in text
+
+
+@pytest.mark.parametrize('spec, text', [
+    ('sensor_bias:p_static=-50', 'p_static reads 50 Pa too low'),
+    ('sensor_bias:yaw=0.05', 'yaw reads 0.05 rad too high'),
+    ('sensor_bias:az=-0.2', 'az reads 0.2 m/s^2 too low'),
+    ('buoyancy_offset=0.25', 'net buoyancy B - W +0.25 N'),
+])
+def test_a_sensor_bias_is_described_in_its_channels_unit_and_direction(spec, text):
+    assert describe_effect(parse_effect(spec)) == text
 
 
 def test_whitespace_and_exponents_parse():

@@ -31,6 +31,7 @@ import numpy as np
 
 from lancelet_ros.errors import InputError
 from lancelet_ros.model.params import VehicleParams
+from lancelet_ros.trials.trial_csv import UNITS
 
 
 class EffectError(InputError):
@@ -234,7 +235,9 @@ def describe_effect(effect: Effect) -> str:
     if e == 'added_mass_scale':
         return f'added mass times {p["factor"]:.4g}'
     if e == 'sensor_bias':
-        return f'{effect.target} reads {p["bias"]:+.4g} (channel units) too high'
+        unit = UNITS.get(effect.target, '(channel units)')
+        side = 'high' if p['bias'] >= 0 else 'low'
+        return f'{effect.target} reads {abs(p["bias"]):.4g} {unit} too {side}'
     if e == 'sensor_gain':
         return f'{effect.target} reads {p["gain"]:.4g} times the truth'
     return f'{effect.target} arrives {p["latency"]:.4g} s late'
