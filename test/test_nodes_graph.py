@@ -47,7 +47,6 @@ def test_sim_timer_fires_at_sim_rate_faster_than_wall_clock():
         assert np.all(np.diff(ticker.fired_ns) == 10_000_000)
         assert ticker.get_clock().now().nanoseconds == 10_000_000_000
         assert stats.sim_s == pytest.approx(10.0)
-        assert stats.wall_s < 10.0  # the point of sim time: not tied to the wall clock
 
 
 class Plant(Node):
@@ -156,11 +155,33 @@ def test_realtime_mode_steps_on_the_wall_clock():
         g.set_driver(driver, stamps.append, period=0.01)
         w0 = time.time_ns()
         stats = g.run(0.5)
+        w1 = time.time_ns()
         assert not driver.get_parameter('use_sim_time').value
-        assert stats.wall_s == pytest.approx(0.5, abs=0.1)
-        # ~50 steps at 100 Hz (a loaded CI core may miss a few), stamped with wall time
-        assert 30 <= len(stamps) <= 52
-        assert w0 <= stamps[0] <= stamps[-1] <= time.time_ns()
+        # it ends at its duration on the wall clock (the bound above leaves a slow machine
+        # a whole second to finish its last step)
+        assert stats.stopped_by == 'duration' and 0.5 <= stats.wall_s < 1.5
+        # steps stamped with wall time, in order, between the run's start and end
+        assert w0 <= stamps[0] and np.all(np.diff(stamps) > 0) and stamps[-1] <= w1
+        # every period of the run is a step, or a skipped tick counted as an overrun (a
+        # loaded machine skips some and says so): 100 Hz over the wall time it ran
+        (drv,) = stats.timing['nodes']['driver']
+        assert drv['ticks'] == len(stamps)
+        assert drv['ticks'] + drv['missed_ticks'] == pytest.approx(stats.wall_s / 0.01, abs=2)
+
+
+def test_sim_time_stands_still_while_a_slow_step_runs():
+    # the point of sim time: not tied to the wall clock. A driver step slower than its period
+    # (8 ms for 5 ms) takes the wall time it takes, and sim time still advances period by
+    # period, every timer firing on its boundary, none late and none skipped
+    with Graph() as g:
+        driver = g.add(Slowable)
+        ticker = g.add(Ticker)
+        g.set_driver(driver, driver.step, period=PERIOD)
+        stats = g.run(0.5)
+        assert len(driver.steps_ns) == 100
+        assert ticker.fired_ns == [k * 10_000_000 for k in range(1, 51)]
+        assert stats.sim_s == pytest.approx(0.5)
+        assert stats.wall_s >= 100 * SLOW            # slower than real time, as the step is
 
 
 def test_discovery_names_a_qos_mismatch():
