@@ -156,10 +156,12 @@ def test_standalone_sim_drive_publishes_clock_and_truth_at_their_rates(channel):
         probe = TruthProbe(context=ctx, parameter_overrides=[P('use_sim_time', True)])
         ex.add_node(plant)
         ex.add_node(probe)
-        deadline = time.monotonic() + 30.0
+        wall0 = time.monotonic()
+        deadline = wall0 + 30.0
         while (not probe.clock or ns_from_stamp(probe.clock[-1].clock) < 2_200_000_000) \
                 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
+        wall = time.monotonic() - wall0
         clock = np.array([ns_from_stamp(m.clock) for m in probe.clock])
         assert clock[-1] >= 2_200_000_000, 'sim time did not reach 2.2 s within 30 s'
         assert np.all(np.diff(clock) == STEP_NS)          # one step per tick, none lost
@@ -170,7 +172,12 @@ def test_standalone_sim_drive_publishes_clock_and_truth_at_their_rates(channel):
         # the /diagnostics of the node's sim clock: truth rate within its 10 % window
         level, _, _values = probe.status('plant_node: truth/odom rate')
         assert level == b'\x00'
-        assert float(probe.status('plant_node: simulation')[2]['real-time factor']) > 1.0
+        # paced at the real_time_factor asked for: never faster (here also by the test's own
+        # wall clock). How close it comes is the machine's speed (about 8 with this probe on a
+        # desktop core), a benchmark's business: the bound below only says it reports a pace
+        assert clock[-1] * 1e-9 / wall <= 5.0 * 1.1
+        rtf = float(probe.status('plant_node: simulation')[2]['real-time factor'])
+        assert 0.5 < rtf <= 5.0 * 1.1
     finally:
         for n in (plant, probe):
             if n is not None:
