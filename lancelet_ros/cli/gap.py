@@ -113,7 +113,12 @@ def run_diagnose(args) -> int:
     calibration, record = (None, None)
     if args.reference:
         calibration, record = _calibrate(args, vehicle, column_map)
-    options = DiagnoseOptions(column_map=column_map, group=args.group, calibration=calibration)
+    if record is not None:
+        from lancelet_ros.gap.calibrate import options_from
+        options = options_from(record['info'], column_map=column_map, group=args.group,
+                               calibration=calibration)
+    else:
+        options = DiagnoseOptions(column_map=column_map, group=args.group)
     units = batch.units_of(trials, args.group)
     _stderr(f'gap diagnose: {len(units)} unit(s) of {len(trials)} trial file(s), '
             + (f'on the Dask cluster at {args.scheduler}' if args.scheduler

@@ -30,9 +30,21 @@ QUIET_RATE = 0.1            # rad/s
 MAX_LATENCY = 1.0           # s searched
 
 
+TARE_SAMPLES = 3            # samples at a trial's start whose median is its pressure tare
+
+
+def tare(press: np.ndarray) -> float:
+    """A raw pressure column's value at the trial's start (where the logger tares depth)."""
+    p = np.asarray(press, float)
+    p = p[np.isfinite(p)][:TARE_SAMPLES]
+    return float(np.median(p)) if len(p) else 0.0
+
+
 @dataclass(frozen=True)
 class PressureRelation:
-    """depth = a press + b between a trial's depth channel and a raw pressure column."""
+    """depth = a (press - press_0) + b between a trial's depth channel and a raw pressure
+    column, press_0 the column at the trial's start (a logger that tares its depth at the
+    start of each trial; the raw column drifts from trial to trial with the air pressure)."""
     column: str
     a: float
     b: float
@@ -40,14 +52,16 @@ class PressureRelation:
     @classmethod
     def fit(cls, logs, column: str) -> PressureRelation:
         """Least squares over reference trials (which have no sensor fault)."""
-        P = np.concatenate([np.asarray(log[column], float) for log in logs])
+        P = np.concatenate([np.asarray(log[column], float) - tare(log[column])
+                            for log in logs])
         D = np.concatenate([np.asarray(log['depth'], float) for log in logs])
         ok = np.isfinite(P) & np.isfinite(D)
         a, b = np.polyfit(P[ok], D[ok], 1)
         return cls(column, float(a), float(b))
 
     def depth(self, press: np.ndarray) -> np.ndarray:
-        return self.a * np.asarray(press, float) + self.b
+        press = np.asarray(press, float)
+        return self.a * (press - tare(press)) + self.b
 
 
 def depth_reference(log, params, relation: PressureRelation | None) -> np.ndarray | None:
@@ -184,13 +198,16 @@ def _latency(c: str, t: np.ndarray, measured: np.ndarray, reference: np.ndarray,
 
 def sensor_candidates(log, params, t: np.ndarray, train: np.ndarray, held: np.ndarray,
                       scale: dict[str, float], relation: PressureRelation | None = None,
-                      floor: dict[str, float] | None = None) -> list[dict]:
+                      floor: dict[str, float] | None = None,
+                      limits: dict[str, float] | None = None) -> list[dict]:
     """Every sensor candidate a consistency check can fit on this log (ranked later). Each
     is marked `visible` when its size is beyond what a healthy sensor shows: a bias above
     the channel's `floor`, a gain that moves the channel's range by more than the floor, a
-    latency of two samples or more."""
+    latency of two samples or more, and beyond its `limits` entry ('sensor_bias:depth': the
+    size healthy sensors reach on the reference trials) where there is one."""
     out = _candidates(log, params, t, train, held, scale, relation)
     floor = floor or {}
+    limits = limits or {}
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     for r in out:
         e = r['effects'][0]
@@ -202,6 +219,10 @@ def sensor_candidates(log, params, t: np.ndarray, train: np.ndarray, held: np.nd
             r['visible'] = abs(v - 1.0) * scale.get(e.target, 0.0) > f
         else:
             r['visible'] = v >= 2.0 * dt
+        neutral = 1.0 if e.effect == 'sensor_gain' else 0.0
+        limit = limits.get(f'{e.effect}:{e.target}')
+        if limit is not None and abs(v - neutral) <= limit:
+            r['visible'] = False
     return out
 
 

@@ -2,9 +2,11 @@
 
     entry = diagnose_path(['trial.csv'], 'lancelet_4jet', DiagnoseOptions())
 
-Each trial is split in time: the first `1 - holdout` is the training part, the rest is held
-out, and nothing is fitted on it but the initial states of its replay segments (state
-estimation, the same for every candidate and for the nominal model).
+Each trial is cut into blocks of `block` s; every `held_every`-th block is held out, so both
+parts see every phase of the manoeuvre, and nothing is fitted on a held-out block but the
+initial states of its replay segments (HELD_SEGMENT s; state estimation done the same way
+for every candidate and for the nominal model, and each side of a comparison gets the
+better of the two state fits).
 
 1. Replay: the nominal model on the logged commands (lancelet_ros.ident: the batch kernel,
    segments of `segment_length` s whose initial states are fitted, so a closed-loop or
@@ -33,6 +35,7 @@ estimation, the same for every candidate and for the nominal model).
 """
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -58,6 +61,11 @@ SEGMENT = 10.0
 # every initial state of a segment is fitted (ident's default): a segment's start then
 # carries no sensor error, and what is left over the segment is the dynamics
 FREE_STATES = STATE_KEYS
+STATE_ITERATIONS = 30           # Gauss-Newton iterations of the held-out initial states
+# s: the held-out blocks are replayed in shorter segments than the fit uses: their initial
+# states are all that is fitted there, and a short segment's state fit converges to the same
+# optimum for every candidate (over 4 s an unstable dive made it land in different ones)
+HELD_SEGMENT = 2.0
 # the smallest scale a channel's residual is divided by: what a user would call a visible
 # difference (1 degree, 2 cm, 0.5 deg/s, ...), so a channel that hardly moves in the trial is
 # not ranked by the model's small wiggles in it
@@ -74,13 +82,19 @@ class DiagnoseOptions:
     group: bool = False
     calibration: dict | None = None      # a vehicle document replacing the file's (--reference)
     none_gap: float | None = None        # held-out gap the reference trials reach (none below)
-    holdout: float = 0.35                # fraction of each trial's time held out (the end)
-    segment_length: float | None = None  # s; None: SEGMENT
-    min_shrink: float = 0.3              # a verdict closes at least this of the held-out gap
+    block: float = 4.0                   # s: trials are cut into blocks of this length
+    held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
+    segment_length: float | None = None  # s, replay segment; None: the block
+    min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
     pairs: int = 2                       # best single candidates combined in pairs
     max_iterations: int = 10
     pressure_relation: consistency.PressureRelation | None = None   # from the references
+    # {'sensor_bias:depth': size, ...}: a sensor fault must be larger (from the references)
+    sensor_limits: dict = field(default_factory=dict)
+    # {'buoyancy_offset': {'force': [lo, hi]}, 'thrust_loss:jet2': {...}}: the range normal
+    # trials give each plant effect (from the references); a fault is fitted outside it
+    effect_ranges: dict = field(default_factory=dict)
     channels: tuple[str, ...] | None = None   # channels to use (default: all fitted ones)
     extra: dict = field(default_factory=dict)
 
@@ -156,18 +170,34 @@ def _smooth_derivative(y: np.ndarray, dt: float, half: int = 3) -> np.ndarray:
 
 # ---- splitting, scales and the gap ---------------------------------------------------------
 
-def _split(tr: Trial, holdout: float) -> tuple[Trial, Trial]:
-    """(training part, held-out part) of a trial: before and after (1 - holdout) of its time."""
-    t_split = (1.0 - holdout) * tr.t[-1]
-    k = int(np.searchsorted(tr.t, t_split))
-    if k < 10 or len(tr.t) - k < 10:
-        raise DiagnosisError(f'{tr.name}: {len(tr.t)} samples are too few to hold '
-                             f'{holdout:.0%} out')
+def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Trial], list]:
+    """(training pieces, held-out pieces, held-out intervals [t0, t1]) of a trial cut into
+    blocks of `block` s, every `every`-th block (the 2nd, the 2nd + every, ...) held out, so
+    both parts see every phase of the manoeuvre (a time split would hold out only its end,
+    where a manoeuvre often idles)."""
+    n = len(tr.t)
+    m = max(10, round(block / tr.dt))
+    bounds = list(range(0, n, m))
+    if n - bounds[-1] < m // 2 and len(bounds) > 1:
+        bounds.pop()
+    bounds.append(n)
+    pieces = list(itertools.pairwise(bounds))
+    if len(pieces) < 2:
+        raise DiagnosisError(f'{tr.name}: {n} samples ({tr.t[-1]:.2f} s) are too few to '
+                             f'hold a {block:g} s block out')
 
-    def part(sl: slice, name: str) -> Trial:
-        return Trial(name=f'{tr.name} ({name})', t=tr.t[sl] - tr.t[sl][0], dt=tr.dt,
-                     U=tr.U[sl], y={c: v[sl] for c, v in tr.y.items()})
-    return part(slice(0, k), 'training'), part(slice(k, None), 'held out')
+    def part(k0: int, k1: int, name: str) -> Trial:
+        return Trial(name=f'{tr.name} ({name} {tr.t[k0]:.1f}-{tr.t[k1 - 1]:.1f} s)',
+                     t=tr.t[k0:k1] - tr.t[k0], dt=tr.dt, U=tr.U[k0:k1],
+                     y={c: v[k0:k1] for c, v in tr.y.items()})
+    train, held, intervals = [], [], []
+    for i, (k0, k1) in enumerate(pieces):
+        if i % every == 1:
+            held.append(part(k0, k1, 'held out'))
+            intervals.append([float(tr.t[k0]), float(tr.t[k1 - 1])])
+        else:
+            train.append(part(k0, k1, 'training'))
+    return train, held, intervals
 
 
 def _scales(trials: Sequence[Trial], keep: Sequence[str] | None) -> tuple[dict, list[str]]:
@@ -248,9 +278,10 @@ def effect_paths(effect: Effect, params: VehicleParams) -> list[str]:
 
 
 def effect_from_estimates(effect: Effect, nominal: np.ndarray,
-                          estimate: np.ndarray) -> Effect:
+                          estimate: np.ndarray) -> Effect | None:
     """The effect, in the library's words, that moves the parameters from nominal to
-    estimate (the inverse of effect_paths)."""
+    estimate (the inverse of effect_paths); None when that is outside the effect's range
+    (a thrust 'loss' that is a gain: the candidate does not apply)."""
     e, d = effect.effect, estimate - nominal
     if e == 'buoyancy_offset':
         vals = {'force': d[0]}
@@ -267,8 +298,9 @@ def effect_from_estimates(effect: Effect, nominal: np.ndarray,
     else:
         vals = {'factor': estimate[0] / nominal[0] if nominal[0] else 1.0}
     kind = effect.kind
-    return Effect(e, effect.target, {f: min(max(float(v), kind.lo), kind.hi)
-                                     for f, v in vals.items()})
+    if any(not kind.lo <= float(v) <= kind.hi for v in vals.values()):
+        return None
+    return Effect(e, effect.target, {f: float(v) for f, v in vals.items()})
 
 
 def plant_candidates(params: VehicleParams) -> list[Effect]:
@@ -290,7 +322,7 @@ def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nomin
     scored on the held-out parts; None when the trials do not identify it."""
     paths = [p for e in effects for p in effect_paths(e, nominal_params)]
     try:
-        res = identify(doc, train, paths, source=source, validate=held,
+        res = identify(doc, train, paths, source=source,
                        segment_length=ctx['segment'], channels=ctx['channels'],
                        max_iterations=opt.max_iterations)
     except (IdentificationError, ValueError) as err:
@@ -299,13 +331,36 @@ def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nomin
     fitted, k = [], 0
     for e in effects:
         n = len(effect_paths(e, nominal_params))
-        fitted.append(effect_from_estimates(e, res.nominal[k:k + n], res.estimate[k:k + n]))
+        f = effect_from_estimates(e, res.nominal[k:k + n], res.estimate[k:k + n])
+        if f is None:
+            ctx['skipped'].append(f'{e.effect}{":" + e.target if e.target else ""}: fitted '
+                                  f'outside its range (estimates {res.estimate[k:k + n]} '
+                                  f'against nominal {res.nominal[k:k + n]})')
+            return None
+        fitted.append(f)
         k += n
-    gap_after, per = _gap(res.validation_traces, 3, ctx['scale'], ctx['channels'],
-                          ctx['weights'])
-    return {'effects': fitted, 'gap_before': ctx['gap_before'], 'gap_after': gap_after,
-            'shrink': 1.0 - gap_after / ctx['gap_before'] if ctx['gap_before'] > 0 else 0.0,
-            'score': _score(ctx['n_eff'], gap_after, ctx['gap_before'], len(paths)),
+    # the held-out initial states fitted at the candidate's parameters as they were at the
+    # nominal ones, so the state fit's own quality cancels out of before and after
+    # symmetric: before and after each get the better of the two state fits (the nominal
+    # model's and the candidate's), so a state fit that converged better on one side
+    # cannot pass for the effect
+    vrep = ctx['held_replay']
+    e_c, S_c = fit_states(res.doc, source, [], np.zeros(0), vrep, S0=ctx['held_S'],
+                          max_iterations=STATE_ITERATIONS)[:2]
+    e_nc = _held_residual(vrep, nominal_params, S_c)
+    e_cn = _held_residual(vrep, res.vehicle, ctx['held_S'])
+    w = ctx['weights']
+    gap_before, gap_after, per = ctx['gap_before'], math.inf, {}
+    for e in (e_nc,):
+        gap_before = min(gap_before, _gap(_traces_of(vrep, e), 2, ctx['scale'],
+                                          ctx['channels'], w)[0])
+    for e in (e_c, e_cn):
+        g, p = _gap(_traces_of(vrep, e), 2, ctx['scale'], ctx['channels'], w)
+        if g < gap_after:
+            gap_after, per = g, p
+    return {'effects': fitted, 'gap_before': gap_before, 'gap_after': gap_after,
+            'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
+            'score': _score(ctx['n_eff'], gap_after, gap_before, len(paths)),
             'k': len(paths), 'check': 'replay', 'per_channel_after': per,
             'replays': float(len(res.history) * (len(paths) + 1)),
             'doc': res.doc}
@@ -321,23 +376,28 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     doc = opt.calibration or doc
     nominal = vehicle_from_dict(doc, source)
     full = [prepare_trial(log, list(nominal.actuators)) for log in logs]
-    parts = [_split(tr, opt.holdout) for tr in full]
-    train, held = [p[0] for p in parts], [p[1] for p in parts]
+    parts = [_blocks(tr, opt.block, opt.held_every) for tr in full]
+    train = [p for trial in parts for p in trial[0]]
+    held = [p for trial in parts for p in trial[1]]
     scale, channels = _scales(full, opt.channels)
     if not channels:
         raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
                              'to diagnose')
-    segment = opt.segment_length or SEGMENT
+    segment = opt.segment_length or opt.block
 
     # 1. replay: the nominal model on the held-out parts (initial states fitted, no parameter)
-    vrep = Replay(held, segment, FREE_STATES, fit_channels=channels)
-    e_held = fit_states(doc, source, [], np.zeros(0), vrep)[0]
+    vrep = Replay(held, HELD_SEGMENT, FREE_STATES, fit_channels=channels)
+    # the held-out initial states, from the measured guess to convergence; every candidate's
+    # are fitted the same way, so before and after differ by the parameters alone
+    e_held, S_held, _, _ = fit_states(doc, source, [], np.zeros(0), vrep,
+                                      max_iterations=STATE_ITERATIONS)
     held_traces = _traces_of(vrep, e_held)
     gap_before, per_before = _gap(held_traces, 2, scale, channels)
     weights = gap_weights(per_before)
     n_eff = max(2.0, sum(1 for s in vrep.segs) * len(channels))
     ctx = {'segment': segment, 'channels': channels, 'scale': scale, 'weights': weights,
-           'gap_before': gap_before, 'n_eff': n_eff, 'skipped': []}
+           'gap_before': gap_before, 'n_eff': n_eff, 'skipped': [], 'held_replay': vrep,
+           'held_S': S_held}
 
     # 2. where: on the whole trial
     frep = _Replay(full, segment, FREE_STATES, fit_channels=channels)
@@ -359,12 +419,14 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
             if r is not None:
                 results.append(r)
     sensors = []
-    for log, tr in zip(logs, full):
+    for log, tr, (_, _, intervals) in zip(logs, full, parts):
         t = tr.t
-        t_split = (1.0 - opt.holdout) * t[-1]
+        held_mask = np.zeros(len(t), dtype=bool)
+        for t0, t1 in intervals:
+            held_mask |= (t >= t0) & (t <= t1)
         sensors += consistency.sensor_candidates(
-            _aligned(log, tr), nominal, t, t < t_split, t >= t_split, scale,
-            opt.pressure_relation, SCALE_FLOOR)
+            _aligned(log, tr), nominal, t, ~held_mask, held_mask, scale,
+            opt.pressure_relation, SCALE_FLOOR, opt.sensor_limits)
     results += sensors
     results.sort(key=lambda r: r['score'])
     verdict = _verdict(results, gap_before, opt)
@@ -376,12 +438,19 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
         'verdict': verdict,
         'gap_per_channel': per_before,
         'skipped': ctx['skipped'],
-        'series': _series(frep, e_full, full[0], results, verdict, doc, source, channels),
+        'series': _series(frep, e_full, results, verdict, source, channels, parts[0][2]),
         'timing': {'seconds': time.perf_counter() - t0},
     }
     if names is not None:
         entry['trial'] = list(names) if opt.group else names[0]
     return entry
+
+
+def _held_residual(rep: Replay, params: VehicleParams, S: np.ndarray) -> np.ndarray:
+    """Measured minus replayed at fixed initial states (angles wrapped)."""
+    e = rep.y - rep.predict([params], [S])[0]
+    e[rep.wrapped] = wrap(e[rep.wrapped])
+    return e
 
 
 def _traces_of(rep: Replay, e: np.ndarray) -> list[dict]:
@@ -440,6 +509,9 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     sensor = [r for r in results if r['check'] == 'consistency' and ok(r)
               and r['shrink'] >= 0.5 and r.get('visible', False)]
     plant = [r for r in results if r['check'] == 'replay']
+    if opt.effect_ranges:
+        # with reference trials, only an effect fitted beyond what they give it is a fault
+        plant = [r for r in plant if _abnormal(r, opt.effect_ranges)]
     scores = np.array([r['score'] for r in plant] + [0.0])
     weights = np.exp(-0.5 * (scores - scores.min()))
     weights /= weights.sum()
@@ -450,7 +522,7 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
         return {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
                                     'shrink')} | {'confidence': 1.0 - math.exp(
                                         min(0.0, best['score']) / 2.0), 'check': 'consistency'}
-    within = none_gap is not None and gap_before <= none_gap
+    within = (none_gap is not None and gap_before <= none_gap and not opt.effect_ranges)
     if plant and ok(plant[0]) and not within:
         pub = _public(plant[0])
         v = {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
@@ -471,9 +543,23 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
             'best_candidate': _public(best)['describe']}
 
 
-def _series(rep: Replay, e_nom: np.ndarray, trial: Trial, results: list[dict], verdict: dict,
-            doc: dict, source: str, channels: Sequence[str]) -> dict:
-    """Measured, nominal and corrected channels of the first trial, for the report's plots."""
+def _abnormal(r: dict, ranges: dict) -> bool:
+    """Whether a plant candidate's fitted numbers leave the range normal trials give it
+    (a candidate with no reference range counts as abnormal)."""
+    for e in r['effects']:
+        key = f'{e.effect}:{e.target}' if e.target else e.effect
+        rng = ranges.get(key)
+        if rng is None:
+            return True
+        if any(not lo <= e.params[f] <= hi for f, (lo, hi) in rng.items() if f in e.params):
+            return True
+    return False
+
+
+def _series(rep: Replay, e_nom: np.ndarray, results: list[dict], verdict: dict, source: str,
+            channels: Sequence[str], held: list) -> dict:
+    """Measured, nominal and corrected channels of the first trial, and its held-out
+    intervals, for the report's plots."""
     measured = rep.split(rep.y)[0]
     nominal = rep.split(rep.y - e_nom)[0]
     corrected = nominal
@@ -487,12 +573,12 @@ def _series(rep: Replay, e_nom: np.ndarray, trial: Trial, results: list[dict], v
             t = next(iter(nominal.values()))[0]
             moved = apply_to_channels(t, cols, best['effects'])
             corrected = {c: (nominal[c][0], moved[c]) for c in nominal}
-    split = float((1.0 - DiagnoseOptions.holdout) * trial.t[-1])
-    out = {'t': trial.t.tolist(), 'split': split, 'channels': {}}
+    t = next(iter(measured.values()))[0]
+    out = {'t': t.tolist(), 'split': held[0][0] if held else float(t[-1]), 'held': held,
+           'channels': {}}
     for c in channels:
-        if c in measured:
-            out['channels'][c] = {'t': measured[c][0].tolist(),
-                                  'measured': measured[c][1].tolist(),
+        if c in measured and len(measured[c][0]) == len(t):
+            out['channels'][c] = {'measured': measured[c][1].tolist(),
                                   'nominal': nominal[c][1].tolist(),
                                   'corrected': corrected[c][1].tolist(),
                                   'unit': UNITS.get(c, '')}

@@ -185,11 +185,14 @@ def series_plot(entry: Mapping):
                   hspace=0.35, rows=len(names))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     split = series.get('split')
+    # the held-out intervals (interleaved blocks), else everything after `split`
+    held = series.get('held') or ([[split, t[-1]]] if split is not None else [])
     for ax, ch in zip(axes, names):
         data = channels[ch]
         unit = data.get('unit', '')
-        if split is not None:
-            ax.axvspan(float(split), float(t[-1]), color=HELD_OUT, lw=0, label='held out')
+        for i, (t0, t1) in enumerate(held):
+            ax.axvspan(float(t0), float(t1), color=HELD_OUT, lw=0,
+                       label='held out' if i == 0 else None)
         for key, color, style, label in (('measured', MEASURED, '-', 'measured'),
                                          ('nominal', NOMINAL, '--', 'nominal model'),
                                          ('corrected', CORRECTED, '-', 'corrected model')):

@@ -1,0 +1,151 @@
+"""Calibrate a vehicle whose parameters are unpublished on trials of its normal condition,
+before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
+
+    doc, info = calibrate('haizhe', ['data/haizhe/reference'], 'haizhe', jobs=2)
+
+1. The vehicle file's `identify:` parameters are identified (lancelet_ros.ident) on every
+   other reference trial (at most MAX_FIT of them).
+2. The other reference trials are diagnosed with the calibrated model. A normal trial should
+   come out `none`: the 95th percentile of their held-out gap becomes `none_gap`, the 95th
+   percentile of their best plant candidate's score margin the `significance` a candidate
+   must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
+   latency of a channel; the highest but one of n) its `sensor_limits` entry, the size a
+   fault must exceed, and the range each plant effect's fitted numbers span (the lowest and
+   highest but one) its `effect_ranges` entry: a fault is an effect fitted outside the range
+   normal trials give it. So the reference trials' own spread (noise, trial-to-trial changes
+   the model does not have) sets what counts as a gap.
+3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
+   each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
+   depth fitted (gap.consistency.PressureRelation), so a depth sensor's fault shows as the
+   two disagreeing.
+
+`info` is a plain dict (cached as YAML by gap.cache): fit figures, none_gap, significance,
+pressure_relation, the trials used.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from lancelet_ros.gap.consistency import PressureRelation, tare
+from lancelet_ros.trials.trial_csv import CMD_PREFIX, MEASURED_CHANNELS
+
+MAX_FIT = 40            # reference trials the parameters are identified on
+MAX_CHECK = 30          # reference trials diagnosed for none_gap and significance
+PERCENTILE = 95.0
+
+
+def pressure_relation(logs) -> PressureRelation | None:
+    """The linear relation of a raw column to `depth` over reference logs, when one column
+    follows depth closely (|r| > 0.99, each trial's tare taken off) and is not a channel of
+    the trial CSV."""
+    known = set(MEASURED_CHANNELS) | {'t'}
+    names = [c for c in logs[0].names if c not in known and not c.startswith(CMD_PREFIX)
+             and all(c in log for log in logs)]
+    best, best_r = None, 0.99
+    D = np.concatenate([np.asarray(log['depth'], float) for log in logs])
+    for c in names:
+        P = np.concatenate([np.asarray(log[c], float) - tare(log[c]) for log in logs])
+        ok = np.isfinite(P) & np.isfinite(D)
+        if ok.sum() < 10 or np.std(P[ok]) == 0:
+            continue
+        r = abs(float(np.corrcoef(P[ok], D[ok])[0, 1]))
+        if r > best_r:
+            best, best_r = c, r
+    return PressureRelation.fit(logs, best) if best else None
+
+
+def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = None,
+              jobs: int = 1, progress=None) -> tuple[dict, dict]:
+    """(calibrated vehicle document, info); see the module docstring."""
+    import sys
+
+    from lancelet_ros.gap.diagnose import DiagnoseOptions, diagnose
+    from lancelet_ros.ident.output_error import identify
+    from lancelet_ros.ident.parameters import default_parameters
+    from lancelet_ros.paths import read_yaml, vehicle_path
+    from lancelet_ros.trials.reader import read_trial
+    say = progress or (lambda line: print(f'calibrate: {line}', file=sys.stderr, flush=True))
+    vpath = vehicle_path(vehicle)
+    doc = read_yaml(vpath, 'vehicle file')
+    logs = []
+    for p in references:
+        log = read_trial(p, column_map)
+        logs.append(log.without_outliers() if log.outliers else log)
+    if len(logs) < 2:
+        raise ValueError(f'calibration needs at least 2 reference trials, got {len(logs)}')
+    fit_logs, check_logs = logs[0::2][:MAX_FIT], logs[1::2][:MAX_CHECK]
+    params = default_parameters(doc, vpath)
+    info: dict = {'vehicle': vpath, 'references': len(logs), 'fitted_on': len(fit_logs),
+                  'checked_on': len(check_logs), 'params': {}}
+    if params:
+        say(f'calibrating {len(params)} parameters on {len(fit_logs)} reference trials')
+        res = identify(doc, fit_logs, params, source=vpath, validate=check_logs[:10])
+        doc = res.doc
+        info['params'] = res.to_json()['params']
+        info['fit'] = res.fit
+        info['validation'] = res.validation
+        info['warnings'] = list(res.warnings)
+    relation = pressure_relation(logs)
+    if relation is not None:
+        info['pressure_relation'] = {'column': relation.column, 'a': relation.a,
+                                     'b': relation.b}
+    # what a normal trial looks like to the diagnosis of the calibrated model
+    gaps, margins, sensors, plants = [], [], {}, {}
+    opt = DiagnoseOptions(pressure_relation=relation)
+    for i, log in enumerate(check_logs):
+        say(f'checking reference trial {i + 1} of {len(check_logs)}')
+        try:
+            entry = diagnose([log], doc, opt, source=vpath)
+        except ValueError:
+            continue
+        gaps.append(entry['verdict']['gap_before'])
+        scores = [c['score'] for c in entry['candidates'] if c['check'] == 'replay']
+        margins.append(max(0.0, -min(scores)) if scores else 0.0)
+        for c in entry['candidates']:
+            if c['check'] == 'replay' and 'also' not in c:
+                key = f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
+                for f, v in c['params'].items():
+                    plants.setdefault(key, {}).setdefault(f, []).append(float(v))
+            if c['check'] == 'consistency':
+                key = f'{c["effect"]}:{c["target"]}'
+                v = next(iter(c['params'].values()))
+                sensors.setdefault(key, []).append(abs(v - (1.0 if c['effect'] == 'sensor_gain'
+                                                           else 0.0)))
+    if gaps:
+        info['none_gap'] = float(np.percentile(gaps, PERCENTILE))
+        info['significance'] = max(DiagnoseOptions.significance,
+                                   float(np.percentile(margins, PERCENTILE)))
+        info['reference_gaps'] = {'median': float(np.median(gaps)),
+                                  'p95': info['none_gap'], 'n': len(gaps)}
+        # how far a healthy sensor's consistency fit strays from neutral on these trials
+        info['sensor_limits'] = {k: float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))
+                                 for k, v in sensors.items()}
+        # the range each plant effect's fitted numbers span on normal trials
+        info['effect_ranges'] = {
+            k: {f: [float(np.percentile(v, 100.0 / (len(v) + 1))),
+                    float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))]
+                for f, v in fields.items()} for k, fields in plants.items()}
+    return doc, info
+
+
+def options_from(info: dict, **kwargs):
+    """DiagnoseOptions with a calibration's none_gap, significance and pressure relation."""
+    from lancelet_ros.gap.diagnose import DiagnoseOptions
+    rel = info.get('pressure_relation')
+    extra = {}
+    if info.get('none_gap') is not None and math.isfinite(info['none_gap']):
+        extra['none_gap'] = float(info['none_gap'])
+    if info.get('significance') is not None:
+        extra['significance'] = float(info['significance'])
+    if rel:
+        extra['pressure_relation'] = PressureRelation(rel['column'], float(rel['a']),
+                                                      float(rel['b']))
+    if info.get('sensor_limits'):
+        extra['sensor_limits'] = {k: float(v) for k, v in info['sensor_limits'].items()}
+    if info.get('effect_ranges'):
+        extra['effect_ranges'] = {k: {f: [float(a), float(b)] for f, (a, b) in v.items()}
+                                  for k, v in info['effect_ranges'].items()}
+    return DiagnoseOptions(**extra, **kwargs)
