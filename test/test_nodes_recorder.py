@@ -10,6 +10,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from mcap_ros2.reader import read_ros2_messages
 from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
@@ -146,11 +147,17 @@ def test_interrupted_recorder_process_leaves_a_valid_file(tmp_path, sig):
             assert g.spin_until(lambda: all(p.get_subscription_count() >= 1
                                             for p in talker.pubs.values()), timeout=20.0), \
                 'recorder process did not subscribe'
-            time.sleep(0.3)  # reliable and best-effort readers also need the writer matched
+            # a best-effort reader must match the writer on its side too before a sample
+            # reaches it, which no API shows from here: a second (matching takes ~10 ms)
+            time.sleep(1.0)
             for k in range(N):
                 talker.publish_all(k)
                 g.spin_until(lambda: False, timeout=0.05)
-            time.sleep(0.5)  # let the other process take them
+            # the reliable topics are in the recorder's readers once acknowledged (the
+            # best-effort ones went out with them); then a second for it to take them all
+            for topic, pub in talker.pubs.items():
+                assert pub.wait_for_all_acked(Duration(seconds=20.0)), topic
+            time.sleep(1.0)
             proc.send_signal(sig)
             out, _ = proc.communicate(timeout=20)
     finally:
