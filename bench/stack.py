@@ -169,12 +169,13 @@ def realtime_run(vehicle: str, seconds: float, tmp: str, record: bool = True) ->
 
 
 def run(args) -> dict:
+    from lancelet_ros.errors import CommandError
     for name in ('sim_seconds', 'realtime_seconds'):
         v = getattr(args, name)
         if not v > 0:
-            raise ValueError(f'--{name.replace("_", "-")} must be > 0 s, got {v}')
+            raise CommandError(f'--{name.replace("_", "-")} must be > 0 s, got {v}')
     if not args.profile_seconds >= 0:
-        raise ValueError(f'--profile-seconds must be >= 0 s, got {args.profile_seconds}')
+        raise CommandError(f'--profile-seconds must be >= 0 s, got {args.profile_seconds}')
     out: dict = {'vehicle': args.vehicle, 'targets': {
         'rtf': '>= 10', 'jitter_p99_ms': '<= 2', 'latency_p99_ms': '<= 5',
         'rss_growth_mb': '< 50 per hour of sim time'}}
