@@ -4,7 +4,8 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
     doc, info = calibrate('haizhe', ['data/haizhe/reference'], 'haizhe', jobs=2)
 
 1. The vehicle file's `identify:` parameters are identified (lancelet_ros.ident) on every
-   other reference trial (at most MAX_FIT of them).
+   other reference trial (at most MAX_FIT of them); a file without that list is taken as it
+   is, and every reference trial goes to step 2.
 2. The other reference trials are diagnosed with the calibrated model. A normal trial should
    come out `none`: the 95th percentile of their held-out gap becomes `none_gap`, the 95th
    percentile of their best plant candidate's score margin the `significance` a candidate
@@ -76,8 +77,11 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         logs.append(log.without_outliers() if log.outliers else log)
     if len(logs) < 2:
         raise ValueError(f'calibration needs at least 2 reference trials, got {len(logs)}')
-    fit_logs, check_logs = logs[0::2][:MAX_FIT], logs[1::2][:MAX_CHECK]
     params = default_parameters(doc, vpath)
+    if params:
+        fit_logs, check_logs = logs[0::2][:MAX_FIT], logs[1::2][:MAX_CHECK]
+    else:                      # nothing to identify: every reference shows the spread
+        fit_logs, check_logs = [], logs[:MAX_CHECK]
     info: dict = {'vehicle': vpath, 'references': len(logs), 'fitted_on': len(fit_logs),
                   'checked_on': len(check_logs), 'params': {}}
     if params:

@@ -499,48 +499,53 @@ def _public(r: dict) -> dict:
 
 
 def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> dict:
-    """The best candidate if it is significant and closes enough of the gap, a consistency
-    failure before any plant effect (a plant effect cannot make channels disagree), else
-    `none` (gap within the reference trials' or no candidate significant) or `unexplained`."""
+    """The verdict: a visible sensor inconsistency first (a plant effect cannot make channels
+    disagree); else the best plant candidate that is significant (score below
+    -significance), closes at least `min_shrink` of the gap and, with reference trials, is
+    fitted outside the range they give it; else, when the reference trials set `none_gap`,
+    `unexplained` above it and `none` within it; without references, `unexplained` when a
+    significant candidate closes too little, else `none`."""
     def ok(r):
         return r['score'] < -opt.significance and r['shrink'] >= opt.min_shrink
 
-    # a sensor inconsistency counts when it is larger than a healthy sensor's (the floor)
     sensor = [r for r in results if r['check'] == 'consistency' and ok(r)
               and r['shrink'] >= 0.5 and r.get('visible', False)]
     plant = [r for r in results if r['check'] == 'replay']
-    if opt.effect_ranges:
-        # with reference trials, only an effect fitted beyond what they give it is a fault
-        plant = [r for r in plant if _abnormal(r, opt.effect_ranges)]
+    qualified = [r for r in plant if ok(r) and (not opt.effect_ranges
+                                                or _abnormal(r, opt.effect_ranges))]
     scores = np.array([r['score'] for r in plant] + [0.0])
     weights = np.exp(-0.5 * (scores - scores.min()))
     weights /= weights.sum()
-    none_gap = opt.none_gap
+    keys = ('effect', 'target', 'params', 'gap_before', 'gap_after', 'shrink')
     if sensor:
-        best = sensor[0]
-        pub = _public(best)
-        return {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
-                                    'shrink')} | {'confidence': 1.0 - math.exp(
-                                        min(0.0, best['score']) / 2.0), 'check': 'consistency'}
-    within = (none_gap is not None and gap_before <= none_gap and not opt.effect_ranges)
-    if plant and ok(plant[0]) and not within:
-        pub = _public(plant[0])
-        v = {k: pub[k] for k in ('effect', 'target', 'params', 'gap_before', 'gap_after',
-                                 'shrink')}
-        v['confidence'] = float(weights[0])
+        pub = _public(sensor[0])
+        return {k: pub[k] for k in keys} | {
+            'confidence': 1.0 - math.exp(min(0.0, sensor[0]['score']) / 2.0),
+            'check': 'consistency'}
+    if qualified:
+        pub = _public(qualified[0])
+        v = {k: pub[k] for k in keys}
+        v['confidence'] = float(weights[plant.index(qualified[0])])
         v['check'] = 'replay'
         if 'also' in pub:
             v['also'] = pub['also']
         return v
     best = plant[0] if plant else None
-    if within or best is None or best['score'] >= -opt.significance:
+    if opt.none_gap is not None:
+        unexplained = gap_before > opt.none_gap
+    else:
+        unexplained = best is not None and best['score'] < -opt.significance
+    if not unexplained:
         return {'effect': 'none', 'target': None, 'params': {}, 'gap_before': gap_before,
                 'gap_after': gap_before, 'shrink': 0.0, 'confidence': float(weights[-1]),
-                'none_gap': none_gap}
-    return {'effect': 'unexplained', 'target': None, 'params': {}, 'gap_before': gap_before,
-            'gap_after': best['gap_after'], 'shrink': best['shrink'],
-            'confidence': 1.0 - float(weights[0]),
-            'best_candidate': _public(best)['describe']}
+                'none_gap': opt.none_gap}
+    out = {'effect': 'unexplained', 'target': None, 'params': {}, 'gap_before': gap_before,
+           'gap_after': best['gap_after'] if best else gap_before,
+           'shrink': best['shrink'] if best else 0.0,
+           'confidence': 1.0 - float(weights[0]) if best else 1.0, 'none_gap': opt.none_gap}
+    if best is not None:
+        out['best_candidate'] = _public(best)['describe']
+    return out
 
 
 def _abnormal(r: dict, ranges: dict) -> bool:

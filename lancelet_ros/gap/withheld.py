@@ -11,6 +11,10 @@ each case as the files a user would bring (trial.csv, or trial.mcap) into a fold
 the labels in memory: the diagnoser is handed the files and the nominal vehicle file only, in
 another process, so generator and diagnoser share nothing but the plant's code.
 
+Before the cases, clean trials of each manoeuvre (REFERENCES each, other seeds) are the
+normal condition the diagnoser is calibrated on (gap.calibrate: what a normal trial's gap
+and its candidates' sizes look like), as a user brings reference trials.
+
 Scores: top-1 accuracy (the verdict's effect and target equal the hidden ones; `none` and
 `unexplained` count as effects), the confusion matrix, the relative magnitude error of right
 verdicts, the median held-out shrink of right verdicts, and false alarms (a verdict other than
@@ -31,6 +35,7 @@ MANEUVERS = ('surge', 'turn_in_place', 'dive', 'zigzag')
 SIM_SHARE = 0.1                  # of the cases: closed loop through the node stack
 SIM_DURATION = 40.0              # s of the default mission for a closed-loop case
 OUTSIDE = ('thruster_misalignment', 'depth_drift')
+REFERENCES = 2                   # clean reference trials per manoeuvre (the calibration)
 
 
 @dataclass(frozen=True)
@@ -64,8 +69,12 @@ def _uniform_signed(rng: np.random.Generator, lo: float, hi: float) -> float:
 def _draw_effect(rng: np.random.Generator, jets: Sequence[str], closed_loop: bool):
     """(effect, target, params) at a realistic magnitude for the Lancelet (0.16 N net
     buoyancy, 1.15 N jets, 0.15 s lag, 0.08 dead zone: lancelet_4jet.yaml)."""
-    kinds = ['none', 'buoyancy_offset', 'cg_offset', 'thrust_loss', 'thruster_lag',
-             'thruster_deadband', 'current', 'drag_scale', 'added_mass_scale']
+    # no `current`: a uniform current changes nothing these trials log (no DVL, no position:
+    # the pitot reads through the water, and the replay's fitted initial velocities absorb
+    # the drift), so no diagnosis can see it in them; it stays in the library for logs that
+    # carry a ground-referenced channel
+    kinds = ['none', 'none', 'buoyancy_offset', 'cg_offset', 'thrust_loss', 'thruster_lag',
+             'thruster_deadband', 'drag_scale', 'added_mass_scale']
     if not closed_loop:
         # sensor effects act on the logged channels (the node stack's sensor board has no
         # channel faults), and the effects outside the library
@@ -87,11 +96,6 @@ def _draw_effect(rng: np.random.Generator, jets: Sequence[str], closed_loop: boo
         return kind, None, {'time_constant': float(rng.uniform(0.4, 1.0))}
     if kind == 'thruster_deadband':
         return kind, None, {'deadband': float(rng.uniform(0.18, 0.3))}
-    if kind == 'current':
-        heading = rng.uniform(0.0, 2.0 * math.pi)
-        speed = float(rng.uniform(0.08, 0.2))
-        return kind, None, {'x': speed * math.cos(heading), 'y': speed * math.sin(heading),
-                            'z': 0.0}
     if kind == 'drag_scale':
         return kind, None, {'factor': float(rng.choice([rng.uniform(1.6, 2.5),
                                                         rng.uniform(0.4, 0.65)]))}
@@ -239,7 +243,6 @@ def run_bench(cases: int | Sequence[Case], seed: int = 0, jobs: int = 1,
     import time
 
     from lancelet_ros.gap import batch
-    from lancelet_ros.gap.diagnose import DiagnoseOptions
     drawn = draw_cases(cases, seed, vehicle) if isinstance(cases, int) else list(cases)
     tmp = None
     if folder is None:
@@ -253,9 +256,17 @@ def run_bench(cases: int | Sequence[Case], seed: int = 0, jobs: int = 1,
                                     vehicle))
             if progress:
                 progress(f'made case {case.index + 1} of {len(drawn)} ({case.source})')
+        # the normal condition, as a user would bring it: clean trials of each manoeuvre
+        refs = [write_case(Case(-1 - k, m, 'none', None, {}, seed=10_000 + k),
+                           os.path.join(folder, f'reference_{m}_{k}'), vehicle)
+                for m in MANEUVERS for k in range(REFERENCES)]
         t1 = time.perf_counter()
+        from lancelet_ros.gap.calibrate import calibrate, options_from
         from lancelet_ros.paths import vehicle_path
-        entries = batch.run([[p] for p in paths], vehicle_path(vehicle), DiagnoseOptions(),
+        _, info = calibrate(vehicle_path(vehicle), refs, None, jobs, progress)
+        options = options_from(info)
+        t_cal = time.perf_counter()
+        entries = batch.run([[p] for p in paths], vehicle_path(vehicle), options,
                             jobs=jobs, progress=progress)
         t2 = time.perf_counter()
     finally:
@@ -263,7 +274,8 @@ def run_bench(cases: int | Sequence[Case], seed: int = 0, jobs: int = 1,
             tmp.cleanup()
     out = score(drawn, entries)
     out.update({'seed': seed, 'vehicle': vehicle, 'make_seconds': t1 - t0,
-                'diagnose_seconds': t2 - t1,
-                'seconds_per_case': (t2 - t1) / max(1, len(drawn)),
+                'calibration_seconds': t_cal - t1, 'calibration': info,
+                'diagnose_seconds': t2 - t_cal,
+                'seconds_per_case': (t2 - t_cal) / max(1, len(drawn)),
                 'hidden': [asdict(c) for c in drawn]})
     return out
