@@ -347,6 +347,7 @@ def cli(monkeypatch, tmp_path):
     diagnose.DiagnoseOptions, diagnose.diagnose_path = FakeOptions, cli_diagnose
     calibration = types.ModuleType('lancelet_ros.gap.calibrate')
     calibration.calibrate = calibrate
+    calibration.options_from = lambda info, **kwargs: FakeOptions(**kwargs)
     monkeypatch.setitem(sys.modules, 'lancelet_ros.gap.diagnose', diagnose)
     monkeypatch.setitem(sys.modules, 'lancelet_ros.gap.calibrate', calibration)
     monkeypatch.setenv('LANCELET_CACHE_DIR', str(tmp_path / 'cache'))

@@ -11,7 +11,6 @@
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import sys
@@ -46,15 +45,13 @@ def add_arguments(parser):
     d.add_argument('--json', metavar='FILE', help='also write the diagnosis JSON here')
     d.set_defaults(gap_run=run_diagnose)
 
-    # The withheld-effect bench is the lead's gap/withheld.py: wired only where it exists.
-    if importlib.util.find_spec('lancelet_ros.gap.withheld') is not None:
-        b = sub.add_parser('bench', help='score the diagnosis on cases with a hidden effect')
-        b.add_argument('--cases', type=int, required=True, metavar='N', help='cases to draw')
-        b.add_argument('--seed', type=int, default=0, metavar='S', help='draw seed (default 0)')
-        b.add_argument('--jobs', type=int, default=1, metavar='N',
-                       help='worker processes for the diagnoses (default 1)')
-        b.add_argument('--json', metavar='OUT', help='also write the scores here')
-        b.set_defaults(gap_run=run_bench)
+    b = sub.add_parser('bench', help='score the diagnosis on cases with a hidden effect')
+    b.add_argument('--cases', type=int, required=True, metavar='N', help='cases to draw')
+    b.add_argument('--seed', type=int, default=0, metavar='S', help='draw seed (default 0)')
+    b.add_argument('--jobs', type=int, default=1, metavar='N',
+                   help='worker processes for the diagnoses (default 1)')
+    b.add_argument('--json', metavar='OUT', help='also write the scores here')
+    b.set_defaults(gap_run=run_bench)
 
 
 def run(args) -> int:
@@ -98,17 +95,10 @@ def _calibrate(args, vehicle: str, column_map: str | None) -> tuple[dict, dict]:
 
 
 def run_diagnose(args) -> int:
-    from lancelet_ros.cli.main import CommandError
     from lancelet_ros.gap import batch, report
     vehicle, column_map = _check(args)
     trials = batch.trial_files(args.trial)       # a path that is not there: exit 2
-    try:
-        from lancelet_ros.gap.diagnose import DiagnoseOptions
-    except ModuleNotFoundError as e:
-        if e.name != 'lancelet_ros.gap.diagnose':
-            raise
-        raise CommandError('this installation has no diagnosis core '
-                           '(lancelet_ros/gap/diagnose.py)') from None
+    from lancelet_ros.gap.diagnose import DiagnoseOptions
     t0 = time.perf_counter()
     calibration, record = (None, None)
     if args.reference:
