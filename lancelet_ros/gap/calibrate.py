@@ -11,9 +11,9 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    percentile of their best plant candidate's score margin the `significance` a candidate
    must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
    latency of a channel; the highest but one of n) its `sensor_limits` entry, the size a
-   fault must exceed, and the range each plant effect's fitted numbers span (the lowest and
-   highest but one) its `effect_ranges` entry: a fault is an effect fitted outside the range
-   normal trials give it. So the reference trials' own spread (noise, trial-to-trial changes
+   fault must exceed, and the range each plant effect's fitted numbers span (widened by half
+   of it on each side, `effect_range`) its `effect_ranges` entry: a fault is an effect fitted
+   outside the range normal trials give it. So the reference trials' own spread (noise, trial-to-trial changes
    the model does not have) sets what counts as a gap.
 3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
    each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
@@ -36,6 +36,14 @@ from lancelet_ros.trials.trial_csv import CMD_PREFIX, MEASURED_CHANNELS
 MAX_FIT = 40            # reference trials the parameters are identified on
 MAX_CHECK = 30          # reference trials diagnosed for none_gap and significance
 PERCENTILE = 95.0
+
+
+def effect_range(values: Sequence[float]) -> list[float]:
+    """[lo, hi] a normal trial's fitted number stays in: the references' span, widened by
+    half of it on each side (a handful of references never show their whole spread)."""
+    lo, hi = float(np.min(values)), float(np.max(values))
+    pad = 0.5 * (hi - lo)
+    return [lo - pad, hi + pad]
 
 
 def pressure_relation(logs) -> PressureRelation | None:
@@ -128,10 +136,8 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         info['sensor_limits'] = {k: float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))
                                  for k, v in sensors.items()}
         # the range each plant effect's fitted numbers span on normal trials
-        info['effect_ranges'] = {
-            k: {f: [float(np.percentile(v, 100.0 / (len(v) + 1))),
-                    float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))]
-                for f, v in fields.items()} for k, fields in plants.items()}
+        info['effect_ranges'] = {k: {f: effect_range(v) for f, v in fields.items()}
+                                 for k, fields in plants.items()}
     return doc, info
 
 

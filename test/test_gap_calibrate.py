@@ -1,0 +1,36 @@
+"""Calibration on normal-condition trials: the raw pressure column behind the Haizhe's depth is
+found and its counts-per-metre relation fitted, and clean Lancelet trials set a `none` gap and
+effect ranges that hold the neutral values (a clean trial is within them)."""
+import glob
+import os
+
+import pytest
+
+from lancelet_ros.gap.calibrate import calibrate, options_from, pressure_relation
+from lancelet_ros.paths import vehicle_path
+from lancelet_ros.trials.reader import read_trial
+from lancelet_ros.trials.runner import run_trial, write_trial
+
+HAIZHE = os.path.join(os.path.dirname(__file__), 'data', 'haizhe')
+
+
+def test_the_raw_pressure_behind_the_haizhe_depth_is_found():
+    logs = [read_trial(p, 'haizhe') for p in sorted(glob.glob(os.path.join(HAIZHE, '*.csv')))]
+    rel = pressure_relation([log.without_outliers() for log in logs])
+    assert rel is not None and rel.column == 'press'
+    # about 106 counts per metre of depth (docs/haizhe.md), tared at the start
+    assert 1.0 / rel.a == pytest.approx(106.0, rel=0.05)
+    assert abs(rel.b) < 0.03
+
+
+def test_clean_trials_set_a_none_gap_and_ranges_that_hold_the_neutral_values(tmp_path):
+    paths = []
+    for k in range(3):
+        r = run_trial(vehicle_path('lancelet_4jet'), 'turn_in_place', seed=20 + k)
+        paths.append(write_trial(r, str(tmp_path / f'ref{k}'), plot=False)['trial'])
+    _, info = calibrate(vehicle_path('lancelet_4jet'), paths, None, 1, progress=lambda _: None)
+    assert info['checked_on'] == 3 and info['none_gap'] > 0
+    ranges = info['effect_ranges']
+    assert ranges['buoyancy_offset']['force'][0] <= 0.0 <= ranges['buoyancy_offset']['force'][1]
+    opt = options_from(info)
+    assert opt.none_gap == info['none_gap'] and opt.effect_ranges == ranges
