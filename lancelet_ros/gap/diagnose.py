@@ -502,9 +502,9 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     """The verdict: a visible sensor inconsistency first (a plant effect cannot make channels
     disagree); else the best plant candidate that is significant (score below
     -significance), closes at least `min_shrink` of the gap and, with reference trials, is
-    fitted outside the range they give it; else, when the reference trials set `none_gap`,
-    `unexplained` above it and `none` within it; without references, `unexplained` when a
-    significant candidate closes too little, else `none`."""
+    fitted outside the range they give it; else `unexplained` when the best candidate is
+    significant (there is structure) but does not qualify, and the gap is beyond the
+    reference trials' `none_gap` where they set one; else `none`."""
     def ok(r):
         return r['score'] < -opt.significance and r['shrink'] >= opt.min_shrink
 
@@ -531,10 +531,11 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
             v['also'] = pub['also']
         return v
     best = plant[0] if plant else None
+    # something systematic the library does not name: a candidate finds structure (its
+    # score is significant) but none qualifies, and the gap is beyond the references'
+    unexplained = best is not None and best['score'] < -opt.significance
     if opt.none_gap is not None:
-        unexplained = gap_before > opt.none_gap
-    else:
-        unexplained = best is not None and best['score'] < -opt.significance
+        unexplained = unexplained and gap_before > opt.none_gap
     if not unexplained:
         return {'effect': 'none', 'target': None, 'params': {}, 'gap_before': gap_before,
                 'gap_after': gap_before, 'shrink': 0.0, 'confidence': float(weights[-1]),

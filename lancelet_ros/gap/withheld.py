@@ -11,7 +11,8 @@ each case as the files a user would bring (trial.csv, or trial.mcap) into a fold
 the labels in memory: the diagnoser is handed the files and the nominal vehicle file only, in
 another process, so generator and diagnoser share nothing but the plant's code.
 
-Before the cases, clean trials of each manoeuvre (REFERENCES each, other seeds) are the
+Before the cases, clean trials of each manoeuvre and of the closed-loop mission (REFERENCES
+each, other seeds) are the
 normal condition the diagnoser is calibrated on (gap.calibrate: what a normal trial's gap
 and its candidates' sizes look like), as a user brings reference trials.
 
@@ -259,7 +260,7 @@ def run_bench(cases: int | Sequence[Case], seed: int = 0, jobs: int = 1,
         # the normal condition, as a user would bring it: clean trials of each manoeuvre
         refs = [write_case(Case(-1 - k, m, 'none', None, {}, seed=10_000 + k),
                            os.path.join(folder, f'reference_{m}_{k}'), vehicle)
-                for m in MANEUVERS for k in range(REFERENCES)]
+                for m in MANEUVERS + ('sim',) for k in range(REFERENCES)]
         t1 = time.perf_counter()
         from lancelet_ros.gap.calibrate import calibrate, options_from
         from lancelet_ros.paths import vehicle_path
