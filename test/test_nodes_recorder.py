@@ -170,3 +170,112 @@ def test_interrupted_recorder_process_leaves_a_valid_file(tmp_path, sig):
         assert len(msgs) == N, f'{topic}: {len(msgs)} of {N} messages before the signal'
         for k, m in enumerate(msgs):
             check_decoded(topic, m, k)
+
+
+# ---- the writer against mcap's own ----------------------------------------------------------
+
+_TOPICS = [('/a', 'nav_msgs/msg/Odometry'), ('/b', 'sensor_msgs/msg/Imu'),
+           ('/c', 'nav_msgs/msg/Odometry'), ('/clock', 'rosgraph_msgs/msg/Clock')]
+
+
+def _script(seed, n=2000):
+    """Topics added as the run goes, metadata in between, messages of random sizes at log
+    times that repeat and jump."""
+    import random
+    rng = random.Random(seed)
+    ops, live, t = [('topic', *_TOPICS[0])], 1, 0
+    for i in range(n):
+        r = rng.random()
+        if r < 0.003 and live < len(_TOPICS):
+            ops.append(('topic', *_TOPICS[live]))
+            live += 1
+        elif r < 0.006:
+            ops.append(('meta', f'm{i}', {'k': str(i), 'x': 'y' * rng.randrange(50)}))
+        else:
+            t += rng.choice([0, 0, 5_000_000, 1])
+            ops.append(('msg', _TOPICS[rng.randrange(live)][0],
+                        rng.randbytes(rng.randrange(1, 400)), t))
+    return ops
+
+
+def _with_mcap_writer(path, ops, chunk_size, compression):
+    """What the recorder wrote before its own writer: mcap.writer.Writer's calls."""
+    from mcap.writer import CompressionType, Writer
+    kinds = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+             'none': CompressionType.NONE}
+    with open(path, 'wb') as f:
+        w = Writer(f, chunk_size=chunk_size, compression=kinds[compression])
+        w.start(profile='ros2', library='lancelet_ros recorder')
+        schemas, channels, seq = {}, {}, {}
+        for op in ops:
+            if op[0] == 'topic':
+                _, topic, type_name = op
+                if type_name not in schemas:
+                    schemas[type_name] = w.register_schema(
+                        name=type_name, encoding='ros2msg',
+                        data=message_definition(type_name).encode())
+                channels[topic] = w.register_channel(topic=topic, message_encoding='cdr',
+                                                     schema_id=schemas[type_name])
+                seq[topic] = 0
+            elif op[0] == 'meta':
+                w.add_metadata(op[1], op[2])
+            else:
+                _, topic, data, t = op
+                w.add_message(channel_id=channels[topic], log_time=t, data=data,
+                              sequence=seq[topic], publish_time=t)
+                seq[topic] += 1
+        w.finish()
+
+
+def _with_recorder_writer(path, ops, chunk_size, compression, per_topic):
+    from lancelet_ros.nodes.recorder import McapWriter
+    w = McapWriter(str(path), chunk_size, compression)
+    writers = {}
+    for op in ops:
+        if op[0] == 'topic':
+            w.add_topic(op[1], op[2])
+            writers[op[1]] = w.writer_for(op[1])
+        elif op[0] == 'meta':
+            w.add_metadata(op[1], op[2])
+        elif per_topic:
+            writers[op[1]](op[2], op[3])
+        else:
+            w.write(op[1], op[2], op[3])
+    count = w.message_count
+    w.close()
+    return count
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+@pytest.mark.parametrize('chunk_size', [1024, 50_000, 1 << 20])
+def test_writer_writes_the_bytes_mcap_writes(tmp_path, compression, chunk_size):
+    for seed in range(2):
+        ops = _script(seed)
+        _with_mcap_writer(tmp_path / 'mcap.mcap', ops, chunk_size, compression)
+        want = (tmp_path / 'mcap.mcap').read_bytes()
+        for per_topic in (True, False):
+            n = _with_recorder_writer(tmp_path / 'ours.mcap', ops, chunk_size, compression,
+                                      per_topic)
+            assert n == sum(op[0] == 'msg' for op in ops)
+            assert (tmp_path / 'ours.mcap').read_bytes() == want, (seed, per_topic)
+
+
+@pytest.mark.parametrize('ops', [[], [('topic', '/a', 'nav_msgs/msg/Odometry')],
+                                 [('meta', 'm', {'k': 'v'})]], ids=['empty', 'topic', 'meta'])
+def test_writer_without_messages_writes_the_bytes_mcap_writes(tmp_path, ops):
+    _with_mcap_writer(tmp_path / 'mcap.mcap', ops, 1 << 20, 'zstd')
+    _with_recorder_writer(tmp_path / 'ours.mcap', ops, 1 << 20, 'zstd', True)
+    assert (tmp_path / 'ours.mcap').read_bytes() == (tmp_path / 'mcap.mcap').read_bytes()
+
+
+def test_writer_error_in_its_thread_is_raised_by_the_next_call(tmp_path):
+    from lancelet_ros.nodes.recorder import McapWriter
+    w = McapWriter(str(tmp_path / 'x.mcap'), chunk_size=1024)
+    w.add_topic('/a', 'nav_msgs/msg/Odometry')
+    write = w.writer_for('/a')
+    w._file.close()               # the disk goes away: the worker's writes fail
+    with pytest.raises(ValueError, match='closed file'):
+        for k in range(200):
+            write(bytes(100), k)
+            time.sleep(0.001)
+        w.close()

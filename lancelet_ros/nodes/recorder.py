@@ -10,11 +10,33 @@ on SIGINT and SIGTERM, so an interrupted recording opens with everything up to t
 """
 from __future__ import annotations
 
+import collections
 import os
 import re
+import struct
 import sys
+import zlib
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
-from mcap.writer import CompressionType, Writer
+import lz4.frame
+import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+from mcap.writer import MCAP0_MAGIC
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -25,8 +47,9 @@ from lancelet_ros.nodes.run import run_node
 _SEPARATOR = '=' * 80
 _BUILTINS = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
              'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
-_COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
-                'lz4': CompressionType.LZ4}
+_COMPRESSION = ('none', 'zstd', 'lz4')
+# mcap.writer.Writer's compressors (zstandard's default level, lz4.frame's defaults)
+_COMPRESS = {'none': bytes, 'zstd': zstandard.compress, 'lz4': lz4.frame.compress}
 
 
 def _share_dirs() -> list[str]:
@@ -93,8 +116,32 @@ def message_definition(type_name: str) -> str:
     return '\n'.join(p.rstrip('\n') for p in parts) + '\n'
 
 
+def _record_bytes(record) -> bytes:
+    """One mcap.records record (Schema, Channel, Metadata, ...) as bytes."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+# Message record head: opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
+_MESSAGE_HEAD_LENGTH = 22      # the record's fields before the data
+_CHUNK_HEAD = struct.Struct('<BQQQQI')      # opcode, length, start, end, uncompressed size, crc
+_MESSAGE_INDEX_HEAD = struct.Struct('<BQHI')    # opcode, length, channel id, records length
+
+
 class McapWriter:
-    """A ROS 2 MCAP file: one channel per topic, CDR payloads, chunked and streamed."""
+    """A ROS 2 MCAP file: one channel per topic, CDR payloads, chunked and streamed.
+
+    The bytes are exactly what `mcap.writer.Writer` (same chunk size and compression, every
+    index, statistics and summary offsets, chunk CRCs) writes for the same calls (tested), at
+    a fraction of its cost per message: `writer_for(topic)` gives the recorder one small
+    function per topic that appends the record to the open chunk, and a full chunk is
+    compressed and written by a background thread (zstd and the file write release the GIL),
+    so the recording's longest step is not in the caller's callback. Errors of that thread
+    (a full disk) are raised by the next call that finishes a chunk, by `add_metadata` or by
+    `close`.
+    """
 
     def __init__(self, path: str, chunk_size: int = 1 << 20, compression: str = 'zstd'):
         if compression not in _COMPRESSION:
@@ -103,58 +150,249 @@ class McapWriter:
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         self.path = path
         self._file = open(path, 'wb')  # noqa: SIM115 - open for the recorder's lifetime
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=_COMPRESSION[compression])
-        self._writer.start(profile='ros2', library='lancelet_ros recorder')
+        self._chunk_size = int(chunk_size)
+        self._compression = compression
         self._schemas: dict[str, int] = {}
+        self._schema_records: list[Schema] = []
         self._channels: dict[str, int] = {}
-        self._sequence: dict[str, int] = {}
-        self.message_count = 0
+        self._channel_records: list[Channel] = []
+        self._sequence: dict[str, list[int]] = {}       # topic -> [messages so far]
+        # the open chunk: its records, messages, and per channel (in the order of their first
+        # message in it) the log times and offsets of its messages
+        self._chunk = bytearray()
+        self._chunk_messages = 0
+        self._chunk_order: list[int] = []
+        self._chunk_index: dict[int, tuple[list[int], list[int]]] = {}
+        # summary: written by the worker, read at close
+        self._pos = 0
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._channel_counts: dict[int, int] = {}
+        self._times: list[tuple[int, int]] = []          # (start, end) of each chunk
+        self._metadata_count = 0
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='mcap-writer')
+        self._jobs: collections.deque = collections.deque()
         self.closed = False
+        self._submit(self._write, MCAP0_MAGIC + _record_bytes(
+            Header(profile='ros2', library='lancelet_ros recorder')))
 
+    # -- the worker ---------------------------------------------------------------------------
+    def _submit(self, fn, *args) -> None:
+        jobs = self._jobs
+        while jobs and jobs[0].done():
+            jobs.popleft().result()          # raises the worker's error, if any
+        jobs.append(self._worker.submit(fn, *args))
+
+    def _write(self, data: bytes) -> None:
+        self._file.write(data)
+        self._pos += len(data)
+
+    # -- topics ------------------------------------------------------------------------------
     def add_topic(self, topic: str, type_name: str, qos_yaml: str = '') -> int:
         """Register `topic` of `type_name` ('pkg/msg/Name'); returns its channel id."""
         if topic in self._channels:
             return self._channels[topic]
         if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding='ros2msg',
-                data=message_definition(type_name).encode())
-        metadata = {'offered_qos_profiles': qos_yaml} if qos_yaml else {}
-        self._channels[topic] = self._writer.register_channel(
-            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata=metadata)
-        self._sequence[topic] = 0
-        return self._channels[topic]
+            schema = Schema(id=len(self._schema_records) + 1, name=type_name, encoding='ros2msg',
+                            data=message_definition(type_name).encode())
+            self._schemas[type_name] = schema.id
+            self._schema_records.append(schema)
+            self._chunk += _record_bytes(schema)
+            self._maybe_finish_chunk()
+        channel = Channel(id=len(self._channel_records) + 1, topic=topic,
+                          message_encoding='cdr', schema_id=self._schemas[type_name],
+                          metadata={'offered_qos_profiles': qos_yaml} if qos_yaml else {})
+        self._channels[topic] = channel.id
+        self._channel_records.append(channel)
+        self._sequence[topic] = [0]
+        self._chunk += _record_bytes(channel)
+        self._maybe_finish_chunk()
+        return channel.id
 
     @property
     def topics(self) -> list[str]:
         return list(self._channels)
 
+    @property
+    def message_count(self) -> int:
+        return sum(n for n, in self._sequence.values())
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return {t: n for t, (n,) in self._sequence.items()}
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (string keys and values), e.g. what made the recording."""
         if not self.closed:
-            self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+            record = _record_bytes(Metadata(name=name, metadata={str(k): str(v)
+                                                                 for k, v in data.items()}))
+            self._metadata_count += 1
+            self._submit(self._write_metadata, name, record)
+
+    def _write_metadata(self, name: str, record: bytes) -> None:
+        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(record),
+                                                    name=name))
+        self._write(record)
+
+    # -- messages ----------------------------------------------------------------------------
+    def writer_for(self, topic: str) -> Callable[[bytes, int], None]:
+        """`write(data, log_time_ns)` of one registered topic: the record goes into the open
+        chunk (log time = publish time, as rosbag2 writes)."""
+        channel_id = self._channels[topic]
+        sequence = self._sequence[topic]
+        times, offsets = self._chunk_index.setdefault(channel_id, ([], []))
+        chunk, order, head, size = self._chunk, self._chunk_order, _MESSAGE_HEAD.pack, \
+            self._chunk_size
+
+        def write(data: bytes, log_time: int) -> None:
+            if self.closed:
+                return
+            n = sequence[0]
+            sequence[0] = n + 1
+            if not times:
+                order.append(channel_id)
+            times.append(log_time)
+            offsets.append(len(chunk))
+            chunk.extend(head(5, len(data) + _MESSAGE_HEAD_LENGTH, channel_id, n, log_time,
+                              log_time))
+            chunk.extend(data)
+            self._chunk_messages += 1
+            if len(chunk) > size:
+                self._finish_chunk()
+
+        return write
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message of a registered topic."""
         if self.closed:
             return
-        self._writer.add_message(channel_id=self._channels[topic], log_time=int(log_time_ns),
-                                 data=bytes(data), sequence=self._sequence[topic],
-                                 publish_time=int(log_time_ns if publish_time_ns is None
-                                                  else publish_time_ns))
-        self._sequence[topic] += 1
-        self.message_count += 1
+        channel_id = self._channels[topic]
+        sequence = self._sequence[topic]
+        times, offsets = self._chunk_index.setdefault(channel_id, ([], []))
+        log_time = int(log_time_ns)
+        publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
+        if not times:
+            self._chunk_order.append(channel_id)
+        times.append(log_time)
+        offsets.append(len(self._chunk))
+        self._chunk += _MESSAGE_HEAD.pack(5, len(data) + _MESSAGE_HEAD_LENGTH, channel_id,
+                                          sequence[0], log_time, publish_time)
+        self._chunk += data
+        sequence[0] += 1
+        self._chunk_messages += 1
+        self._maybe_finish_chunk()
 
+    def _maybe_finish_chunk(self) -> None:
+        if len(self._chunk) > self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        """Hand the open chunk (if it has messages) to the worker and start a new one."""
+        if self._chunk_messages == 0:
+            return          # schema and channel records wait for the first message
+        data = bytes(self._chunk)
+        self._chunk.clear()
+        self._chunk_messages = 0
+        index = []
+        for channel_id in self._chunk_order:
+            times, offsets = self._chunk_index[channel_id]
+            index.append((channel_id, times[:], offsets[:]))
+            times.clear()
+            offsets.clear()
+        self._chunk_order.clear()
+        self._submit(self._write_chunk, data, index)
+
+    def _write_chunk(self, data: bytes, index: list) -> None:
+        # what mcap.writer.Writer.__finalize_chunk writes, in the same order
+        start = min(min(times) for _, times, _ in index)
+        end = max(0, max(max(times) for _, times, _ in index))
+        self._times.append((start, end))
+        for channel_id, times, _ in index:
+            self._channel_counts[channel_id] = self._channel_counts.get(channel_id, 0) + \
+                len(times)
+        name = '' if self._compression == 'none' else self._compression
+        packed = _COMPRESS[self._compression](data)
+        crc = zlib.crc32(data)
+        name_bytes = name.encode()
+        length = 8 + 8 + 8 + 4 + 4 + len(name_bytes) + 8 + len(packed)
+        chunk_start = self._pos
+        self._write(_CHUNK_HEAD.pack(6, length, start, end, len(data), crc)
+                    + struct.pack('<I', len(name_bytes)) + name_bytes
+                    + struct.pack('<Q', len(packed)))
+        self._write(packed)
+        index_start = self._pos
+        offsets_of = {}
+        records = []
+        for channel_id, times, offsets in index:
+            pairs = np.empty((len(times), 2), dtype='<u8')
+            pairs[:, 0] = times
+            pairs[:, 1] = offsets
+            body = pairs.tobytes()
+            offsets_of[channel_id] = index_start + sum(len(r) for r in records)
+            records.append(_MESSAGE_INDEX_HEAD.pack(7, 2 + 4 + len(body), channel_id,
+                                                    len(body)) + body)
+        block = b''.join(records)
+        self._write(block)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
+            chunk_length=9 + length, message_index_offsets=offsets_of,
+            message_index_length=len(block), compression=name, compressed_size=len(packed),
+            uncompressed_size=len(data)))
+
+    # -- the end -----------------------------------------------------------------------------
     def close(self) -> None:
         """Write the last chunk and the summary (idempotent)."""
         if self.closed:
             return
         self.closed = True
-        self._writer.finish()
-        self._file.close()
+        try:
+            self._finish_chunk()
+            self._submit(self._write_summary)
+            while self._jobs:
+                self._jobs.popleft().result()
+        finally:
+            self._worker.shutdown(wait=True)
+            self._file.close()
+
+    def _write_summary(self) -> None:
+        # what mcap.writer.Writer.finish writes after the last chunk
+        self._write(_record_bytes(DataEnd(0)))
+        summary_start = self._pos
+        builder = RecordBuilder()
+        offsets = []
+
+        def group(opcode, records) -> None:
+            begin = builder.count
+            for r in records:
+                r.write(builder)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                         group_length=builder.count - begin))
+
+        message_count = sum(self._channel_counts.values())
+        starts = [s for s, _ in self._times]
+        group(Opcode.SCHEMA, self._schema_records)
+        group(Opcode.CHANNEL, self._channel_records)
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=message_count, schema_count=len(self._schema_records),
+            channel_count=len(self._channel_records), attachment_count=0,
+            metadata_count=self._metadata_count, chunk_count=len(self._chunk_indexes),
+            message_start_time=min(starts) if starts else 0,
+            message_end_time=max((e for _, e in self._times), default=0),
+            channel_message_counts=dict(self._channel_counts))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(struct.pack('<BQQQ', Opcode.FOOTER, 8 + 8 + 4, summary_start,
+                                     summary_offset_start), zlib.crc32(summary))
+        self._write(summary + _record_bytes(Footer(
+            summary_start=summary_start, summary_offset_start=summary_offset_start,
+            summary_crc=crc)) + MCAP0_MAGIC)
 
 
 def _qos_for(publishers) -> QoSProfile:
@@ -219,13 +457,18 @@ class RecorderNode(Node):
             msg_type = _import_type(types[0])
             self.writer.add_topic(topic, types[0])
             self._subs[topic] = self.create_subscription(
-                msg_type, topic, lambda data, t=topic: self._record(t, data),
-                _qos_for(publishers), raw=True)
+                msg_type, topic, self._recorder_of(topic), _qos_for(publishers), raw=True)
             added.append(topic)
         return added
 
-    def _record(self, topic: str, data: bytes) -> None:
-        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+    def _recorder_of(self, topic: str) -> Callable[[bytes], None]:
+        """The subscription callback of `topic`: the CDR bytes at the node clock's time."""
+        write, clock = self.writer.writer_for(topic), self.get_clock()
+
+        def record(data: bytes) -> None:
+            # clock.now looked up at each call: the in-process graph may replace it
+            write(data, clock.now().nanoseconds)
+        return record
 
     def close(self) -> None:
         self.writer.close()
