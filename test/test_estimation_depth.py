@@ -126,3 +126,91 @@ def test_pitot_speed_uncertainty_grows_towards_zero_speed():
     # far from zero, dV = d(dp) / (rho V)
     assert cruise == pytest.approx(sigma_dp / RHO, rel=1e-9)
     assert s.stddev(sigma_dp) == np.inf          # no reading yet
+
+
+# ---- the written-out filter against filterpy's KalmanFilter --------------------------------
+
+class _FilterpyDepth:
+    """The depth filter as it was written on filterpy (the reference the float code follows)."""
+
+    def __init__(self, f: DepthFilter):
+        from filterpy.kalman import KalmanFilter
+        self.f = f
+        self.kf = KalmanFilter(dim_x=2, dim_z=1)
+        self.kf.H = np.array([[1.0, 0.0]])
+        self.kf.R = np.array([[f.R]])
+        self.initialised, self.rejected, self.in_a_row = False, 0, 0
+
+    def update(self, p, dt, q):
+        from filterpy.common import Q_discrete_white_noise
+
+        from lancelet_ros.estimation.depth import INITIAL_RATE_STD
+        from lancelet_ros.sensors.pressure import depth_from_static
+        f, kf = self.f, self.kf
+        z = float(depth_from_static(p, f.p_atm, f.rho, f.gravity, q,
+                                    f.r_port if q is not None else None))
+
+        def start():
+            kf.x = np.array([[z], [0.0]])
+            kf.P = np.diag([kf.R[0, 0], INITIAL_RATE_STD ** 2])
+            self.initialised = True
+        if np.isnan(z):
+            if self.initialised and dt > 0.0:
+                kf.predict(F=np.array([[1.0, dt], [0.0, 1.0]]),
+                           Q=Q_discrete_white_noise(dim=2, dt=dt, var=f.accel_psd))
+            return
+        if not self.initialised:
+            return start()
+        if dt > 0.0:
+            kf.predict(F=np.array([[1.0, dt], [0.0, 1.0]]),
+                       Q=Q_discrete_white_noise(dim=2, dt=dt, var=f.accel_psd))
+        y = z - kf.x[0, 0]
+        if y * y > f.gate ** 2 * (kf.P[0, 0] + kf.R[0, 0]):
+            self.rejected += 1
+            self.in_a_row += 1
+            if self.in_a_row >= f.max_rejections:
+                self.in_a_row = 0
+                start()
+            return
+        self.in_a_row = 0
+        kf.update(np.array([[z]]))
+
+
+def test_written_out_filter_agrees_with_filterpy_to_1e_12():
+    rng = np.random.default_rng(0)
+    for run in range(5):
+        r_port = rng.normal(0.0, 0.1, 3)
+        f = DepthFilter(P_ATM, RHO, G, r_port, sigma_p=20.0, max_rejections=5)
+        ref = _FilterpyDepth(f)
+        depth, worst = 1.0, 0.0
+        for _ in range(3000):
+            depth += 0.01 * rng.normal()
+            p = P_ATM + RHO * G * depth + rng.normal(0.0, 20.0)
+            if rng.random() < 0.02:
+                p += 3000.0                                # spikes: gated, and restarts
+            if rng.random() < 0.01:
+                p = np.nan
+            q = Q.from_euler(*rng.normal(0.0, 0.3, 3)) if rng.random() < 0.9 else None
+            dt = 0.02 if rng.random() < 0.95 else float(rng.choice([0.0, 0.04, 0.013]))
+            f.update(p, dt, q)
+            ref.update(p, dt, q)
+            worst = max(worst, np.max(np.abs(f.x - ref.kf.x)), np.max(np.abs(f.P - ref.kf.P)))
+        assert f.rejected == ref.rejected > 10
+        assert worst < 1e-12
+
+
+def test_float_port_corrections_are_the_pressure_functions_bit_for_bit():
+    from lancelet_ros.sensors.pressure import depth_from_static, speed_from_pitot
+    rng = np.random.default_rng(1)
+    r_pitot, r_static = rng.normal(0.0, 0.1, 3), rng.normal(0.0, 0.1, 3)
+    f = DepthFilter(P_ATM, RHO, G, r_static)
+    s = PitotSpeed(RHO, G, r_pitot, r_static)
+    for _ in range(2000):
+        q = Q.from_euler(*rng.normal(0.0, 0.5, 3))
+        p_s = P_ATM + rng.normal(0.0, 3000.0)
+        p_t = p_s + rng.normal(50.0, 200.0)
+        assert f.measured_depth(p_s, q) == float(depth_from_static(p_s, P_ATM, RHO, G, q,
+                                                                   r_static))
+        assert s.measured_speed(p_t, p_s, q) == float(speed_from_pitot(p_t, p_s, RHO, G, q,
+                                                                       r_pitot, r_static))
+        assert s.measured_speed(p_t, p_s) == float(speed_from_pitot(p_t, p_s, RHO))

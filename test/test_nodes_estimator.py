@@ -349,9 +349,9 @@ class DirectDriver(Node):
         ok = self.last_p_ns is not None and (t_ns - self.last_p_ns) * 1e-9 <= 0.5
         if ok:
             d, s = est.depth, est.speed
-            z, pose_cov[2, 2] = -d.depth, d.kf.P[0, 0]
+            z, pose_cov[2, 2] = -d.depth, d.P[0, 0]
             u_std = math.hypot(p['speed_stddev'], s.stddev(est.sigma_dp))
-            v, twist_cov[:3, :3] = body_velocity(s.u, d.depth_rate, q, d.kf.P[1, 1], u_std,
+            v, twist_cov[:3, :3] = body_velocity(s.u, d.depth_rate, q, d.P[1, 1], u_std,
                                                  p['lateral_speed_stddev'])
         else:
             z, pose_cov[2, 2] = math.nan, 1e6

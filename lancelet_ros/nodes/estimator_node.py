@@ -14,7 +14,7 @@ Out (sensor QoS), each stamped with the IMU sample it comes from:
 The attitude filter runs once per IMU sample with the latest magnetometer sample (held between
 its samples, dropped when older than `mag_timeout`); it starts (TRIAD) at the first IMU sample
 that has a magnetometer sample to go with it. Depth and depth rate come from the static
-pressure in the filterpy Kalman filter (`DepthFilter`, the port offset removed with the
+pressure in a 2-state Kalman filter (`DepthFilter`, the port offset removed with the
 estimated attitude, innovation gate against spikes), speed through the water from the pitot
 and static samples of the same stamp (`PitotSpeed`).
 
@@ -462,17 +462,17 @@ class EstimatorNode(Node):
         speed_ok = sp is not None and self._fresh(t_ns, self._speed_ns) and \
             math.isfinite(sp.u)
         if depth_ok:
-            P = d.kf.P
             o.pose.pose.position.z = -d.depth
-            pc[14] = P[0, 0]
+            pc[14] = d.depth_variance
         else:
             o.pose.pose.position.z = math.nan
             pc[14] = UNKNOWN_VARIANCE
         lin = o.twist.twist.linear
         if depth_ok and speed_ok:
             u_std = math.hypot(p['speed_stddev'], sp.stddev(self.sigma_dp))
-            v, Pv = _body_velocity_floats(sp.u, d.depth_rate, w, x, y, z, float(P[1, 1]),
-                                          u_std, p['lateral_speed_stddev'])
+            v, Pv = _body_velocity_floats(sp.u, d.depth_rate, w, x, y, z,
+                                          d.depth_rate_variance, u_std,
+                                          p['lateral_speed_stddev'])
             lin.x, lin.y, lin.z = v
             tc[0], tc[1], tc[2], tc[6], tc[7], tc[8], tc[12], tc[13], tc[14] = Pv
         else:
