@@ -37,6 +37,7 @@ import numpy as np
 
 from lancelet_ros.trials.metrics import estimator_errors, tracking_errors
 from lancelet_ros.trials.plots import plot_run
+from lancelet_ros.trials.plots import preload as preload_plotting
 from lancelet_ros.trials.recording import recorded_arrays, trial_and_truth
 
 CONTROL_DIAG_PERIOD = 0.1     # s: main_control_node's /diagnostics in a sim (tracking errors)
@@ -200,6 +201,7 @@ def _is_main_thread() -> bool:
 
 def _run(args) -> int:
     vpath, params, mission = _check_inputs(args)
+    preload_plotting()          # matplotlib imports while the stack is built, not after the run
     from lancelet_ros.nodes.graph import Graph, GraphRunError
     from lancelet_ros.nodes.stack import build_stack
 

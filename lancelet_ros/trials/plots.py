@@ -8,9 +8,30 @@ recording's arrays (`recording.recorded_arrays`), truth solid, estimate dashed.
 """
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping
 
 import numpy as np
+
+_preload: threading.Thread | None = None
+
+
+def preload() -> None:
+    """Import matplotlib (Agg) in a background thread, for a caller with other work first:
+    `lancelet sim` starts it before building the node stack, whose set-up (module imports,
+    DDS discovery) hides the half second matplotlib takes to import, so the plot at the end of
+    the run does not wait for it. Idempotent; plot_run and plot_trial work without it."""
+    global _preload
+    if _preload is None:
+        _preload = threading.Thread(target=_import_matplotlib, name='matplotlib-import',
+                                    daemon=True)
+        _preload.start()
+
+
+def _import_matplotlib() -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot
 
 
 def plot_trial(trial: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray], path: str,
@@ -124,7 +145,9 @@ def plot_run(path: str, a: dict, trial: dict, truth: dict, segments: list[dict],
     for t, n in names:
         ax[0].text(t, ax[0].get_ylim()[1], n, fontsize=6, rotation=90, va='top', ha='right')
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # fixed margins (what tight_layout gives this figure): tight_layout draws the whole
+    # figure once more to measure it, 40% of the plot's time
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.04, hspace=0.08)
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path

@@ -14,6 +14,8 @@ text, the seed, the run's t0), so `trial_from_recording(path)` needs nothing but
 from __future__ import annotations
 
 import math
+import os
+import struct
 from collections.abc import Iterable
 from typing import Any
 
@@ -124,8 +126,128 @@ def decode_estimate(msg) -> dict:
 
 def recorded_arrays(mcap_path: str, t0_ns: int, jets: list[str]) -> dict:
     """The recorded topics as arrays; times in s from t0_ns (header stamps, log time for
-    motor/duty, which has no header)."""
-    rec = read_recording(mcap_path, TOPICS)
+    motor/duty, which has no header).
+
+    Read by field through the file's indexes (trials.mcap_columns: no message is decoded but
+    the /diagnostics ones); a file without them is decoded message by message by mcap_ros2
+    (`read_recording`), with the same arrays."""
+    from lancelet_ros.trials.mcap_columns import RecordingColumns, Unindexed
+    if not os.path.exists(mcap_path):
+        raise FileNotFoundError(f'recording not found: {mcap_path}')
+    try:
+        columns = RecordingColumns(mcap_path, TOPICS)
+        return _arrays_from_columns(columns, t0_ns, jets)
+    except Unindexed:
+        return _arrays_from_messages(read_recording(mcap_path, TOPICS), t0_ns, jets)
+
+
+def _arrays_from_columns(c, t0_ns: int, jets: list[str]) -> dict:
+    """`recorded_arrays` from a RecordingColumns: the same numbers as decoding each message
+    (the same float operations on the same values)."""
+    def ts(topic):
+        return (c.stamps(topic) - t0_ns) * 1e-9
+
+    def vec(topic, path):
+        return np.stack([c.field(topic, f'{path}.{k}') for k in 'xyz'], axis=1).reshape(-1, 3)
+
+    def quat(topic, path):
+        return np.stack([c.field(topic, f'{path}.{k}') for k in 'wxyz'],
+                        axis=1).reshape(-1, 4)
+
+    def seq(topic, path, n):
+        return (c.field(topic, path) if c.count(topic) else np.zeros((0, n))).reshape(-1, n)
+
+    a: dict = {}
+    a['truth_ns'] = c.stamps('/truth/odom')
+    a['truth_t'] = ts('/truth/odom')
+    a['truth_pos'] = vec('/truth/odom', 'pose.pose.position')
+    a['truth_q'] = quat('/truth/odom', 'pose.pose.orientation')
+    a['truth_nu'] = np.concatenate([vec('/truth/odom', 'twist.twist.linear'),
+                                    vec('/truth/odom', 'twist.twist.angular')], axis=1)
+    a['water_ns'] = c.stamps('/truth/water_velocity')
+    a['water_u'] = c.field('/truth/water_velocity', 'twist.linear.x').astype(float)
+    a['jets_t'] = ts('/truth/jets')
+    a['jets_thrust'] = seq('/truth/jets', 'effort', len(jets))
+    a['imu_t'] = ts('/imu/data_raw')
+    a['gyro'] = vec('/imu/data_raw', 'angular_velocity')
+    a['accel'] = vec('/imu/data_raw', 'linear_acceleration')
+    a['mag_t'] = ts('/imu/mag')
+    a['mag'] = vec('/imu/mag', 'magnetic_field')
+    for name in ('static', 'pitot'):
+        a[f'{name}_t'] = ts(f'/pressure/{name}')
+        a[name] = c.field(f'/pressure/{name}', 'fluid_pressure').astype(float)
+    a['att_ns'] = c.stamps('/imu/data')
+    a['att_t'] = ts('/imu/data')
+    a['att_q'] = quat('/imu/data', 'orientation')
+    a['est_ns'] = c.stamps('/estimate/odom')
+    a['est_t'] = (a['est_ns'] - t0_ns) * 1e-9
+    # decode_estimate's numbers: depth = -z, speed = u, depth_rate = -(up . v) per message
+    q = quat('/estimate/odom', 'pose.pose.orientation')
+    v = vec('/estimate/odom', 'twist.twist.linear')
+    a['est_depth'] = -c.field('/estimate/odom', 'pose.pose.position.z').astype(float)
+    a['est_depth_rate'] = np.array([-float(up_in_body(q[i]) @ v[i]) for i in range(len(q))])
+    a['est_speed'] = v[:, 0].copy()
+    a['duty_t'] = (c.log_times('/motor/duty') - t0_ns) * 1e-9
+    a['duty'] = seq('/motor/duty', 'data', len(jets))
+    ctrl, volt = [], []
+    for i in range(c.count('/diagnostics')):
+        stamp, statuses = _diagnostic_statuses(c.message('/diagnostics', i))
+        _control_and_voltage((stamp - t0_ns) * 1e-9, statuses, ctrl, volt)
+    a['control'] = ctrl
+    a['voltage_t'] = np.array([t for t, _ in volt])
+    a['voltage'] = np.array([x for _, x in volt])
+    return a
+
+
+def _diagnostic_statuses(data: bytes) -> tuple[int, list[tuple[str, list[tuple[str, str]]]]]:
+    """(stamp ns, [(status name, [(key, value)])]) of one diagnostic_msgs/DiagnosticArray in
+    CDR (trials.mcap_columns: its layout), the fields `recorded_arrays` reads."""
+    unpack = struct.unpack_from
+    pos = 4                                              # encapsulation header
+
+    def string(pos: int) -> tuple[str, int]:
+        pos += (-(pos - 4)) % 4
+        (n,) = unpack('<I', data, pos)
+        return data[pos + 4:pos + 3 + n].decode(), pos + 4 + n
+
+    def count(pos: int) -> tuple[int, int]:
+        pos += (-(pos - 4)) % 4
+        return unpack('<I', data, pos)[0], pos + 4
+
+    sec, nanosec = unpack('<iI', data, pos)
+    _, pos = string(pos + 8)                             # frame_id
+    n, pos = count(pos)
+    statuses = []
+    for _ in range(n):
+        pos += 1                                         # level (byte)
+        name, pos = string(pos)
+        _, pos = string(pos)                             # message
+        _, pos = string(pos)                             # hardware_id
+        k, pos = count(pos)
+        values = []
+        for _ in range(k):
+            key, pos = string(pos)
+            value, pos = string(pos)
+            values.append((key, value))
+        statuses.append((name, values))
+    return sec * _NS + nanosec, statuses
+
+
+def _control_and_voltage(t: float, statuses, ctrl: list, volt: list) -> None:
+    """main control's status (segment, setpoints, errors) and the board's supply voltage, from
+    one DiagnosticArray's (name, [(key, value)]) at time t."""
+    for name, values in statuses:
+        if name == 'main_control_node: control':
+            ctrl.append((t, dict(values)))
+        elif name == 'motor_driver_node: motors':
+            v = [float(value) for key, value in values if key.endswith('voltage (V)')]
+            v = [x for x in v if math.isfinite(x) and x > 0]
+            if v:
+                volt.append((t, float(np.mean(v))))
+
+
+def _arrays_from_messages(rec: dict, t0_ns: int, jets: list[str]) -> dict:
+    """`recorded_arrays` from decoded messages ({topic: [(log_time, message)]})."""
 
     def ts(items, key=_stamp):
         return np.array([(key(m) - t0_ns) * 1e-9 for _, m in items])
@@ -167,18 +289,11 @@ def recorded_arrays(mcap_path: str, t0_ns: int, jets: list[str]) -> dict:
     duty = rec['/motor/duty']
     a['duty_t'] = np.array([(lt - t0_ns) * 1e-9 for lt, _ in duty])
     a['duty'] = np.array([list(m.data) for _, m in duty]).reshape(-1, len(jets))
-    # main control's status (segment, setpoints, errors) and the board's supply voltage
     ctrl, volt = [], []
     for _, arr in rec['/diagnostics']:
-        t = (_stamp(arr) - t0_ns) * 1e-9
-        for s in arr.status:
-            if s.name == 'main_control_node: control':
-                ctrl.append((t, {kv.key: kv.value for kv in s.values}))
-            elif s.name == 'motor_driver_node: motors':
-                v = [float(kv.value) for kv in s.values if kv.key.endswith('voltage (V)')]
-                v = [x for x in v if math.isfinite(x) and x > 0]
-                if v:
-                    volt.append((t, float(np.mean(v))))
+        _control_and_voltage((_stamp(arr) - t0_ns) * 1e-9,
+                             [(s.name, [(kv.key, kv.value) for kv in s.values])
+                              for s in arr.status], ctrl, volt)
     a['control'] = ctrl
     a['voltage_t'] = np.array([t for t, _ in volt])
     a['voltage'] = np.array([v for _, v in volt])
