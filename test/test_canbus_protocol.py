@@ -316,3 +316,12 @@ def test_dbc_without_checksum_in_last_byte_is_refused(tmp_path):
     path.write_text(bad)
     with pytest.raises(ValueError, match='MAIN_HEARTBEAT.Checksum'):
         Protocol(str(path))
+
+
+def test_frame_checksum_through_the_id_table_is_the_crc_of_id_and_payload():
+    from lancelet_ros.canbus.protocol import crc8_sae_j1850, frame_checksum
+    rng = random.Random(0)
+    for aid in range(0x800):
+        payload = rng.randbytes(rng.randrange(8))
+        assert frame_checksum(aid, payload) == crc8_sae_j1850(
+            bytes(((aid >> 8) & 0x07, aid & 0xFF)) + payload)

@@ -211,3 +211,20 @@ def test_bad_inputs_refused(p4):
         Allocator(np.zeros((3, 4)), np.ones(6))
     with pytest.raises(ValueError, match='weights'):
         Allocator(np.eye(6), [1, 1, 1, -1, 1, 1])
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet', 'remus100'])
+def test_thrust_bounds_are_inflow_thrust_of_each_jet_bit_for_bit(name):
+    ja = JetAllocator(load_vehicle(name))
+    rho = ja.thrusters.rho
+    rng = np.random.default_rng(3)
+    for k in range(2000):
+        u = rng.normal(0.0, 1.0, ja.n) if k % 3 else np.zeros(ja.n)
+        lo, hi = ja.thrust_bounds(u)
+        for i, t in enumerate(ja.thrusters.thrusters):
+            area = thr.inflow_coefficient(t, rho) / rho
+            F_hi = thr.static_thrust(t, 1.0, ja.thrusters.supply_voltage)
+            F_lo = thr.static_thrust(t, -1.0, ja.thrusters.supply_voltage)
+            for got, F0 in ((hi[i], F_hi), (lo[i], F_lo)):
+                want = np.float64(thr.inflow_thrust(F0, u[i], rho, area))
+                assert got.tobytes() == want.tobytes()

@@ -207,3 +207,46 @@ def test_pitch_error_keeps_its_sign_past_vertical():
         assert theta > math.radians(-120.0)          # never goes on over the back
     assert first > 0.0
     assert abs(theta + math.pi / 2) < math.radians(0.5)
+
+
+def _float_bits(values) -> bytes:
+    """The exact bits of a sequence of floats (signs of zero included)."""
+    return np.asarray(values, dtype=float).tobytes()
+
+
+def test_restoring_moments_in_floats_are_restoring_force_bit_for_bit():
+    from lancelet_ros.control.controllers import restoring_function
+    from lancelet_ros.model.params import load_vehicle
+    from lancelet_ros.model.restoring import restoring_force
+    rng = np.random.default_rng(0)
+    for name in ('lancelet_4jet', 'lancelet_3jet'):
+        g = restoring_function(load_vehicle(name))
+        qs = [quat.from_euler(*rng.normal(0.0, 1.0, 3)) for _ in range(2000)]
+        qs += [np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0])]
+        for q in qs:
+            full = restoring_force(q, g.W, g.B, g.r_G)
+            assert _float_bits(g.moments(q)) == _float_bits(full[3:])
+            assert _float_bits(g(q)) == _float_bits(full)
+
+
+def test_autopilot_with_the_float_restoring_term_is_the_same_loop_bit_for_bit():
+    # the fast path (RestoringTerm.moments, rates in floats) against the plain callable
+    from lancelet_ros.control.controllers import restoring_function
+    from lancelet_ros.model.params import load_vehicle
+    from lancelet_ros.model.restoring import restoring_force
+    g = restoring_function(load_vehicle('lancelet_4jet'))
+    fast, plain = Autopilot(ControllerConfig(), g), Autopilot(
+        ControllerConfig(), lambda q: restoring_force(q, g.W, g.B, g.r_G))
+    rng = np.random.default_rng(1)
+    sp = Setpoint(depth=1.0, heading=0.5, speed=0.3)
+    for k in range(3000):
+        if k % 500 == 0:
+            sp = Setpoint(pitch=float(rng.uniform(-1, 1)), heading=float(rng.normal()),
+                          speed=float(rng.choice([0.0, 0.3, -0.2])))
+        est = Estimate(stamp=0.02 * k, depth=float(rng.uniform(0, 2)),
+                       depth_rate=float(rng.normal(0, 0.1)),
+                       q=quat.from_euler(*rng.normal(0.0, 0.4, 3)),
+                       omega=rng.normal(0.0, 0.3, 3), speed=float(abs(rng.normal(0.3, 0.1))))
+        a, b = fast.update(sp, est, 0.02), plain.update(sp, est, 0.02)
+        assert _float_bits(a.tau) == _float_bits(b.tau), k
+        assert a.errors == b.errors

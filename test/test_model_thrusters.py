@@ -211,3 +211,75 @@ def test_propeller_needs_its_zero_thrust_speed_and_jets_refuse_it():
     doc['thrusters']['units'][1]['zero_thrust_speed'] = 2.0
     with pytest.raises(VehicleFileError, match='propellers only'):
         vehicle_from_dict(doc, source='test.yaml')
+
+
+def _float_bits(values) -> bytes:
+    return np.asarray(values, dtype=float).tobytes()
+
+
+def test_interp_in_floats_is_np_interp_bit_for_bit():
+    from lancelet_ros.model.thrusters import _interp
+    rng = np.random.default_rng(0)
+    xp = np.sort(rng.uniform(0.0, 1.0, 9))
+    fp = rng.normal(size=9)
+    xs = list(rng.uniform(-0.2, 1.2, 5000)) + list(xp) + [math.nan, -math.inf, math.inf]
+    for x in xs:
+        assert _float_bits([_interp(float(x), xp.tolist(), fp.tolist())]) == \
+            _float_bits([np.interp(x, xp, fp)])
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet', 'remus100'])
+def test_pump_readings_in_floats_are_pump_readings_bit_for_bit(name):
+    from lancelet_ros.model.thrusters import PumpReadings, pump_readings
+    p = load_vehicle(name)
+    fast = PumpReadings(p, 10000.0, 0.3)
+    n = len(p.thrusters)
+    rng = np.random.default_rng(1)
+    for k in range(3000):
+        level = rng.uniform(-1.2, 1.2, n)
+        if k % 5 == 0:            # the curve's knots, the dead band, saturation, zero
+            level[rng.integers(n)] = rng.choice([0.0, 1.0, -1.0, p.thrusters[0].deadband])
+        speed, current = pump_readings(p, level, 10000.0, 0.3)
+        got = fast(level.tolist())
+        assert _float_bits(got[0]) == _float_bits(speed)
+        assert _float_bits(got[1]) == _float_bits(current)
+
+
+def _duty_for_thrust_reference(ts: ThrusterSet, T, u_in):
+    """duty_for_thrust as it was written on the arrays (the float lists follow it)."""
+    from lancelet_ros.model.thrusters import _invert_monotone
+    T = np.broadcast_to(np.asarray(T, dtype=float), (ts.n,))
+    u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (ts.n,))
+    out = np.zeros(ts.n)
+    for i, t in enumerate(ts.thrusters):
+        if T[i] == 0.0:
+            continue
+        sign = 1.0 if T[i] > 0.0 else -1.0
+        rA = ts.rA[i]
+        u = max(sign * u_in[i], 0.0)
+        Vj = 0.5 * (u + np.sqrt(u * u + 4.0 * abs(T[i]) / rA))
+        F0 = rA * Vj * Vj
+        scale = t.gain * (ts.supply_voltage / t.nominal_voltage) ** 2
+        curve = t.curve_forward if sign > 0.0 else t.curve_reverse
+        if scale <= 0.0 or F0 >= curve[-1, 1] * scale:
+            c = float(curve[-1, 0])
+        else:
+            c = _invert_monotone(curve, F0 / scale)
+        d0 = curve[0, 0]
+        out[i] = sign * (t.deadband + (c - d0) * (1.0 - t.deadband) / (1.0 - d0))
+    return out
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet', 'remus100'])
+def test_duty_for_thrust_in_floats_is_the_array_form_bit_for_bit(name):
+    ts = ThrusterSet(load_vehicle(name))
+    rng = np.random.default_rng(2)
+    for k in range(3000):
+        T = rng.normal(0.0, 2.0, ts.n) * (50.0 if k % 7 == 0 else 1.0)   # beyond reach too
+        if k % 5 == 0:
+            T[rng.integers(ts.n)] = 0.0
+        u = rng.normal(0.0, 0.5, ts.n) if k % 3 else 0.0
+        assert _float_bits(ts.duty_for_thrust(T, u)) == \
+            _float_bits(_duty_for_thrust_reference(ts, T, u))
+    with pytest.raises(ValueError, match='finite'):
+        ts.duty_for_thrust(np.full(ts.n, np.nan))

@@ -267,3 +267,54 @@ def test_console_node_with_a_bad_parameter_exits_2_naming_it():
         check=False, env=_env(), capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert "'truth_rate'" in out.stderr and 'Traceback' not in out.stderr
+
+
+@pytest.mark.parametrize('inject', [[], ['current=0.2,0.1,0']])
+def test_plant_steps_and_truth_are_the_vehicles_bit_for_bit(channel, inject):
+    """The plant's own stepping (the numba kernel without re-checking its state) is
+    Vehicle.step, and its published truth is `truth()`, exactly, under a moving vehicle."""
+    from lancelet_ros.model.vehicle import Vehicle
+    with Graph() as g:
+        plant = add_to_graph(g, parameter_overrides=can_params(channel) + [
+            P('initial_depth', 1.0), P('inject', inject)])
+        probe = g.add(TruthProbe)
+        main = MainBoard(channel)
+        reference = Vehicle(plant.vehicle.params)
+        steps = []
+        integrate = plant._integrate
+
+        def check(x, u, t):
+            out = integrate(x, u, t)
+            steps.append((out.tobytes(), reference.step(x, u, plant.dt, t).tobytes()))
+            return out
+        plant._integrate = check
+        try:
+            main.duty = [0.6, -0.3, 0.5, 0.2]
+            g.run(1.0, on_tick=main.on_tick)
+        finally:
+            main.bus.shutdown()
+        assert len(steps) == 200 and all(a == b for a, b in steps)
+        tr = plant.truth()
+        odom, accel, water = probe.odom[-1], probe.accel[-1], probe.water[-1]
+        p, o = odom.pose.pose.position, odom.pose.pose.orientation
+        assert [p.x, p.y, p.z, o.w, o.x, o.y, o.z] == \
+            tr['position'].tolist() + tr['q'].tolist()
+        t, a, w = odom.twist.twist, accel.accel, water.twist
+        six = [[v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z]
+               for v in (t, a, w)]
+        assert six == [tr['nu'].tolist(), tr['nu_dot'].tolist(), tr['nu_r'].tolist()]
+        assert abs(tr['nu'][0]) > 0.01 and tr['thrust'].tolist() != [0.0] * 4
+        if inject:
+            assert six[2] != six[0]          # the water velocity carries the current
+
+
+def test_a_diverging_plant_reports_it_and_raises(channel):
+    from lancelet_ros.model.vehicle import SimulationError
+    with Graph() as g:
+        plant = add_to_graph(g, parameter_overrides=can_params(channel))
+        plant.u[0] = math.nan
+        with pytest.raises(SimulationError, match='non-finite input'):
+            plant._integrate(plant.x, plant.u, 0.0)
+        status = plant.diag.collect().status[0]       # the node's own status
+        assert status.level == b'\x02'
+        assert status.message.startswith('simulation diverged: non-finite input at t = 0 s')

@@ -205,3 +205,25 @@ def test_channel_faults_bias_gain_latency():
         apply_channel_faults(t, ch, bias={'depht': 1.0})
     with pytest.raises(ValueError, match='sensor_latency:u'):
         apply_channel_faults(t, ch, latency={'u': -0.1})
+
+
+@pytest.mark.parametrize('spec', [
+    {'rate': 100, 'noise_density': 0.01, 'resolution': 0.001, 'range': 5.0,
+     'bias_random_walk': 0.001, 'scale_error': 0.01},
+    {'rate': 50, 'noise_density': 2.0, 'resolution': 1.0},     # ties round half to even
+    {'rate': 50, 'noise_density': 0.0, 'resolution': 0.5, 'range': 2.0},
+    {'rate': 100, 'noise_density': 0.001}])
+@pytest.mark.parametrize('dim', [1, 3])
+def test_noise_sample_in_floats_is_the_array_sample_bit_for_bit(spec, dim):
+    spec = dict(spec, bias=[0.01, -0.02, 0.03][:dim])
+    arrays = NoiseModel(spec, dim, np.random.default_rng(7))
+    floats = NoiseModel(spec, dim, np.random.default_rng(7))
+    rng = np.random.default_rng(0)
+    for k in range(3000):
+        x = rng.normal(0.0, 3.0, dim)
+        if k % 11 == 0:           # exact ties, signed zeros, NaN
+            x[:] = rng.choice([0.0, -0.0, 0.25, -0.25, 1.5, 2.5, -2.5, 7.0, np.nan], dim)
+        want = arrays.sample(x)
+        got = floats.sample_floats(x.tolist())
+        assert np.asarray(got, float).tobytes() == np.asarray(want, float).tobytes(), k
+    assert floats.bias_walk.tobytes() == arrays.bias_walk.tobytes()

@@ -221,6 +221,11 @@ class MotorDriver:
             out |= m.faults
         return out
 
+    def count(self, name: str) -> int:
+        """One of the frame counts of `stats` ('tx_commands', 'rx_status', ...), without
+        building the whole dictionary (the node reads two of them every bus tick)."""
+        return self._counts[name]
+
     @property
     def stats(self) -> dict[str, Any]:
         """Frame counts (tx/rx, each rx error kind), watchdog and bus state, for diagnostics."""

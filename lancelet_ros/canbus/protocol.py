@@ -162,12 +162,26 @@ def crc8_sae_j1850(data: bytes) -> int:
     return crc ^ 0xFF
 
 
+def _crc8_of_id(arbitration_id: int) -> int:
+    """The CRC register after the id's two bytes (big-endian 11 bits), before the payload."""
+    crc = 0xFF
+    for byte in ((arbitration_id >> 8) & 0x07, arbitration_id & 0xFF):
+        crc = _CRC8_TABLE[crc ^ byte]
+    return crc
+
+
+_CRC8_OF_ID = tuple(_crc8_of_id(i) for i in range(0x800))
+
+
 def frame_checksum(arbitration_id: int, payload: bytes) -> int:
     """Checksum byte of a frame: CRC over the 11-bit id (2 bytes, big-endian) + `payload`.
 
     `payload` is every data byte except the last (which carries the checksum).
     """
-    return crc8_sae_j1850(bytes(((arbitration_id >> 8) & 0x07, arbitration_id & 0xFF)) + payload)
+    crc, table = _CRC8_OF_ID[arbitration_id & 0x7FF], _CRC8_TABLE
+    for byte in payload:
+        crc = table[crc ^ byte]
+    return crc ^ 0xFF
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,14 +295,23 @@ class FrameCodec:
         for sig in message.signals:
             lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
             hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
+            kind, scale, offset = _conversion_kind(sig.conversion)
             self.fields.append((sig.name, sig.start, sig.length, (1 << sig.length) - 1,
-                                sig.is_signed, lo, hi, sig.conversion))
+                                sig.is_signed, lo, hi, kind, scale, offset))
 
     @staticmethod
     def supports(message) -> bool:
+        from cantools.database.conversion import (
+            IdentityConversion,
+            LinearConversion,
+            LinearIntegerConversion,
+            NamedSignalConversion,
+        )
+        kinds = (IdentityConversion, LinearConversion, LinearIntegerConversion,
+                 NamedSignalConversion)
         return (not message.is_container and not message.is_multiplexed()
                 and all(s.byte_order == 'little_endian' and not s.conversion.is_float
-                        for s in message.signals))
+                        and type(s.conversion) in kinds for s in message.signals))
 
     @classmethod
     def for_message(cls, message) -> FrameCodec:
@@ -297,8 +320,17 @@ class FrameCodec:
     def encode(self, values: dict) -> bytearray:
         """Payload of the scaled signal `values` (every signal of the message)."""
         x = 0
-        for name, start, _, mask, _, lo, hi, conversion in self.fields:
-            raw = conversion.numeric_scaled_to_raw(values[name])
+        for name, start, _, mask, _, lo, hi, kind, scale, offset in self.fields:
+            v = values[name]
+            # cantools' numeric_scaled_to_raw of the signal's conversion, written out
+            if kind == _IDENTITY:
+                raw = round(v)
+            elif kind == _LINEAR:
+                raw = round((v - offset) / scale)
+            else:                                   # _LINEAR_INTEGER
+                r = v - offset
+                quotient, remainder = divmod(r, scale)
+                raw = round(quotient if remainder == 0 else r / scale)
             if not lo <= raw <= hi:
                 raise ValueError(f'{self.message.name}.{name}: {values[name]} does not fit '
                                  f'in its {hi - lo + 1} raw values')
@@ -309,12 +341,36 @@ class FrameCodec:
         """Scaled signal values of a payload of the message's length (choices not decoded)."""
         x = int.from_bytes(data, 'little')
         out = {}
-        for name, start, length, mask, signed, _, _, conversion in self.fields:
+        for name, start, length, mask, signed, _, _, kind, scale, offset in self.fields:
             raw = (x >> start) & mask
             if signed and raw >> (length - 1):
                 raw -= 1 << length
-            out[name] = conversion.raw_to_scaled(raw, False)
+            # cantools' raw_to_scaled (identity: the raw int itself)
+            out[name] = raw if kind == _IDENTITY else raw * scale + offset
         return out
+
+
+_IDENTITY, _LINEAR, _LINEAR_INTEGER = 0, 1, 2
+
+
+def _conversion_kind(conversion) -> tuple[int, float, float]:
+    """(kind, scale, offset) of an integer signal's cantools conversion (a value table's
+    numbers convert as its inner conversion does)."""
+    from cantools.database.conversion import (
+        IdentityConversion,
+        LinearConversion,
+        LinearIntegerConversion,
+        NamedSignalConversion,
+    )
+    if isinstance(conversion, NamedSignalConversion):
+        conversion = conversion._conversion
+    if isinstance(conversion, IdentityConversion):
+        return _IDENTITY, 1, 0
+    if isinstance(conversion, LinearIntegerConversion):
+        return _LINEAR_INTEGER, conversion.scale, conversion.offset
+    if isinstance(conversion, LinearConversion):
+        return _LINEAR, conversion.scale, conversion.offset
+    raise TypeError(f'unsupported cantools conversion {conversion!r}')
 
 
 class _CantoolsCodec(FrameCodec):

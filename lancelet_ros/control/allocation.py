@@ -15,6 +15,7 @@ the previous active set, which finishes in one or two linear solves at the loop 
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -197,6 +198,18 @@ class JetAllocator:
         self._F0_rev = np.array([thr.static_thrust(t, -1.0, V) for t in ts])
         self._G = np.array([np.concatenate([t.direction, np.cross(t.position, t.direction)])
                             for t in ts]).reshape(self.n, 6)
+        # thrust_bounds' constants per jet: the jet speed V_j of the static thrust at full
+        # forward and reverse duty and the factor sign rho A V_j of T = sign rho A V_j (V_j - u)
+        self._bounds = []
+        rho = self.thrusters.rho
+        for t, f, r in zip(ts, self._F0_fwd.tolist(), self._F0_rev.tolist()):
+            area = thr.inflow_coefficient(t, rho) / rho
+            self._bounds.append(tuple(
+                (0.0, 0.0, 0.0) if F0 == 0.0 else
+                ((1.0 if F0 > 0.0 else -1.0),
+                 (1.0 if F0 > 0.0 else -1.0) * rho * area * math.sqrt(abs(F0) / (rho * area)),
+                 math.sqrt(abs(F0) / (rho * area)))
+                for F0 in (f, r)))
         self.thrust_floor = 1e-6 * float(np.max(self.thrust_bounds()[1]))
 
     def pure_capacity(self, u_in: float = 0.0) -> dict[int, tuple[float, float]]:
@@ -234,16 +247,14 @@ class JetAllocator:
     def thrust_bounds(self, u_in: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) reachable thrust (n,), N: full reverse and full forward duty at the
         axial inflow u_in (m/s), by the thruster law's momentum correction."""
-        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
-        lo = np.empty(self.n)
-        hi = np.empty(self.n)
-        rho = self.thrusters.rho
-        for i, t in enumerate(self.thrusters.thrusters):
-            # the thruster's own inflow law (jet momentum or propeller K_T(J)) as an area
-            area = self._thr.inflow_coefficient(t, rho) / rho
-            hi[i] = self._thr.inflow_thrust(self._F0_fwd[i], u_in[i], rho, area)
-            lo[i] = self._thr.inflow_thrust(self._F0_rev[i], u_in[i], rho, area)
-        return lo, hi
+        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,)).tolist()
+        lo, hi = [], []
+        # thrusters.inflow_thrust of the full-duty static thrusts, its constants precomputed
+        # (the thruster's own inflow law, jet momentum or propeller K_T(J), as an area)
+        for u_i, bounds in zip(u_in, self._bounds):
+            for out, (sign, k, Vj) in zip((hi, lo), bounds):
+                out.append(0.0 if sign == 0.0 else k * max(Vj - max(sign * u_i, 0.0), 0.0))
+        return np.array(lo), np.array(hi)
 
     def allocate(self, tau: np.ndarray, nu_r: np.ndarray | None = None
                  ) -> tuple[np.ndarray, Allocation]:

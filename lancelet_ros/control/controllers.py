@@ -305,7 +305,7 @@ class Autopilot:
         self._X_next = 0.0                 # N, the surge force acting over the coming step
         self._brake: float | None = None   # N s of braking left at speed 0 (None: not braking)
         self._depth_rate: float | None = None   # m/s, low-passed for the depth derivative
-        self._rates: np.ndarray | None = None     # rad/s, low-passed body rates (D terms)
+        self._rates: tuple | None = None     # rad/s, low-passed body rates (D terms)
 
     def _pitch_error(self, R: np.ndarray, pitch_cmd: float) -> float:
         """Angle (rad) about body y from the nose to the commanded nose direction.
@@ -404,7 +404,12 @@ class Autopilot:
                 self.pitch_ref.reset()
         # g(q) sits on the left of M nu_dot + ... + g(q) = tau: adding g's moments cancels the
         # CG-below-CB pair at the actual attitude
-        g_moment = self.restoring(est.q)[3:] if self.restoring is not None else np.zeros(3)
+        if self.restoring is None:
+            g_moment = (0.0, 0.0, 0.0)
+        elif isinstance(self.restoring, RestoringTerm):
+            g_moment = self.restoring.moments(est.q)
+        else:
+            g_moment = self.restoring(est.q)[3:]
         if pitch_cmd is not None:
             e_p = self._pitch_error(R, pitch_cmd)
             errors['pitch'] = e_p
@@ -462,12 +467,15 @@ class Autopilot:
 
     def _filtered_rates(self, omega: np.ndarray, dt: float) -> tuple[float, float, float]:
         tau = self.config.rate_tau
-        w = np.asarray(omega, dtype=float)
-        if self._rates is None or tau <= 0.0 or not np.all(np.isfinite(self._rates)):
-            self._rates = w.copy()
+        w = [float(c) for c in omega]
+        r = self._rates
+        if r is None or tau <= 0.0 or not all(map(math.isfinite, r)):
+            self._rates = (w[0], w[1], w[2])
         else:
-            self._rates = self._rates + (1.0 - math.exp(-dt / tau)) * (w - self._rates)
-        return float(self._rates[0]), float(self._rates[1]), float(self._rates[2])
+            a = 1.0 - math.exp(-dt / tau)
+            self._rates = (r[0] + a * (w[0] - r[0]), r[1] + a * (w[1] - r[1]),
+                           r[2] + a * (w[2] - r[2]))
+        return self._rates
 
     def _filtered_depth_rate(self, rate: float, dt: float) -> float:
         tau = self.config.depth_rate_tau
@@ -494,13 +502,37 @@ class Autopilot:
         return X
 
 
-def restoring_function(params):
-    """q -> g(q) (6,), N and N m: the restoring term of the model (model/restoring.py), which
-    the pitch and roll loops add to cancel the CG-below-CB moment at the actual attitude."""
-    from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
-    W, B = weight_and_buoyancy(params)
-    r_G = np.asarray(params.mass.r_G, dtype=float)
+class RestoringTerm:
+    """q -> g(q) (6,), N and N m: the restoring term of the model (model/restoring.py's
+    `restoring_force`, submerged: B at the CB), which the pitch and roll loops add to cancel
+    the CG-below-CB moment at the actual attitude. `moments(q)` is its moment half in floats,
+    the same numbers bit for bit (tested), for the loop's every step."""
 
-    def g_of_q(q: np.ndarray) -> np.ndarray:
-        return restoring_force(q, W, B, r_G)
-    return g_of_q
+    def __init__(self, W: float, B: float, r_G):
+        self.W, self.B = W, B
+        self.r_G = np.asarray(r_G, dtype=float)
+        self._r = tuple(float(c) for c in self.r_G)
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        from lancelet_ros.model.restoring import restoring_force
+        return restoring_force(q, self.W, self.B, self.r_G)
+
+    def moments(self, q) -> tuple[float, float, float]:
+        """g(q)[3:] (K, M, N), N m: -(r_G x f_g + [0, 0, 0] x f_b), numpy's cross term by
+        term (signs of zero included)."""
+        w, x, y, z = (float(c) for c in q)
+        up0, up1, up2 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+        nW, B = -self.W, self.B
+        g0, g1, g2 = nW * up0, nW * up1, nW * up2
+        b0, b1, b2 = B * up0, B * up1, B * up2
+        r0, r1, r2 = self._r
+        return (-((r1 * g2 - r2 * g1) + (0.0 * b2 - 0.0 * b1)),
+                -((r2 * g0 - r0 * g2) + (0.0 * b0 - 0.0 * b2)),
+                -((r0 * g1 - r1 * g0) + (0.0 * b1 - 0.0 * b0)))
+
+
+def restoring_function(params) -> RestoringTerm:
+    """The vehicle's restoring term g(q) for the autopilot's gravity feedforward."""
+    from lancelet_ros.model.restoring import weight_and_buoyancy
+    W, B = weight_and_buoyancy(params)
+    return RestoringTerm(W, B, params.mass.r_G)

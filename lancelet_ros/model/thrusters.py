@@ -16,6 +16,7 @@ The thruster pushes T * direction at position, plus reaction_torque * T about di
 """
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 
@@ -93,6 +94,14 @@ class ThrusterSet:
         self.B = allocation_matrix(self.thrusters)
         self.time_constant = np.array([t.time_constant for t in self.thrusters])
         self.rA = np.array([inflow_coefficient(t, self.rho) for t in self.thrusters])
+        # duty_for_thrust's constants per thruster: rho A, the voltage-scaled gain, the dead
+        # band, and per direction the curve's duties, thrusts and scaled reach, as floats
+        self._inverse = []
+        for t, rA in zip(self.thrusters, self.rA.tolist()):
+            scale = t.gain * (self.supply_voltage / t.nominal_voltage) ** 2
+            self._inverse.append((rA, scale, float(t.deadband), *(
+                (c[:, 0].tolist(), c[:, 1].tolist(), float(c[-1, 1] * scale))
+                for c in (t.curve_forward, t.curve_reverse))))
 
     def level_rate(self, duty: np.ndarray, s: np.ndarray) -> np.ndarray:
         """s_dot (n,), 1/s; zero for a thruster without lag (its level is the duty itself)."""
@@ -124,29 +133,29 @@ class ThrusterSet:
         Saturates at +-1 when T is beyond reach; T = 0 gives duty 0. Within a flat part of the
         curve the smallest duty is returned.
         """
-        T = np.broadcast_to(np.asarray(T, dtype=float), (self.n,))
-        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,))
-        if not np.all(np.isfinite(T)) or not np.all(np.isfinite(u_in)):
+        T = np.broadcast_to(np.asarray(T, dtype=float), (self.n,)).tolist()
+        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,)).tolist()
+        if not all(map(math.isfinite, T)) or not all(map(math.isfinite, u_in)):
             raise ValueError(f'thrust and inflow must be finite, got {T}, {u_in}')
-        out = np.zeros(self.n)
-        for i, t in enumerate(self.thrusters):
-            if T[i] == 0.0:
+        out = [0.0] * self.n
+        # in floats (the curves as lists, built once): the same arithmetic as on the arrays
+        for i, (rA, scale, deadband, forward, reverse) in enumerate(self._inverse):
+            Ti = T[i]
+            if Ti == 0.0:
                 continue
-            sign = 1.0 if T[i] > 0.0 else -1.0
+            sign = 1.0 if Ti > 0.0 else -1.0
             # invert T = rho A V_j (V_j - u) for V_j, then F0 = rho A V_j^2
-            rA = self.rA[i]
             u = max(sign * u_in[i], 0.0)
-            Vj = 0.5 * (u + np.sqrt(u * u + 4.0 * abs(T[i]) / rA))
+            Vj = 0.5 * (u + math.sqrt(u * u + 4.0 * abs(Ti) / rA))
             F0 = rA * Vj * Vj
-            scale = t.gain * (self.supply_voltage / t.nominal_voltage) ** 2
-            curve = t.curve_forward if sign > 0.0 else t.curve_reverse
-            if scale <= 0.0 or F0 >= curve[-1, 1] * scale:
-                c = float(curve[-1, 0])          # beyond reach: saturate at the curve's end
+            duty, thrust, reach = forward if sign > 0.0 else reverse
+            if scale <= 0.0 or F0 >= reach:
+                c = duty[-1]                     # beyond reach: saturate at the curve's end
             else:
-                c = _invert_monotone(curve, F0 / scale)
-            d0 = curve[0, 0]
-            out[i] = sign * (t.deadband + (c - d0) * (1.0 - t.deadband) / (1.0 - d0))
-        return out
+                c = _invert_monotone_lists(duty, thrust, F0 / scale)
+            d0 = duty[0]
+            out[i] = sign * (deadband + (c - d0) * (1.0 - deadband) / (1.0 - d0))
+        return np.array(out)
 
 
 def pump_readings(params: VehicleParams, level: np.ndarray, max_speed_rpm: float,
@@ -172,6 +181,70 @@ def pump_readings(params: VehicleParams, level: np.ndarray, max_speed_rpm: float
         Vj = math.sqrt(F0 / (rho * t.nozzle_area))
         current[i] = math.copysign(0.5 * F0 * Vj / (efficiency * V), s)
     return speed, current
+
+
+def _interp(x: float, xp: list[float], fp: list[float]) -> float:
+    """np.interp of one x in floats, the same arithmetic (numpy's compiled_base.c)."""
+    if math.isnan(x):
+        return x
+    if x > xp[-1]:
+        return fp[-1]
+    if x < xp[0]:
+        return fp[0]
+    j = bisect.bisect_right(xp, x) - 1          # xp[j] <= x < xp[j + 1]
+    if j == len(xp) - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if math.isnan(y):
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+class PumpReadings:
+    """`pump_readings` for a caller that asks every few milliseconds (the plant node): the
+    thrusters' curves as float lists, built once, and the same arithmetic in floats, so the
+    speeds and currents are the same numbers bit for bit (tested)."""
+
+    def __init__(self, params: VehicleParams, max_speed_rpm: float, efficiency: float):
+        self.V = params.environment.supply_voltage
+        self.rho = params.fluid.density
+        self.max_speed_rpm, self.efficiency = max_speed_rpm, efficiency
+        self._jets = []
+        for t in params.thrusters:
+            curves = tuple((float(c[0, 0]), c[:, 0].tolist(), c[:, 1].tolist())
+                           for c in (t.curve_forward, t.curve_reverse))
+            self._jets.append((t.deadband, t.nominal_voltage, t.gain, t.nozzle_area, curves))
+
+    def __call__(self, level) -> tuple[list[float], list[float]]:
+        """(speed [rpm], current [A]) per jet at the lagged levels (a sequence of floats)."""
+        V, rho = self.V, self.rho
+        speeds, currents = [], []
+        for (deadband, v_nom, gain, area, curves), s in zip(self._jets, level):
+            s = min(max(float(s), -1.0), 1.0)
+            if abs(s) <= deadband:
+                speeds.append(0.0)
+                currents.append(0.0)
+                continue
+            speeds.append(self.max_speed_rpm * s * V / v_nom)
+            # static_thrust(t, s, V), its sign dropped
+            d0, xp, fp = curves[0] if s > 0.0 else curves[1]
+            c = d0 + (abs(s) - deadband) * (1.0 - d0) / (1.0 - deadband)
+            F0 = abs(_interp(c, xp, fp) * gain * (V / v_nom) ** 2)
+            Vj = math.sqrt(F0 / (rho * area))
+            currents.append(math.copysign(0.5 * F0 * Vj / (self.efficiency * V), s))
+        return speeds, currents
+
+
+def _invert_monotone_lists(duty: list[float], thrust: list[float], F: float) -> float:
+    """`_invert_monotone` on the curve's columns as lists (the same arithmetic)."""
+    if F <= thrust[0]:
+        return duty[0]
+    j = bisect.bisect_left(thrust, F)                 # thrust[j-1] < F <= thrust[j]
+    f = (F - thrust[j - 1]) / (thrust[j] - thrust[j - 1])
+    return duty[j - 1] + f * (duty[j] - duty[j - 1])
 
 
 def _invert_monotone(curve: np.ndarray, F: float) -> float:

@@ -57,6 +57,7 @@ FAULTS_TOPIC = 'motor/faults'
 HARD_FAULTS = Fault.OVERCURRENT | Fault.UNDERVOLTAGE | Fault.OVERTEMPERATURE | Fault.STALL
 STATUS_LOST = 128
 """motor/faults bit set by this node (not a DBC bit): a jet's status frames stopped."""
+_HARD_FAULT_BITS = int(HARD_FAULTS)
 
 PARAMS = [
     ParamSpec('vehicle', 'lancelet_4jet', 'vehicle file (name in config/vehicles or a path): '
@@ -123,6 +124,7 @@ class MotorDriverNode(Node):
         self._seen_status = [False] * self.n_jets
         self._status_count = 0
         self._tx_count = 0
+        self._status_key: tuple | None = None
 
         self.diag = Diagnostics(self, self.p['diagnostics_period'], hardware_id='motor_board')
         self.diag.count('duty_refused', 0)
@@ -199,13 +201,13 @@ class MotorDriverNode(Node):
             self._last_tx = now
 
     def _count_tx(self) -> None:
-        s = self.driver.stats
-        total = s['tx_commands'] + s['tx_repeats'] + s['tx_zero_commands']
+        count = self.driver.count
+        total = count('tx_commands') + count('tx_repeats') + count('tx_zero_commands')
         self._tx_rate.tick(total - self._tx_count)
         self._tx_count = total
 
     def _publish_state(self) -> None:
-        s = self.driver.stats['rx_status']
+        s = self.driver.count('rx_status')
         if s == self._status_count:
             return                      # frames arrived, but no status among them
         self._status_count = s
@@ -224,7 +226,7 @@ class MotorDriverNode(Node):
         """motor/faults payload: hard fault bits per jet, STATUS_LOST for a silent jet."""
         out = []
         for m in self.driver.motor_state:
-            bits = int(m.faults & HARD_FAULTS)
+            bits = int(m.faults) & _HARD_FAULT_BITS           # plain ints: IntFlag & is slow
             if self._seen_status[m.jet] and m.age(now) > self.p['status_timeout']:
                 bits |= STATUS_LOST
             out.append(bits)
@@ -252,6 +254,11 @@ class MotorDriverNode(Node):
                 f'{j}: {fault_list(b)}' for j, b in zip(self.jets, faults) if b))
         if self._last_refusal:
             words.append(self._last_refusal)
+        # the status changes far more seldom than the bus ticks: set it only when it does
+        key = (level, tuple(words), self.driver.watchdog_active, self.driver.duties)
+        if key == self._status_key:
+            return
+        self._status_key = key
         self.diag.set_status(level, '; '.join(words) or 'driving',
                              watchdog_active=self.driver.watchdog_active,
                              duties=' '.join(f'{d:.4f}' for d in self.driver.duties))

@@ -51,9 +51,10 @@ from sensor_msgs.msg import JointState
 from lancelet_ros.canbus import Fault, MotorBoardEmulator
 from lancelet_ros.canbus.protocol import FAULT_SIGNALS
 from lancelet_ros.gap.effects import apply_to_params, parse_effects, plant_effects
+from lancelet_ros.model import fast
 from lancelet_ros.model import quaternion as quat
 from lancelet_ros.model.params import load_vehicle
-from lancelet_ros.model.thrusters import pump_readings
+from lancelet_ros.model.thrusters import PumpReadings
 from lancelet_ros.model.vehicle import SimulationError, Vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.can_link import CAN_PARAMS, RPM_TO_RAD_S, load_protocol, open_can_bus
@@ -158,6 +159,18 @@ class PlantNode(Node):
         # pump speed (rpm) and current (A) per jet at the last status frame or truth sample
         self.speed_rpm = np.zeros(self.n_jets)
         self.current_a = np.zeros(self.n_jets)
+        self._pump = PumpReadings(truth, p['pump_max_speed'], p['pump_efficiency'])
+        self._lagged = [bool(tc > 0.0) for tc in self.vehicle.thrusters.time_constant]
+        # Vehicle.step and Vehicle.accelerations without re-checking the plant's own state
+        # (checked after every step) and arrays: the same kernels on the same numbers
+        v = self.vehicle
+        self._kernels = v.arrays
+        self._work = fast.workspace(v.n_state, v.n_thrusters, v.n_fins, v.n_strips)
+        self._scratch = (np.empty(v.n_state), np.empty(v.n_thrusters), np.empty(6),
+                         np.empty(6), np.empty(v.n_fins), np.empty(6 + v.n_strips))
+        if not fast.state_ok_nb(self.x):
+            raise param_error(self, 'initial_depth', p['initial_depth'],
+                              'gives a non-finite or diverged initial state')
         self.steps = 0
         # drive sim starts sim time at 0; otherwise the plant starts at its clock's time
         self._t_ns = 0 if p['drive'] == 'sim' else self.get_clock().now().nanoseconds
@@ -250,16 +263,13 @@ class PlantNode(Node):
             self._cmd_rate.tick(rx - self._rx_commands)
             self._rx_commands = rx
         n, u = self.n_jets, self.u
-        u[:n] = board.duties
+        duties = board.duties
+        u[:n] = duties
         faults = self.p['motor_faults']
         if faults:
             # the board cuts a jet it reports a hard fault on
             u[:n][[bool(f & _HARD_FAULTS) for f in faults]] = 0.0
-        try:
-            self.x = self.vehicle.step(self.x, u, self.dt, t)
-        except SimulationError as e:
-            self.diag.set_status(ERROR, f'simulation diverged: {e}')
-            raise
+        self.x = self._integrate(self.x, u, t)
         self._t_ns += self.dt_ns
         self.steps += 1
         t = self._t_ns * 1e-9
@@ -267,16 +277,33 @@ class PlantNode(Node):
         status = board.status_due(t)
         truth = self.steps % self._truth_every == 0
         if status or truth:
-            # the pump readings only where a status frame or truth/jets reports them
-            level = self.vehicle.thrusters.effective_level(u[:n], self.x[13:])
-            self.speed_rpm, self.current_a = pump_readings(
-                self.vehicle.params, level, self.p['pump_max_speed'], self.p['pump_efficiency'])
+            # the pump readings only where a status frame or truth/jets reports them, at the
+            # lagged levels (thrusters.effective_level: the level state, or the clipped duty)
+            s = self.x[13:13 + n].tolist()
+            level = [s[i] if lag else min(max(d, -1.0), 1.0)
+                     for i, (lag, d) in enumerate(zip(self._lagged, u[:n].tolist()))]
+            self.speed_rpm, self.current_a = self._pump(level)
         if status:
             board.send_status(t, self.speed_rpm, self.current_a,
                               self.vehicle.params.environment.supply_voltage,
                               faults=faults or None)
         if truth:
             self.publish_truth()
+
+    def _integrate(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """Vehicle.step(x, u, dt, t): one RK4 step of the numba kernel; raises
+        SimulationError (and reports it) on a non-finite input or a diverging state."""
+        error = None
+        if not all(map(math.isfinite, u.tolist())):
+            error = SimulationError('non-finite input', t, x, u)
+        else:
+            out = np.empty(self.vehicle.n_state)
+            fast.rk4_step_nb(x, u, self.dt, *self._kernels, out, *self._work)
+            if fast.state_ok_nb(out):
+                return out
+            error = SimulationError('diverging state after a step', t + self.dt, out, u)
+        self.diag.set_status(ERROR, f'simulation diverged: {error}')
+        raise error
 
     def sim_callback(self) -> None:
         """drive sim: one step of sim time per wall timer tick, then /clock."""
@@ -289,9 +316,17 @@ class PlantNode(Node):
         self.step(self.get_clock().now().nanoseconds)
 
     # -- truth ------------------------------------------------------------------------------
+    def _accelerations(self) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicle.accelerations(x, u) into scratch arrays: (nu_dot (6,), thrust (n,)),
+        overwritten by the next call."""
+        out, T, nu_r, nu_dot, delta, ws = self._scratch
+        fast.derivatives_nb(self.x, self.u, *self._kernels, out, T, nu_r, nu_dot, delta, ws)
+        return nu_dot, T
+
     def truth(self) -> dict[str, np.ndarray]:
         """True eta (position, q), nu, nu_r, nu_dot and thrust at the plant time."""
-        nu_dot, self.thrust = self.vehicle.accelerations(self.x, self.u)
+        nu_dot, T = self._accelerations()
+        nu_dot, self.thrust = nu_dot.copy(), T.copy()
         q = self.x[3:7]
         nu = self.x[7:13]
         nu_r = nu.copy()
@@ -316,23 +351,29 @@ class PlantNode(Node):
 
     def publish_truth(self) -> None:
         """Publish truth/odom, truth/accel, truth/water_velocity and truth/jets at the plant
-        time."""
-        tr = self.truth()
+        time (the values of `truth()`, as floats)."""
+        nu_dot, T = self._accelerations()
+        self.thrust = T.copy()
+        x = self.x.tolist()
+        nu = x[7:13]
+        if self._has_current:
+            nu_r = self.x[7:13].copy()
+            nu_r[:3] -= quat.rotate_inverse(self.x[3:7], self.vehicle.current)
+            nu_r = nu_r.tolist()
+        else:
+            nu_r = nu
         sec, nanosec = divmod(self._t_ns, 1_000_000_000)
-        pos = tr['position'].tolist()
-        w, qx, qy, qz = tr['q'].tolist()
-        nu, nu_r, nu_dot = tr['nu'].tolist(), tr['nu_r'].tolist(), tr['nu_dot'].tolist()
         odom, accel, water, jets = self._odom, self._accel, self._water, self._jets
         for m in (odom, accel, water, jets):
-            m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+            stamp = m.header.stamp
+            stamp.sec, stamp.nanosec = sec, nanosec
         p, o = odom.pose.pose.position, odom.pose.pose.orientation
-        p.x, p.y, p.z = pos
-        o.x, o.y, o.z, o.w = qx, qy, qz, w     # ROS order x, y, z, w
+        p.x, p.y, p.z, o.w, o.x, o.y, o.z = x[0:7]     # ROS order is x, y, z, w: by name
         _fill(odom.twist.twist, nu)
-        _fill(accel.accel, nu_dot)
+        _fill(accel.accel, nu_dot.tolist())
         _fill(water.twist, nu_r)
-        jets.velocity = (self.speed_rpm * RPM_TO_RAD_S).tolist()
-        jets.effort = tr['thrust'].tolist()
+        jets.velocity = [v * RPM_TO_RAD_S for v in self.speed_rpm]
+        jets.effort = T.tolist()
         self.odom_pub.publish(odom)
         self.accel_pub.publish(accel)
         self.water_pub.publish(water)

@@ -70,6 +70,11 @@ def spec_vector(spec: dict, key: str, where: str, dim: int, default: Any = ...) 
     return v
 
 
+def _rint(v: float) -> float:
+    """np.round of one float: half to even, a zero keeps the sign, NaN and inf stay."""
+    return math.copysign(round(v), v) if math.isfinite(v) else v
+
+
 class NoiseModel:
     """The error model of one sensor of `dim` axes, sampled at `rate` Hz."""
 
@@ -113,6 +118,25 @@ class NoiseModel:
         y = (1.0 + self.scale_error) * x + self.bias + self.bias_walk + self.sigma * z[0]
         self.bias_walk = self.bias_walk + self.bias_random_walk * math.sqrt(self.period) * z[1]
         return self._finish(y)
+
+    def sample_floats(self, x: list[float]) -> list[float]:
+        """`sample` of a true value given as `dim` floats, in floats: the same draws from the
+        stream and the same arithmetic, so the same reading bit for bit (tested), without
+        numpy's per-call cost on 3-vectors (the sensor board's every reading)."""
+        dim = self.dim
+        z = self.rng.standard_normal(2 * dim).tolist()     # the (2, dim) draw, row by row
+        a, sigma = 1.0 + self.scale_error, self.sigma
+        bias, walk = self.bias.tolist(), self.bias_walk.tolist()
+        y = [a * x[i] + bias[i] + walk[i] + sigma * z[i] for i in range(dim)]
+        step = self.bias_random_walk * math.sqrt(self.period)
+        self.bias_walk = np.array([walk[i] + step * z[dim + i] for i in range(dim)])
+        res, lim = self.resolution, self.range
+        if res > 0.0:
+            # np.round: half to even, and a zero keeps the sign of what was rounded
+            y = [_rint(v / res) * res for v in y]
+        if lim == math.inf:
+            return y
+        return [min(max(v, -lim), lim) for v in y]
 
     def sample_batch(self, x: np.ndarray) -> np.ndarray:
         """Readings (N, dim) of N consecutive true values (N, dim) at the sensor's rate."""

@@ -179,8 +179,8 @@ class SensorSuite:
                 if x is None:
                     out[name] = s.sample(eta, nu_r, nu, nu_dot)
                     continue
-                y = s.noise.sample(np.array(x))
-                out[name] = float(y[0]) if s.dim == 1 else y
+                y = s.noise.sample_floats(x)
+                out[name] = y[0] if s.dim == 1 else np.array(y)
         return out
 
     def sample_batch(self, t: np.ndarray, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
