@@ -23,6 +23,12 @@ class TimerLateness:
     last_wall_ns: int | None = None
     _window: list[int] = field(default_factory=lambda: [0, 0, 0])   # ticks, late, missed
 
+    def reset(self) -> None:
+        """Forget every tick so far (a measurement that starts after a warm-up)."""
+        self.ticks = self.late_ticks = self.missed_ticks = self.worst_ns = 0
+        self.first_wall_ns = self.last_wall_ns = None
+        self._window[:] = [0, 0, 0]
+
     def record(self, lateness_ns: int, wall_ns: int) -> None:
         """A tick that fired `lateness_ns` after its due time, at `wall_ns` (monotonic)."""
         lateness_ns = max(0, int(lateness_ns))
