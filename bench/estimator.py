@@ -1,9 +1,16 @@
 """Attitude estimators on identical synthetic IMU data from the thesis manoeuvres.
 
-`lancelet bench estimator [--seed N] [--repeats K] [--trajectories A,B,..]` runs this
-project's complementary filter (`lancelet`), ahrs' Complementary and Madgwick filters and
-imufusion's Ahrs on the same readings, made by lancelet_ros.sensors with the default MEMS noise
-of lancelet_4jet.yaml from several true trajectories (TRAJECTORIES):
+`lancelet bench estimator [--seed N] [--repeats K] [--trajectories A,B,..] [--turn-on-bias
+file|drawn]` runs this project's complementary filter, ahrs' Complementary and Madgwick filters
+and imufusion's Ahrs on the same readings, made by lancelet_ros.sensors with the default MEMS
+noise of lancelet_4jet.yaml from several true trajectories (TRAJECTORIES). Two rows are ours:
+- `lancelet`: the estimator node's path, sample by sample (`aided_run`): the static and pitot
+  pressures through DepthFilter and PitotSpeed with the attitude estimate of their time, the
+  commanded duties (plant trajectories) through estimation.surge.SurgeModel, and each IMU
+  sample through ComplementaryFilter.update with the speed, depth rate and surge
+  acceleration. Only readings and commands the onboard software has: no truth;
+- `lancelet_imu`: the same filter on the IMU alone, the peers' inputs.
+The trajectories:
 - `synthetic`: kinematic (`synthetic_trajectory`): rest, surge accelerate and decelerate, turn
   in place 180 degrees, pitch in place to vertical and back, a dive, with a small roll and
   pitch sway throughout. Smooth, single-axis, starts with 5 s at rest;
@@ -12,11 +19,16 @@ of lancelet_4jet.yaml from several true trajectories (TRAJECTORIES):
   over the true state: what `lancelet sim` flies, from the surface, moving from the first
   second (sustained pitch while diving, sustained accelerations, long turns, thrust lag);
 - `surge`, `turn_in_place`, `pitch_in_place`, `dive`, `zigzag`: the plant on the built-in
-  open-loop field-trial manoeuvres (control.maneuvers), each starting under way at 2 m.
+  open-loop field-trial manoeuvres (control.maneuvers), each starting at rest at 2 m.
 The plant trajectories come from the 100 Hz truth log; their body accelerations nu_dot are
 central differences of nu (the thrust lags make nu smooth, so this is exact to ~1e-4 m/s^2).
-The headline RMS pools every sample of every trajectory (and repeat); `by_trajectory` breaks
-it down.
+The headline RMS pools every sample of every trajectory (and repeat), `plant` every sample of
+the plant-flown ones; `by_trajectory` breaks it down.
+
+Turn-on biases: `file` (default) gives every repeat the vehicle file's gyro, accelerometer and
+magnetometer biases; `drawn` draws them for each repeat (a power cycle), N(0, |file value|)
+per axis (`turn_on_biases`). With fixed biases a filter can be lucky: an unlearnt gyro bias
+whose drift happens to offset an accelerometer bias's tilt is rewarded on every repeat.
 
 Frames, so that the comparison is fair: body FLU, earth ENU here. ahrs' filters work in an
 earth frame with z up and x along the horizontal magnetic field, i.e. NWU for this field (their
@@ -29,11 +41,13 @@ initial attitude from the first accelerometer and magnetometer sample as ours (T
 Errors: the error rotation q_true^-1 (x) q_est. Where |pitch| < 60 degrees it is reported as
 wrapped ZYX Euler differences; near vertical, where Euler angles are singular, as the error
 rotation's components in body axes (x for roll, y for pitch, z for yaw). RMS over every sample
-after the first `settle` seconds of each trajectory (all filters initialise there). `us_per_update` is wall time per
-sample through each filter's per-sample Python API (ahrs' Complementary has only a batch API).
+after the first `settle` seconds of each trajectory (all filters initialise there).
+`us_per_update` is wall time per sample through each filter's per-sample Python API (ahrs'
+Complementary has only a batch API); `surge_model_us_per_update` is the aiding's surge model.
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -43,21 +57,28 @@ import yaml
 from lancelet_ros.control.maneuvers import Maneuver
 from lancelet_ros.errors import CommandError
 from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_attitude
+from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
+from lancelet_ros.estimation.surge import SurgeModel
 from lancelet_ros.model import quaternion as Q
+from lancelet_ros.model.params import vehicle_from_dict
 from lancelet_ros.paths import vehicle_path
 from lancelet_ros.sensors import SensorSuite
 from lancelet_ros.trials.metrics import attitude_errors
+from lancelet_ros.trials.trial_csv import CMD_PREFIX
 
 # NWU -> ENU: a +90 degree rotation about the common z axis
 Q_ENU_FROM_NWU = Q.from_axis_angle([0.0, 0.0, 1.0], math.pi / 2)
 
-# peers' settings: the lowest sum of roll, pitch and yaw RMS in a grid search on seed 1000
-# (the bench's default seeds are 0, 1, 2); lancelet's defaults were chosen the same way
+# peers' settings: the lowest sum of roll, pitch and yaw RMS pooled over the plant-flown
+# trajectories in a grid search on seeds 1000.. (the bench's default seeds are 0, 1, 2), with
+# the file's turn-on biases (seeds 1000-1002) and drawn ones (1000-1007): the same optimum in
+# both; lancelet's defaults were chosen the same way
 MADGWICK_GAIN = 0.007                  # tried 0.003 .. 0.041 (ahrs' MARG default)
 AHRS_COMPLEMENTARY_GAIN = 0.9          # tried 0.9 .. 0.998
-IMUFUSION = {'gain': 0.5, 'acceleration_rejection': 5.0,   # gain 0.05 .. 2, rejection 2 .. 20
+IMUFUSION = {'gain': 2.0, 'acceleration_rejection': 2.0,   # gain 0.05 .. 8, rejection 2 .. 20
              'magnetic_rejection': 10.0}
 SETTLE = 2.0     # s
+_BIAS_STREAM = 0xB1A5          # the turn-on bias draws' own random stream (with the seed)
 
 
 def add_arguments(parser) -> None:
@@ -69,6 +90,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--trajectories', default=','.join(TRAJECTORIES),
                         help=f'comma-separated subset of {", ".join(TRAJECTORIES)} '
                         '(default: all)')
+    parser.add_argument('--turn-on-bias', choices=('file', 'drawn'), default='file',
+                        help="IMU turn-on biases: the vehicle file's values in every repeat "
+                        "(default), or drawn for each repeat (power cycle) with the file's "
+                        'values as their spread')
 
 
 def _smooth(t: np.ndarray, t0: float, t1: float):
@@ -165,18 +190,22 @@ class _MissionManeuver(Maneuver):
 
 def plant_trajectory(name: str, vehicle: str = 'lancelet_4jet', seed: int = 0) -> dict:
     """True motion of the plant (run_trial, 100 Hz) on a built-in manoeuvre or 'mission' (the
-    default mission through the main control loop): same keys as synthetic_trajectory."""
+    default mission through the main control loop): the keys of synthetic_trajectory and
+    `cmd` (N, actuators), the commanded duties."""
     from lancelet_ros.model.params import load_vehicle
     from lancelet_ros.trials.runner import run_trial
     params = load_vehicle(vehicle)
     man = _MissionManeuver(params) if name == 'mission' else name
-    tr = run_trial(params, man, seed=seed, rate=100.0).truth
+    result = run_trial(params, man, seed=seed, rate=100.0)
+    tr = result.truth
     t = tr['t']
     q = Q.normalize(np.column_stack([tr['qw'], tr['qx'], tr['qy'], tr['qz']]))
     eta = np.column_stack([tr['x'], tr['y'], tr['z'], q])
     nu = np.column_stack([tr[c] for c in ('u', 'v', 'w', 'p', 'q', 'r')])
     nu_dot = np.gradient(nu, t, axis=0)
-    return {'t': t, 'eta': eta, 'nu': nu, 'nu_r': nu.copy(), 'nu_dot': nu_dot}
+    # the duties applied from each truth sample on (the trial log shares the truth's grid)
+    cmd = np.column_stack([result.trial[CMD_PREFIX + a] for a in params.actuators])
+    return {'t': t, 'eta': eta, 'nu': nu, 'nu_r': nu.copy(), 'nu_dot': nu_dot, 'cmd': cmd}
 
 
 PLANT_TRAJECTORIES = ('mission', 'surge', 'turn_in_place', 'pitch_in_place', 'dive', 'zigzag')
@@ -193,13 +222,29 @@ def trajectory(name: str, vehicle: str = 'lancelet_4jet') -> dict:
                        f'{", ".join(TRAJECTORIES)}')
 
 
+def turn_on_biases(vehicle: dict, seed: int) -> dict:
+    """A copy of the vehicle file whose gyro, accelerometer and magnetometer turn-on biases are
+    drawn for one power cycle: each axis N(0, |file value|) (the file's value taken as the
+    datasheet's 1-sigma spread), from a stream of its own (the noise streams are unchanged)."""
+    v = copy.deepcopy(vehicle)
+    rng = np.random.default_rng([int(seed), _BIAS_STREAM])
+    for name in ('gyro', 'accelerometer', 'magnetometer'):
+        spec = v['sensors'][name]
+        b = np.abs(np.broadcast_to(np.asarray(spec.get('bias', 0.0), dtype=float), (3,)))
+        spec['bias'] = (rng.standard_normal(3) * b).tolist()
+    return v
+
+
 def imu_readings(traj: dict, vehicle: dict, seed: int) -> dict:
     """Gyro, accelerometer and magnetometer on the IMU's grid (the magnetometer held between
-    its own samples), as the sensor board would deliver them."""
+    its own samples), as the sensor board would deliver them; the static and pitot pressures
+    at their own times (`t_p`, `p_static`, `p_total`) and, for a plant trajectory, the duties
+    in force over the interval that ends at each IMU sample (`cmd`, what the estimator knows
+    when the sample arrives: the control loop answers each sample after it)."""
     suite = SensorSuite.from_spec(vehicle['sensors'], vehicle['environment'], vehicle['fluid'],
                                   seed)
-    sub = {k: suite.sensors[k] for k in ('gyro', 'accelerometer', 'magnetometer')}
-    board = SensorSuite(sub)
+    names = ('gyro', 'accelerometer', 'magnetometer', 'static_port', 'pitot_port')
+    board = SensorSuite({k: suite.sensors[k] for k in names if k in suite.sensors})
     r = board.sample_batch(traj['t'], traj['eta'], traj['nu_r'], traj['nu'], traj['nu_dot'])
     tg, gyro = r['gyro']
     ta, accel = r['accelerometer']
@@ -208,27 +253,106 @@ def imu_readings(traj: dict, vehicle: dict, seed: int) -> dict:
     tm, mag = r['magnetometer']
     i = np.clip(np.searchsorted(tm, tg + 1e-9, side='right') - 1, 0, len(tm) - 1)
     idx = np.searchsorted(traj['t'], tg)
-    return {'t': tg, 'gyro': gyro, 'accel': accel, 'mag': mag[i],
-            'q_true': traj['eta'][idx, 3:7], 'dt': 1.0 / suite['gyro'].rate,
-            'g': float(vehicle['fluid']['gravity']),
-            'B': np.asarray(vehicle['environment']['magnetic_field'], dtype=float)}
+    out = {'t': tg, 'gyro': gyro, 'accel': accel, 'mag': mag[i],
+           'q_true': traj['eta'][idx, 3:7], 'dt': 1.0 / suite['gyro'].rate,
+           'g': float(vehicle['fluid']['gravity']),
+           'B': np.asarray(vehicle['environment']['magnetic_field'], dtype=float),
+           'vehicle': vehicle}
+    if 'static_port' in r and 'pitot_port' in r:
+        t_s, p_s = r['static_port']
+        t_t, p_t = r['pitot_port']
+        if not np.array_equal(t_s, t_t):
+            raise ValueError('bench: the static and pitot ports must share a rate')
+        out.update(t_p=t_s, p_static=p_s, p_total=p_t)
+    if 'cmd' in traj:
+        prev = np.searchsorted(traj['t'], tg - out['dt'] - 1e-9)
+        out['cmd'] = traj['cmd'][np.clip(prev, 0, len(traj['t']) - 1)]
+    return out
 
 
 def _initial_q(data: dict) -> np.ndarray:
     return initial_attitude(data['accel'][0], data['mag'][0], data['B'])
 
 
-def run_lancelet(data: dict) -> tuple[np.ndarray, float]:
-    f = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'])
-    q = f.update_batch(data['gyro'], data['accel'], data['mag'], data['dt'])
-    # per-sample API timing (the node's path), compiled step
-    f2 = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'])
+def _timed_updates(data: dict, aid: dict | None, **settings) -> float:
+    """us per update through the per-sample API (the node's path), compiled step, on the
+    first 2000 samples (with the aiding values the run used)."""
+    f = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'], **settings)
     g, a, m, dt = data['gyro'], data['accel'], data['mag'], data['dt']
     n = min(2000, len(g))
+    if aid is None:
+        t0 = time.perf_counter()
+        for i in range(n):
+            f.update(g[i], a[i], m[i], dt)
+        return (time.perf_counter() - t0) / n * 1e6
+    u, w, ud = (aid[k].tolist() for k in ('speed', 'depth_rate', 'surge_accel'))
     t0 = time.perf_counter()
     for i in range(n):
-        f2.update(g[i], a[i], m[i], dt)
-    return q, (time.perf_counter() - t0) / n * 1e6
+        f.update(g[i], a[i], m[i], dt, u[i], w[i], ud[i])
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def run_lancelet_imu(data: dict, **settings) -> tuple[np.ndarray, float]:
+    """This project's filter on the IMU alone (no aiding): what a generic AHRS gets."""
+    f = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'], **settings)
+    q = f.update_batch(data['gyro'], data['accel'], data['mag'], data['dt'])
+    return q, _timed_updates(data, None, **settings)
+
+
+def aided_run(data: dict, **settings) -> tuple[np.ndarray, dict]:
+    """The estimator node's path, sample by sample: the static and pitot pressures through
+    DepthFilter and PitotSpeed (with the attitude estimate of their time, as estimator_node),
+    the duties through SurgeModel, and each IMU sample through ComplementaryFilter.update with
+    speed, depth rate and surge acceleration -> (q (N, 4), the aiding values used (N,) each,
+    with the surge model's time per sample `surge_us`). `settings` go to the filter."""
+    spec = data['vehicle']['sensors']
+    env, fluid = data['vehicle']['environment'], data['vehicle']['fluid']
+    f = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'], **settings)
+    depth = DepthFilter.from_spec(spec['static_port'], env, fluid)
+    pitot = PitotSpeed(float(fluid['density']), float(fluid['gravity']),
+                       spec['pitot_port']['position'], spec['static_port']['position'])
+    surge = None
+    if 'cmd' in data:
+        params = data.get('params') or vehicle_from_dict(copy.deepcopy(data['vehicle']))
+        surge = SurgeModel(params)
+    n_thr = surge.n if surge is not None else 0
+    t, g, a, m, dt = data['t'], data['gyro'], data['accel'], data['mag'], data['dt']
+    t_p, p_s, p_t = data['t_p'].tolist(), data['p_static'].tolist(), data['p_total'].tolist()
+    n = len(t)
+    q_out = np.empty((n, 4))
+    aid = {k: np.full(n, np.nan) for k in ('speed', 'depth_rate', 'surge_accel')}
+    j, t_depth, t_pitot, surge_s = 0, None, None, 0.0
+    for i in range(n):
+        while j < len(t_p) and t_p[j] <= t[i] + 1e-9:
+            # estimator_node.static_callback / _pair_pressures: depth only once the attitude
+            # is initialised (the port offset is removed with it), speed from both ports
+            q = f.q if f.initialised else None
+            if q is not None:
+                depth.update(p_s[j], 0.0 if t_depth is None else t_p[j] - t_depth, q)
+                t_depth = t_p[j]
+            pitot.update(p_t[j], p_s[j], 0.0 if t_pitot is None else t_p[j] - t_pitot, q)
+            t_pitot = t_p[j]
+            j += 1
+        u = pitot.u
+        w = depth.depth_rate if depth.initialised else math.nan
+        ud = math.nan
+        if surge is not None:
+            qw, qx, qy, qz = f.q.tolist() if f.initialised else (math.nan,) * 4
+            t0 = time.perf_counter()
+            surge.set_duty(data['cmd'][i, :n_thr])
+            u, ud = surge.update(u, dt, 2.0 * (qx * qz - qw * qy))
+            surge_s += time.perf_counter() - t0
+        aid['speed'][i], aid['depth_rate'][i], aid['surge_accel'][i] = u, w, ud
+        q_out[i] = f.update(g[i], a[i], m[i], dt, speed=u, depth_rate=w, surge_accel=ud)
+    aid['surge_us'] = surge_s / n * 1e6
+    return q_out, aid
+
+
+def run_lancelet(data: dict, **settings) -> tuple[np.ndarray, float]:
+    """This project's filter aided by the speed, depth rate and commanded thrust."""
+    q, aid = aided_run(data, **settings)
+    data['surge_us'] = aid['surge_us']
+    return q, _timed_updates(data, aid, **settings)
 
 
 def run_madgwick(data: dict, gain: float = MADGWICK_GAIN) -> tuple[np.ndarray, float]:
@@ -287,8 +411,9 @@ def run_imufusion(data: dict, gain: float = IMUFUSION['gain'],
     return Q.normalize(out), us
 
 
-FILTERS = {'lancelet': run_lancelet, 'ahrs_complementary': run_ahrs_complementary,
-           'ahrs_madgwick': run_madgwick, 'imufusion': run_imufusion}
+FILTERS = {'lancelet': run_lancelet, 'lancelet_imu': run_lancelet_imu,
+           'ahrs_complementary': run_ahrs_complementary, 'ahrs_madgwick': run_madgwick,
+           'imufusion': run_imufusion}
 
 
 def load_vehicle_dict(name: str) -> dict:
@@ -300,9 +425,17 @@ def _rms(e: np.ndarray) -> list[float]:
     return [float(x) for x in np.sqrt(np.mean(e * e, axis=0))]
 
 
+def _rms_dict(e_deg: np.ndarray) -> dict:
+    r = _rms(e_deg)
+    return {'rms_roll_deg': round(r[0], 4), 'rms_pitch_deg': round(r[1], 4),
+            'rms_yaw_deg': round(r[2], 4)}
+
+
 def run(args) -> dict:
+    from lancelet_ros.model.params import load_vehicle
     vname = getattr(args, 'vehicle', 'lancelet_4jet')
     vehicle = load_vehicle_dict(vname)
+    params = load_vehicle(vname)
     repeats = int(getattr(args, 'repeats', 3))
     if repeats < 1:
         raise CommandError(f'--repeats must be >= 1, got {repeats}')
@@ -310,35 +443,41 @@ def run(args) -> dict:
              if n.strip()]
     if not names:
         raise CommandError('--trajectories: give at least one trajectory')
+    biases = getattr(args, 'turn_on_bias', 'file')
+    if biases not in ('file', 'drawn'):
+        raise CommandError(f'--turn-on-bias must be file or drawn, got {biases!r}')
     trajs = {n: trajectory(n, vname) for n in names}
     errs: dict[str, dict[str, list]] = {k: {n: [] for n in names} for k in FILTERS}
     us: dict[str, list] = {k: [] for k in FILTERS}
+    surge_us: list = []
     seg_t = None
     for tname, traj in trajs.items():
         for k in range(repeats):
-            data = imu_readings(traj, vehicle, int(args.seed) + k)
+            seed = int(args.seed) + k
+            v = turn_on_biases(vehicle, seed) if biases == 'drawn' else vehicle
+            data = imu_readings(traj, v, seed)
+            data['params'] = params
             keep = data['t'] - data['t'][0] >= SETTLE
             for name, fn in FILTERS.items():
                 q, t_us = fn(data)
                 errs[name][tname].append(attitude_errors(data['q_true'][keep], q[keep]))
                 us[name].append(t_us)
+            if 'surge_us' in data:
+                surge_us.append(data['surge_us'])
             if tname == 'synthetic':
                 seg_t = data['t'][keep]
+    plant = [n for n in names if n in PLANT_TRAJECTORIES]
     out = {}
     for name in FILTERS:
         e_all = np.degrees(np.concatenate([x for n in names for x in errs[name][n]]))
-        rms = _rms(e_all)
-        by = {}
-        for n in names:
-            r = _rms(np.degrees(np.concatenate(errs[name][n])))
-            by[n] = {'rms_roll_deg': round(r[0], 4), 'rms_pitch_deg': round(r[1], 4),
-                     'rms_yaw_deg': round(r[2], 4)}
-        out[name] = {'rms_roll_deg': round(rms[0], 4),
-                     'rms_pitch_deg': round(rms[1], 4),
-                     'rms_yaw_deg': round(rms[2], 4),
+        out[name] = {**_rms_dict(e_all),
                      'max_abs_error_deg': round(float(np.abs(e_all).max()), 3),
-                     'by_trajectory': by,
+                     'by_trajectory': {n: _rms_dict(np.degrees(np.concatenate(errs[name][n])))
+                                       for n in names},
                      'us_per_update': round(float(np.median(us[name])), 2)}
+        if plant:
+            out[name]['plant'] = _rms_dict(np.degrees(np.concatenate(
+                [x for n in plant for x in errs[name][n]])))
         if seg_t is not None:
             # the synthetic trajectory's manoeuvres, one by one
             e = np.degrees(np.concatenate(errs[name]['synthetic']))
@@ -349,9 +488,12 @@ def run(args) -> dict:
                 if np.any(sel):
                     per[seg] = [round(x, 3) for x in _rms(e[sel])]
             out[name]['rms_by_manoeuvre_deg'] = per
+    if surge_us and 'lancelet' in out:
+        out['lancelet']['surge_model_us_per_update'] = round(float(np.median(surge_us)), 2)
     return {'filters': out,
             'data': {'trajectories': {n: round(float(tr['t'][-1] - tr['t'][0]), 2)
                                       for n, tr in trajs.items()},
+                     'plant_trajectories': plant,
                      'imu_rate_hz': 1.0 / data['dt'], 'repeats': repeats,
-                     'seed': int(args.seed), 'settle_s': SETTLE,
+                     'seed': int(args.seed), 'settle_s': SETTLE, 'turn_on_bias': biases,
                      'vehicle': vehicle.get('name', '?')}}

@@ -237,3 +237,182 @@ def test_start_up_boost_ends_when_the_vehicle_moves(vehicle):
     f = new_filter()
     f.update_batch(g[:50], a[:50], m[:50], DT)
     assert not f.startup_active
+
+
+# -- aiding: speed, depth rate and surge acceleration (module doc) ---------------------------
+
+def pitch_error_deg(q_true, q_est):
+    """Signed pitch error (estimate minus truth), degrees, away from vertical."""
+    return np.degrees(Q.to_euler(q_est)[:, 1] - Q.to_euler(q_true)[:, 1])
+
+
+def test_aided_per_sample_python_and_compiled_batch_agree(vehicle):
+    n = 2000
+    w = [0.05, -0.1, 0.3]
+    q = constant_rate(Q.from_euler(0.1, -0.2, 0.5), w, n)
+    rng = np.random.default_rng(11)
+    a_cb = np.column_stack([0.2 * np.sin(np.arange(n) * DT), np.full(n, 0.3 * 0.8),
+                            np.zeros(n)])
+    g, a, m = imu(vehicle, q, np.tile(w, (n, 1)), a_cb, seed=9)
+    speed = 0.8 + 0.02 * rng.standard_normal(n)
+    depth_rate = 0.05 + 0.01 * rng.standard_normal(n)
+    u_dot = 0.2 * np.sin(np.arange(n) * DT)
+    speed[::7] = np.nan                        # stale pitot samples
+    depth_rate[500:520] = np.inf               # a bad depth filter output
+    u_dot[1000:1100] = np.nan                  # no command yet
+    ref = ComplementaryFilter(gravity=G, mag_reference=B_ENU, jit=False)
+    q_ref = np.array([ref.update(g[i], a[i], m[i], DT, speed[i], depth_rate[i], u_dot[i])
+                      for i in range(n)])
+    f = new_filter()
+    q_batch = f.update_batch(g, a, m, DT, speed, depth_rate, u_dot)
+    np.testing.assert_allclose(q_batch, q_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f.bias, ref.bias, rtol=0, atol=1e-12)
+    assert f.aiding_rejected == ref.aiding_rejected == np.count_nonzero(
+        ~np.isfinite(speed)) + 20 + 100
+
+
+def test_without_aiding_the_step_is_the_unaided_one(vehicle):
+    # no speed, or a speed that is never usable, gives exactly today's (unaided) estimate
+    n = 1500
+    q = constant_rate(Q.from_euler(0.0, 0.1, 1.0), [0.0, 0.05, 0.2], n)
+    g, a, m = imu(vehicle, q, np.tile([0.0, 0.05, 0.2], (n, 1)), seed=12)
+    plain = new_filter().update_batch(g, a, m, DT)
+    f = new_filter()
+    nan_aided = f.update_batch(g, a, m, DT, speed=np.full(n, np.nan),
+                               surge_accel=np.full(n, np.nan))
+    assert np.array_equal(nan_aided, plain)
+    assert f.aiding_rejected == 2 * n
+    one = new_filter()
+    q_one = np.array([one.update(g[i], a[i], m[i], DT, speed=None, depth_rate=None,
+                                 surge_accel=None) for i in range(n)])
+    np.testing.assert_allclose(q_one, plain, rtol=0, atol=1e-12)
+    assert one.aiding_rejected == 0
+
+
+def test_speed_takes_the_centripetal_acceleration_out_of_a_turn_at_speed(vehicle):
+    # 10 s at rest, then a steady turn at u = 1 m/s, r = 0.3 rad/s for 60 s: the hull
+    # accelerates by r u = 0.3 m/s^2 toward the turn's centre, which the accelerometer cannot
+    # tell from a roll of atan(0.3 / 9.81) = 1.75 degrees. The gate rejects it, but only for
+    # recovery_time: then the unaided estimate rolls toward the false vertical.
+    rest, n = int(10 * RATE), int(60 * RATE)
+    u, r = 1.0, 0.3
+    q_turn = constant_rate(Q.from_euler(0.0, 0.0, 0.2), [0.0, 0.0, r], n)
+    q_true = np.vstack([np.tile(q_turn[0], (rest, 1)), q_turn])
+    omega = np.vstack([np.zeros((rest, 3)), np.tile([0.0, 0.0, r], (n, 1))])
+    a_cb = np.vstack([np.zeros((rest, 3)), np.tile([0.0, r * u, 0.0], (n, 1))])
+    g, a, m = imu(vehicle, q_true, omega, a_cb, seed=13)
+    pitot = np.concatenate([np.zeros(rest), np.full(n, u)])
+    pitot += 0.03 * np.random.default_rng(13).standard_normal(rest + n)   # pitot noise
+    plain = new_filter().update_batch(g, a, m, DT)
+    aided = new_filter().update_batch(g, a, m, DT, speed=np.abs(pitot))
+    last = slice(-int(20 * RATE), None)
+    e_plain = tilt_error_deg(q_true[last], plain[last])
+    e_aided = tilt_error_deg(q_true[last], aided[last])
+    assert np.median(e_plain) > 1.0          # most of the 1.75 degrees of false roll
+    assert np.max(e_aided) < 0.3             # the accelerometer's own bias is ~0.15 degrees
+
+
+def test_surge_acceleration_below_the_gate_is_taken_out(vehicle):
+    # a gentle sustained surge, u_dot = 0.06 m/s^2 for 30 s (0 -> 1.8 m/s): 0.006 g, under the
+    # gate's lower bound, so the unaided filter takes it for a nose-up pitch of 0.35 degrees
+    rest, n = int(10 * RATE), int(30 * RATE)
+    u_dot = 0.06
+    q_true = np.tile(Q.IDENTITY, (rest + n, 1))
+    a_cb = np.zeros((rest + n, 3))
+    a_cb[rest:, 0] = u_dot
+    g, a, m = imu(vehicle, q_true, np.zeros((rest + n, 3)), a_cb, seed=14)
+    speed = np.concatenate([np.zeros(rest), u_dot * DT * np.arange(n)])
+    commanded = np.concatenate([np.zeros(rest), np.full(n, u_dot)])
+    plain = new_filter().update_batch(g, a, m, DT)
+    aided = new_filter().update_batch(g, a, m, DT, speed=speed, surge_accel=commanded)
+    # a 20 % error in the thrust model still removes most of it
+    rough = new_filter().update_batch(g, a, m, DT, speed=speed, surge_accel=0.8 * commanded)
+    last = slice(-int(10 * RATE), None)
+    at_rest = slice(rest - int(2 * RATE), rest)
+    # against the estimate at rest, which carries the accelerometer bias's 0.12 degrees
+    shift = [np.mean(pitch_error_deg(q_true[last], x[last]))
+             - np.mean(pitch_error_deg(q_true[at_rest], x[at_rest]))
+             for x in (plain, aided, rough)]
+    false_pitch = np.degrees(np.arctan(u_dot / G))
+    assert abs(abs(shift[0]) - false_pitch) < 0.1, shift
+    assert abs(shift[1]) < 0.2 * false_pitch, shift
+    assert abs(shift[2]) < 0.3 * false_pitch, shift
+
+
+def test_speed_aided_estimator_beats_the_unaided_one_on_the_plant_surge():
+    # the onboard chain end to end (bench.estimator.aided_run): pressures through the depth
+    # filter and pitot speed, the commanded duties through the surge model; the surge field
+    # trial pitches the hull by 20 degrees and accelerates it at up to 0.3 m/s^2
+    from lancelet_ros.bench.estimator import (
+        SETTLE,
+        aided_run,
+        attitude_errors,
+        imu_readings,
+        load_vehicle_dict,
+        plant_trajectory,
+    )
+
+    from lancelet_ros.model.params import load_vehicle
+
+    doc = load_vehicle_dict('lancelet_4jet')
+    d = imu_readings(plant_trajectory('surge'), doc, 0)
+    d['params'] = load_vehicle('lancelet_4jet')
+    q_aided, aid = aided_run(d)
+    q_plain = ComplementaryFilter(gravity=d['g'], mag_reference=d['B']).update_batch(
+        d['gyro'], d['accel'], d['mag'], d['dt'])
+    keep = d['t'] >= SETTLE
+    rms = [np.degrees(np.sqrt(np.mean(attitude_errors(d['q_true'][keep], x[keep]) ** 2,
+                                      axis=0))) for x in (q_aided, q_plain)]
+    assert rms[0][1] < 0.5 * rms[1][1], rms          # pitch: the surge's axis
+    assert rms[0][1] < 0.3, rms
+    assert np.all(rms[0] < 1.0), rms
+    assert np.all(np.isfinite(aid['surge_accel'][1:]))
+
+
+def test_bad_aiding_values_are_ignored_and_counted():
+    f, ref = new_filter(), new_filter()
+    for filt in (f, ref):
+        filt.update([0, 0, 0], [0, 0, G], [0, 2e-5, -4e-5], DT)
+    q = f.update([0.01, 0, 0], [0.1, 0, G], [0, 2e-5, -4e-5], DT, speed=np.nan,
+                 depth_rate=np.inf, surge_accel=1e6)
+    q_ref = ref.update([0.01, 0, 0], [0.1, 0, G], [0, 2e-5, -4e-5], DT)
+    assert np.array_equal(q, q_ref)
+    assert f.aiding_rejected == 3
+    f.update([0, 0, 0], [0, 0, G], None, DT, speed=-1e3)            # |speed| > 10 m/s
+    assert f.aiding_rejected == 4
+    with pytest.raises(ValueError, match='speed'):
+        f.update_batch(np.zeros((3, 3)), np.tile([0, 0, G], (3, 1)), None, DT,
+                       speed=np.zeros(2))
+    with pytest.raises(ValueError, match='surge_accel'):
+        f.update_batch(np.zeros((3, 3)), np.tile([0, 0, G], (3, 1)), None, DT,
+                       surge_accel=np.zeros((3, 1)))
+
+
+@pytest.mark.parametrize('setting,value', [('speed_floor', -0.1),
+                                           ('lateral_speed_ratio', 0.0),
+                                           ('bias_max_rate', 0.0),
+                                           ('bias_max_rate', float('nan'))])
+def test_bad_aiding_settings_raise_naming_them(setting, value):
+    with pytest.raises(ValueError, match=setting):
+        new_filter(**{setting: value})
+    f = new_filter()
+    with pytest.raises(ValueError, match=setting):
+        setattr(f, setting, value)
+
+
+def test_no_bias_is_learnt_from_a_fast_spin(vehicle):
+    # spinning at 3 rad/s, the gyro's 0.2 % scale error reads as 6 mrad/s of bias about the
+    # spin axis; above bias_max_rate nothing is learnt, so the bias learnt at rest stays
+    rest, n = int(10 * RATE), int(20 * RATE)
+    w = [3.0, 0.0, 0.0]
+    q_spin = constant_rate(Q.from_euler(0.0, 0.0, 0.4), w, n)
+    q_true = np.vstack([np.tile(q_spin[0], (rest, 1)), q_spin])
+    omega = np.vstack([np.zeros((rest, 3)), np.tile(w, (n, 1))])
+    g, a, m = imu(vehicle, q_true, omega, seed=15)
+    drift = []
+    for max_rate in (0.5, 100.0):
+        f = new_filter(bias_max_rate=max_rate)
+        f.update_batch(g, a, m, DT)
+        drift.append(np.max(np.abs(f.bias_history[-1] - f.bias_history[rest - 1])))
+    assert drift[0] < 1e-4, drift
+    assert drift[1] > 2e-3, drift               # learning on through the spin stores the scale

@@ -12,29 +12,50 @@ quaternion, body FLU -> ENU, scalar first:
 No Euler angle appears inside, so pitching in place to vertical (and through it) is regular.
 The magnetometer corrects only the rotation about the earth vertical, so a magnetic error never
 tilts the estimate. What is better than imu_tools' filter:
+- aiding: the accelerometer reads the specific force a_CB - g (imu.specific_force), and a
+  generic AHRS takes all of it for gravity. Given the speed through the water u (signed where
+  the caller knows it), the depth rate and the surge acceleration u_dot (from the commanded
+  thrust: estimation.surge), the CB's acceleration [u_dot, 0, 0] + omega x v is taken out of
+  `a` first, so the gate and the tilt correction see gravity. v is the body velocity closest
+  to [u', 0, 0] that matches the depth rate exactly (r . v = -depth_rate, r = v_hat; the
+  correction along W r with W = diag(1, l^2, l^2), l = `lateral_speed_ratio`): level it is
+  [u', 0, -depth_rate], nose up it takes its speed from the depth rate (as estimator_node's
+  twist). u' = u^3 / (u^2 + `speed_floor`^2) shrinks a speed at the pitot's noise level (its
+  rectified noise reads ~0.1 m/s at rest) toward 0. omega x v is the centripetal part (r u in
+  a turn at speed, -q u while pitching); sway and heave accelerations are not modelled. Each
+  aiding input is optional: without them the step is the unaided one (bit for bit); a NaN,
+  infinite or implausible value is ignored and counted (`aiding_rejected`);
 - linear acceleration gate: w_a falls from 1 to 0 as the apparent linear acceleration
   |a - g v_hat| / g rises from `acc_gate[0]` to `acc_gate[1]` (g units). Unlike a gate on
   |a| - g alone this sees accelerations at right angles to gravity (a surge when level), which
   barely change |a|. If the gate keeps rejecting for `recovery_time` s (the estimate itself may
   be wrong) it is overridden until the two agree again, as in Madgwick's revised AHRS;
-- gyro bias: integral action (`ki`). Anti-windup: nothing is learnt until the estimate has
-  first come within 0.05 rad of the references, its tilt within the gate's lower bound
-  (a large initial error is removed by the
-  proportional term, not stored as a false bias); after that the error fed to the integral is
-  saturated at 0.05 rad, so learning never stops (a plain "learn only while the error is
-  small" gate locks a wrong bias in as soon as the error it causes, b_err / k, exceeds the
-  gate: 5 mrad/s through kp_mag = 0.1 1/s);
+- gyro bias: integral action (`ki`). Its learning time is about kp / ki for the tilt axes
+  (25 s with the defaults), kp_mag / ki for the heading. Anti-windup: nothing is learnt until
+  the estimate has first come within 0.05 rad of the references, its tilt within the gate's
+  lower bound, and then for three time constants of the boosted proportional loop,
+  3 / (startup_gain min(kp_acc, kp_mag)) (a large initial error, or TRIAD's error from one
+  sample's noise, is removed by the proportional term, not stored as a false bias); after that the error fed to the integral is saturated at 0.05 rad, so learning
+  never stops (a plain "learn only while the error is small" gate locks a wrong bias in as
+  soon as the error it causes, b_err / k, exceeds the gate). Learning pauses while the
+  references say nothing about the bias: the low-passed rate |omega - b| above
+  `bias_max_rate` (a gyro's scale error, 0.2 % of a 6 rad/s tumble at the surface, then looks
+  like a bias of 12 mrad/s), or | |a| / g - 1 | above the gate's lower bound (a broaching or
+  falling hull: the heading the magnetometer gives through a tilt the accelerometer cannot
+  check would teach the bias the tilt's error);
 - start-up: initial attitude from one accelerometer + magnetometer sample (TRIAD, valid at any
-  attitude), then `startup_gain` times the gains (ki by its square) for `startup_time` s, but
-  only while the vehicle is at rest: the low-passed (0.2 s) gyro rate |omega - b| under
-  `rest_rate` and the low-passed apparent linear acceleration under the gate's lower bound
-  (until the estimate has first been level to within that bound, | |a| - g | instead). The first sign of
-  motion ends the start-up for good. Why: the boosted integral (100 ki) learns within a
-  second whatever the references say; a vehicle that starts its mission at once (dive from
-  the surface, pitching at 0.3 rad/s while the hull settles in the water) would store that
-  motion as a bias of ~10 mrad/s, several times the true one, and the proportional loop would
-  then hold a 1-6 degree error for a minute.
-Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate.
+  attitude), then `startup_gain` times kp_acc and kp_mag for `startup_time` s after the
+  first alignment, moving or not (a proportional boost stores nothing), and ki times its
+  square only while the vehicle is at rest: the low-passed (0.2 s) gyro rate |omega - b|
+  under `rest_rate` and the low-passed apparent linear acceleration under the gate's lower
+  bound (until the estimate has first been level to within that bound, | |a| - g |
+  instead). The first sign of motion ends the integral's boost for good (`startup_active`).
+  Why: the boosted integral learns within a second whatever the references say; a vehicle
+  that starts its mission at once (dive from the surface, pitching at 0.3 rad/s while the
+  hull settles in the water) would store that motion as a bias several times the true one.
+Gains are rates (1/s, 1/s^2), so the behaviour does not depend on the sample rate. The
+defaults were chosen as the peers' settings of `lancelet bench estimator` were: on other seeds
+(1000..) than the bench's, pooled over the plant-flown trajectories.
 
 `ComplementaryFilter.update` is the per-sample API (nodes); `update_batch` and
 `complementary_batch` run the same step over arrays (benchmarks, offline trials), compiled with
@@ -53,10 +74,12 @@ except ImportError:          # pragma: no cover - numba is pinned in requirement
 
 # parameter tuple layout (floats, so one compiled kernel serves every setting)
 (_P_KA, _P_KM, _P_KI, _P_G, _P_LO, _P_HI, _P_REC, _P_ST, _P_SG, _P_BL, _P_HX, _P_HY,
- _P_RR) = range(13)
-_N_P = 13
+ _P_RR, _P_UF, _P_LR, _P_BR) = range(16)
+_N_P = 16
 _BIAS_ERROR_MAX = 0.05      # rad: alignment threshold, and saturation of the integrated error
 _REST_TAU = 0.2             # s: low-pass of the rest detector's rate and |a| - g
+MAX_AIDING_SPEED = 10.0     # m/s: a speed or depth rate beyond it is a bad input (ignored)
+MAX_AIDING_ACCEL = 20.0     # m/s^2: likewise a surge acceleration (2 g)
 # state tuple: qw qx qy qz bx by bz t_run t_rejected initialised,
 #              rate_lp (rad/s) lin_lp (g) startup_over (0/1) aligned (0/1) levelled (0/1)
 _N_STATE = 15
@@ -113,8 +136,9 @@ def _triad(ax, ay, az, mx, my, mz, hx, hy, use_mag):
     return _quat_from_matrix(r00, r01, r02, r10, r11, r12, r20, r21, r22)
 
 
-def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
-    """One filter step: state tuple s, measurements (rad/s, m/s^2, any field unit), dt (s)."""
+def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, u, d_rate, u_dot, p):
+    """One filter step: state tuple s, measurements (rad/s, m/s^2, any field unit), dt (s);
+    aiding u (m/s), d_rate (m/s, down), u_dot (m/s^2), each NaN when not given."""
     qw, qx, qy, qz, bx, by, bz, t_run, t_rej, init, w_lp, a_lp, st_over, aligned, levelled = s
     acc_ok = (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
               and ax * ax + ay * ay + az * az > 0.0)
@@ -135,6 +159,23 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     vy = 2.0 * (qy * qz + qw * qx)
     vz = 1.0 - 2.0 * (qx * qx + qy * qy)
     g = p[_P_G]
+    if acc_ok and not (math.isnan(u) and math.isnan(u_dot)):
+        # linear acceleration of the CB (module doc, "aiding"): u_dot + omega x v
+        vbx = vby = vbz = 0.0
+        if not math.isnan(u):
+            uf = p[_P_UF]
+            u2 = u * u
+            vbx = u * u2 / (u2 + uf * uf) if u2 > 0.0 else 0.0
+            if not math.isnan(d_rate):
+                # [u, 0, 0] moved onto r . v = -d_rate along W r, W = diag(1, l^2, l^2)
+                l2 = p[_P_LR] * p[_P_LR]
+                c = (-d_rate - vx * vbx) / (vx * vx + l2 * (vy * vy + vz * vz))
+                vbx, vby, vbz = vbx + vx * c, l2 * vy * c, l2 * vz * c
+        ox, oy, oz = gx - bx, gy - by, gz - bz
+        ax -= oy * vbz - oz * vby + (0.0 if math.isnan(u_dot) else u_dot)
+        ay -= oz * vbx - ox * vbz
+        az -= ox * vby - oy * vbx
+        acc_ok = ax * ax + ay * ay + az * az > 0.0
     lin, an = 0.0, 1.0
     if acc_ok:
         an = math.sqrt(ax * ax + ay * ay + az * az)
@@ -153,7 +194,10 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     if t_run >= p[_P_ST] or w_lp > p[_P_RR] or a_lp > p[_P_LO]:
         st_over = 1.0
     startup = st_over == 0.0
-    boost = p[_P_SG] if startup else 1.0
+    # proportional boost for startup_time whatever the motion (it stores nothing), integral
+    # boost only while at rest (module doc)
+    early = startup or t_run < p[_P_ST]
+    boost = p[_P_SG] if early else 1.0
     eax = eay = eaz = 0.0
     wa = 0.0
     if acc_ok:
@@ -186,7 +230,8 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
             emx, emy, emz = psi * vx, psi * vy, psi * vz
             wm = 1.0
     # boosting ki by the square of the kp boost keeps the loop's damping ratio
-    ka, km, ki = p[_P_KA] * boost * wa, p[_P_KM] * boost * wm, p[_P_KI] * boost * boost
+    ka, km = p[_P_KA] * boost * wa, p[_P_KM] * boost * wm
+    ki = p[_P_KI] * p[_P_SG] * p[_P_SG] if startup else p[_P_KI]
     ex = wa * eax + wm * emx
     ey = wa * eay + wm * emy
     ez = wa * eaz + wm * emz
@@ -194,7 +239,12 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
     en = math.sqrt(ex * ex + ey * ey + ez * ez)
     if en < _BIAS_ERROR_MAX and levelled != 0.0:
         aligned = 1.0
-    if aligned != 0.0:
+    # the integral waits three time constants of the boosted proportional loop after the
+    # first alignment: TRIAD's initial error is not evidence of a bias
+    k_min = p[_P_SG] * min(p[_P_KA], p[_P_KM])
+    settled = k_min <= 0.0 or t_run * k_min >= 3.0
+    if (aligned != 0.0 and settled and w_lp <= p[_P_BR] and acc_ok
+            and abs(an / g - 1.0) <= p[_P_LO]):
         sat = 1.0 if en <= _BIAS_ERROR_MAX else _BIAS_ERROR_MAX / en
         bl = p[_P_BL]
         bx = min(bl, max(-bl, bx - ki * sat * ex * dt))
@@ -223,14 +273,16 @@ def _step(s, gx, gy, gz, ax, ay, az, mx, my, mz, dt, p):
             st_over, aligned, levelled)
 
 
-def _batch_py(s, gyro, accel, mag, dt, p):
-    """Reference loop over arrays (pure Python): the compiled `_batch` must agree with it."""
+def _batch_py(s, gyro, accel, mag, dt, aid, p):
+    """Reference loop over arrays (pure Python): the compiled `_batch` must agree with it.
+
+    aid (N, 3): speed, depth rate, surge acceleration (NaN: not given)."""
     n = gyro.shape[0]
     q_out = np.empty((n, 4))
     b_out = np.empty((n, 3))
     for i in range(n):
         s = _step(s, gyro[i, 0], gyro[i, 1], gyro[i, 2], accel[i, 0], accel[i, 1], accel[i, 2],
-                  mag[i, 0], mag[i, 1], mag[i, 2], dt[i], p)
+                  mag[i, 0], mag[i, 1], mag[i, 2], dt[i], aid[i, 0], aid[i, 1], aid[i, 2], p)
         q_out[i] = s[0:4]
         b_out[i] = s[4:7]
     return s, q_out, b_out
@@ -245,13 +297,14 @@ if numba is not None:
     _step_jit = _jit(_step)
 
     @_jit
-    def _batch(s, gyro, accel, mag, dt, p):
+    def _batch(s, gyro, accel, mag, dt, aid, p):
         n = gyro.shape[0]
         q_out = np.empty((n, 4))
         b_out = np.empty((n, 3))
         for i in range(n):
             s = _step_jit(s, gyro[i, 0], gyro[i, 1], gyro[i, 2], accel[i, 0], accel[i, 1],
-                          accel[i, 2], mag[i, 0], mag[i, 1], mag[i, 2], dt[i], p)
+                          accel[i, 2], mag[i, 0], mag[i, 1], mag[i, 2], dt[i], aid[i, 0],
+                          aid[i, 1], aid[i, 2], p)
             q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = s[0], s[1], s[2], s[3]
             b_out[i, 0], b_out[i, 1], b_out[i, 2] = s[4], s[5], s[6]
         return s, q_out, b_out
@@ -277,16 +330,22 @@ class ComplementaryFilter:
 
     Gains: `kp_acc`, `kp_mag` (1/s), `ki` (1/s^2, bias); `acc_gate` = (lo, hi) in g;
     `recovery_time`, `startup_time` (s); `startup_gain` (factor); `rest_rate` (rad/s: above
-    it the vehicle is moving and the start-up boost ends); `bias_limit` (rad/s);
+    it the vehicle is moving and the integral's start-up boost ends); `bias_limit` (rad/s);
     `gravity` (m/s^2); `mag_reference`: the earth field (ENU), of which only the horizontal
-    direction is used (default north).
+    direction is used (default north); `bias_max_rate` (rad/s): no bias is learnt while the
+    low-passed bias-corrected rate is above it. Aiding (module doc): `speed_floor` (m/s,
+    the pitot's noise level: a speed u counts as u^3 / (u^2 + floor^2)),
+    `lateral_speed_ratio` (prior standard deviation of the sway and heave speed over that of
+    the given speed, for the body velocity that matches the depth rate).
     """
 
-    def __init__(self, kp_acc: float = 0.25, kp_mag: float = 0.1, ki: float = 0.01,
-                 acc_gate: tuple[float, float] = (0.01, 0.03), recovery_time: float = 10.0,
-                 startup_time: float = 3.0, startup_gain: float = 10.0,
+    def __init__(self, kp_acc: float = 2.0, kp_mag: float = 1.0, ki: float = 0.08,
+                 acc_gate: tuple[float, float] = (0.0075, 0.015), recovery_time: float = 10.0,
+                 startup_time: float = 3.0, startup_gain: float = 5.0,
                  rest_rate: float = 0.2, bias_limit: float = 0.1, gravity: float = 9.81,
                  mag_reference: np.ndarray | None = None, q0: np.ndarray | None = None,
+                 speed_floor: float = 0.15,
+                 lateral_speed_ratio: float = 1.0, bias_max_rate: float = 0.1,
                  jit: bool = True):
         self._p = [0.0] * _N_P
         self.set_gains(kp_acc, kp_mag, ki)
@@ -296,7 +355,11 @@ class ComplementaryFilter:
         self.bias_limit = bias_limit
         self.gravity = gravity
         self.set_mag_reference([0.0, 1.0, 0.0] if mag_reference is None else mag_reference)
+        self.speed_floor = speed_floor
+        self.lateral_speed_ratio = lateral_speed_ratio
+        self.bias_max_rate = bias_max_rate
         self._use_jit = jit and numba is not None
+        self.aiding_rejected = 0
         self.reset(q0)
 
     # -- settings (each rejects a bad value with a message naming it) --
@@ -347,7 +410,8 @@ class ComplementaryFilter:
 
     @property
     def startup_active(self) -> bool:
-        """True while the start-up boost is on (initialised, at rest, within startup_time)."""
+        """True during the at-rest start-up (boosted bias learning: initialised, at rest,
+        within startup_time); the proportional boost may outlast it (module doc)."""
         return self.initialised and self._s[12] == 0.0
 
     @property
@@ -373,6 +437,30 @@ class ComplementaryFilter:
     @gravity.setter
     def gravity(self, value: float) -> None:
         self._p[_P_G] = _check('gravity', value, lo_open=True)
+
+    @property
+    def speed_floor(self) -> float:
+        return self._p[_P_UF]
+
+    @speed_floor.setter
+    def speed_floor(self, value: float) -> None:
+        self._p[_P_UF] = _check('speed_floor', value)
+
+    @property
+    def lateral_speed_ratio(self) -> float:
+        return self._p[_P_LR]
+
+    @lateral_speed_ratio.setter
+    def lateral_speed_ratio(self, value: float) -> None:
+        self._p[_P_LR] = _check('lateral_speed_ratio', value, lo_open=True)
+
+    @property
+    def bias_max_rate(self) -> float:
+        return self._p[_P_BR]
+
+    @bias_max_rate.setter
+    def bias_max_rate(self, value: float) -> None:
+        self._p[_P_BR] = _check('bias_max_rate', value, lo_open=True)
 
     # -- state --
     def reset(self, q0: np.ndarray | None = None, bias: np.ndarray | None = None) -> None:
@@ -408,26 +496,52 @@ class ComplementaryFilter:
         """True while the linear-acceleration gate is (partly) rejecting the accelerometer."""
         return self._s[8] > 0.0
 
+    def _aid(self, value: float | None, limit: float) -> float:
+        """An aiding value for the kernel: NaN when not given; a non-finite or implausible one
+        (beyond `limit`) is ignored (NaN) and counted in `aiding_rejected`."""
+        if value is None:
+            return math.nan
+        v = float(value)
+        if math.isfinite(v) and abs(v) <= limit:
+            return v
+        self.aiding_rejected += 1
+        return math.nan
+
     def update(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
-               dt: float) -> np.ndarray:
-        """One sample: gyro (rad/s), accel (m/s^2), mag (any unit or None), dt (s) -> q."""
+               dt: float, speed: float | None = None, depth_rate: float | None = None,
+               surge_accel: float | None = None) -> np.ndarray:
+        """One sample: gyro (rad/s), accel (m/s^2), mag (any unit or None), dt (s) -> q.
+
+        Aiding (module doc), each optional: `speed` (m/s) through the water along body x,
+        signed where the caller knows the sign; `depth_rate` (m/s, positive down);
+        `surge_accel` u_dot (m/s^2, e.g. from the commanded thrust). Without them the step is
+        the unaided one; a NaN, infinite or implausible value (|speed|, |depth_rate| >
+        MAX_AIDING_SPEED, |surge_accel| > MAX_AIDING_ACCEL) is ignored and counted in
+        `aiding_rejected`.
+        """
         g = np.asarray(gyro, dtype=float)
         a = np.asarray(accel, dtype=float)
         m = np.full(3, np.nan) if mag is None else np.asarray(mag, dtype=float)
         for name, v in (('gyro', g), ('accel', a), ('mag', m)):
             if v.shape != (3,):
                 raise ValueError(f'{name} must have shape (3,), got {v.shape}')
+        u = self._aid(speed, MAX_AIDING_SPEED)
+        w = self._aid(depth_rate, MAX_AIDING_SPEED)
+        ud = self._aid(surge_accel, MAX_AIDING_ACCEL)
         step = _step_jit if self._use_jit else _step
         self._s = step(self._s, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2],
-                       float(dt), tuple(self._p))
+                       float(dt), u, w, ud, tuple(self._p))
         return self.q
 
     def update_batch(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
-                     dt: float | np.ndarray) -> np.ndarray:
+                     dt: float | np.ndarray, speed: np.ndarray | None = None,
+                     depth_rate: np.ndarray | None = None,
+                     surge_accel: np.ndarray | None = None) -> np.ndarray:
         """N samples at once (NaN rows in mag: no magnetometer sample) -> q (N, 4).
 
-        Same step as `update`, continued from the current state; the bias after each sample
-        is kept in `bias_history` (N, 3).
+        Same step as `update`, continued from the current state; the aiding arrays (N,) are
+        optional, their bad entries ignored and counted as `update` does. The bias after each
+        sample is kept in `bias_history` (N, 3).
         """
         g = np.ascontiguousarray(gyro, dtype=float)
         n = g.shape[0] if g.ndim == 2 else -1
@@ -438,8 +552,20 @@ class ComplementaryFilter:
             if v.shape != (n, 3):
                 raise ValueError(f'{name} must have shape (N, 3) like gyro, got {v.shape}')
         d = np.broadcast_to(np.asarray(dt, dtype=float), (n,)).copy()
+        aid = np.full((max(n, 0), 3), np.nan)
+        for j, (name, x, limit) in enumerate((('speed', speed, MAX_AIDING_SPEED),
+                                              ('depth_rate', depth_rate, MAX_AIDING_SPEED),
+                                              ('surge_accel', surge_accel, MAX_AIDING_ACCEL))):
+            if x is None:
+                continue
+            x = np.asarray(x, dtype=float)
+            if x.shape != (n,):
+                raise ValueError(f'{name} must have shape (N,) like gyro, got {x.shape}')
+            ok = np.isfinite(x) & (np.abs(x) <= limit)
+            self.aiding_rejected += int(n - np.count_nonzero(ok))
+            aid[ok, j] = x[ok]
         run = _batch if self._use_jit else _batch_py
-        self._s, q, b = run(self._s, g, a, m, d, tuple(self._p))
+        self._s, q, b = run(self._s, g, a, m, d, aid, tuple(self._p))
         self.bias_history = b
         return q
 
@@ -462,8 +588,10 @@ def initial_attitude(accel: np.ndarray, mag: np.ndarray | None,
 
 def complementary_batch(gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
                         dt: float | np.ndarray, q0: np.ndarray | None = None,
+                        speed: np.ndarray | None = None, depth_rate: np.ndarray | None = None,
+                        surge_accel: np.ndarray | None = None,
                         **settings) -> tuple[np.ndarray, np.ndarray]:
     """Run a fresh filter over arrays: -> (q (N, 4) body -> ENU, gyro bias (N, 3) rad/s)."""
     f = ComplementaryFilter(q0=q0, **settings)
-    q = f.update_batch(gyro, accel, mag, dt)
+    q = f.update_batch(gyro, accel, mag, dt, speed, depth_rate, surge_accel)
     return q, f.bias_history
