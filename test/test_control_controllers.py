@@ -250,3 +250,16 @@ def test_autopilot_with_the_float_restoring_term_is_the_same_loop_bit_for_bit():
         a, b = fast.update(sp, est, 0.02), plain.update(sp, est, 0.02)
         assert _float_bits(a.tau) == _float_bits(b.tau), k
         assert a.errors == b.errors
+
+
+def test_estimate_rotation_and_bad_fields_in_floats_are_the_array_forms():
+    rng = np.random.default_rng(4)
+    qs = [quat.from_euler(*rng.normal(0.0, 1.5, 3)) * rng.uniform(0.5, 2.0) for _ in range(2000)]
+    qs += [np.zeros(4), np.array([np.nan, 0.0, 0.0, 1.0]), np.array([1e200, 1e200, 0.0, 0.0]),
+           np.array([1e-200, 0.0, 0.0, 0.0]), np.array([-0.0, 1.0, 0.0, 0.0])]
+    for q in qs:
+        est = Estimate(stamp=1.0, depth=0.5, depth_rate=0.0, q=q, omega=[0.1, np.inf, 0.0],
+                       speed=0.2)
+        assert est.R.tobytes() == quat.to_rotation_matrix(est.q).tobytes()
+        q_bad = not np.all(np.isfinite(est.q)) or not np.linalg.norm(est.q) > 0.5
+        assert est.bad_fields() == (['q', 'omega'] if q_bad else ['omega'])

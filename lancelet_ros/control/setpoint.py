@@ -95,15 +95,24 @@ class Estimate:
             q = q / n
         object.__setattr__(self, 'q', q)
         object.__setattr__(self, 'omega', w)
-        object.__setattr__(self, 'R', quat.to_rotation_matrix(q))
+        # quat.to_rotation_matrix(q) term by term in floats (the same numbers; numpy's
+        # per-call cost on a single quaternion is most of a control step's set-up)
+        a, b, c, d = q.tolist()
+        object.__setattr__(self, 'R', np.array([
+            [1 - 2 * (c * c + d * d), 2 * (b * c - a * d), 2 * (b * d + a * c)],
+            [2 * (b * c + a * d), 1 - 2 * (b * b + d * d), 2 * (c * d - a * b)],
+            [2 * (b * d - a * c), 2 * (c * d + a * b), 1 - 2 * (b * b + c * c)]]))
 
     def bad_fields(self) -> list[str]:
         """Names of the fields that are not finite (or a quaternion of zero norm)."""
+        isfinite = math.isfinite
         bad = [n for n in ('stamp', 'depth', 'depth_rate', 'speed')
-               if not math.isfinite(float(getattr(self, n)))]
-        if not np.all(np.isfinite(self.q)) or not np.linalg.norm(self.q) > 0.5:
+               if not isfinite(float(getattr(self, n)))]
+        q = self.q.tolist()
+        # q is normalised (norm 1) unless zero: the norm test only tells those apart
+        if not all(map(isfinite, q)) or not math.sqrt(sum(v * v for v in q)) > 0.5:
             bad.append('q')
-        if not np.all(np.isfinite(self.omega)):
+        if not all(map(isfinite, self.omega.tolist())):
             bad.append('omega')
         return bad
 
