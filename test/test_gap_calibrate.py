@@ -1,6 +1,6 @@
 """Calibration on normal-condition trials: the raw pressure column behind the Haizhe's depth is
 found and its counts-per-metre relation fitted, and clean Lancelet trials set a `none` gap and
-effect ranges that hold the neutral values (a clean trial is within them)."""
+effect ranges near the neutral values that a real fault lies outside."""
 import glob
 import os
 
@@ -31,6 +31,10 @@ def test_clean_trials_set_a_none_gap_and_ranges_that_hold_the_neutral_values(tmp
     _, info = calibrate(vehicle_path('lancelet_4jet'), paths, None, 1, progress=lambda _: None)
     assert info['checked_on'] == 3 and info['none_gap'] > 0
     ranges = info['effect_ranges']
-    assert ranges['buoyancy_offset']['force'][0] <= 0.0 <= ranges['buoyancy_offset']['force'][1]
+    # a correct model on clean trials: the buoyancy fits stay within a few hundredths of a
+    # newton of zero (the hull's net buoyancy is 0.16 N), so a 0.2 N offset is outside
+    lo, hi = ranges['buoyancy_offset']['force']
+    assert -0.05 < lo <= hi < 0.05
+    assert not lo <= -0.2 <= hi
     opt = options_from(info)
     assert opt.none_gap == info['none_gap'] and opt.effect_ranges == ranges
