@@ -17,8 +17,8 @@ Figures that mean the same on any machine are ratios measured in the same run:
   type, QoS, raw for the recorder), timers (period, clock) and services, every callback empty.
   `floor` lists the topics, their rates and subscriptions, and the messages published and
   taken per sim second (about 3,000 with the recorder).
-- rtf_fraction = rtf / rtf_floor: the share of the machine the stack leaves to the
-  middleware's floor (1 = the nodes cost nothing). The stack and the floor run in alternating
+- rtf_fraction = rtf / rtf_floor: the floor's cost per sim second over the stack's, i.e. the
+  share of the stack's time the middleware needs anyway (1 = the nodes' own work is free). The stack and the floor run in alternating
   chunks (`CHUNK_S`) on two ROS domains, so a change of the machine's load falls on both.
   `rtf_cpu`, `rtf_floor_cpu` and `rtf_fraction_cpu` are the same on the process's CPU time,
   which other processes on the machine change less than the wall time; `rtf_load` is the
@@ -231,8 +231,8 @@ def capture_mix(graph, stack, window_s: float) -> dict:
                            if p.topic_name not in _NODE_OWN_TOPICS],
             'subscriptions': [(s.topic_name, s.msg_type, s.qos_profile, s.raw)
                               for s in node.subscriptions],
-            'timers': [(t.timer_period_ns, t.clock.clock_type == ClockType.STEADY_TIME)
-                       for t in node.timers],
+            'timers': [(t.timer_period_ns, t.clock.clock_type == ClockType.STEADY_TIME,
+                        t.is_canceled()) for t in node.timers],
             'services': [(s.srv_name, s.srv_type) for s in node.services
                          if s.srv_name.rsplit('/', 1)[-1] not in _PARAMETER_SERVICES]})
     types = {s.topic_name: s.msg_type for s in recorder.subscriptions}
@@ -267,9 +267,11 @@ class Floor:
                 pubs[topic].append(node.create_publisher(msg_type, topic, qos))
             for topic, msg_type, qos, raw in spec['subscriptions']:
                 node.create_subscription(msg_type, topic, _nothing, qos, raw=raw)
-            for period_ns, steady in spec['timers']:
+            for period_ns, steady, canceled in spec['timers']:
                 clock = Clock(clock_type=ClockType.STEADY_TIME) if steady else None
-                node.create_timer(period_ns * 1e-9, _nothing, clock=clock)
+                timer = node.create_timer(period_ns * 1e-9, _nothing, clock=clock)
+                if canceled:                  # a one-shot waiting to be armed
+                    timer.cancel()
             for name, srv_type in spec['services']:
                 node.create_service(srv_type, name, lambda req, resp: resp)
             self.nodes.append(node)
@@ -409,11 +411,12 @@ def realtime_run(vehicle: str, seconds: float, tmp: str, record: bool = True,
         send = driver._command
 
         def command(duties, now):
-            send(duties, now)
+            ok = send(duties, now)
             sent = time.time_ns()
             stamp = cause.pop(tuple(round(float(d), 9) for d in duties), None)
             if stamp is not None:
                 latency_ns.append(sent - stamp)
+            return ok
         driver._command = command
         g.run(2.0)                       # start-up: estimator initialisation, first frames
         steps.clear()

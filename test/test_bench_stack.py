@@ -14,7 +14,7 @@ def _entities(nodes):
     return [(sorted((p.topic_name, p.msg_type.__name__) for p in n.publishers
                     if p.topic_name not in ('/parameter_events', '/rosout')),
              sorted((s.topic_name, s.msg_type.__name__, s.raw) for s in n.subscriptions),
-             sorted(t.timer_period_ns for t in n.timers)) for n in nodes]
+             sorted((t.timer_period_ns, t.is_canceled()) for t in n.timers)) for n in nodes]
 
 
 def test_floor_replays_the_stacks_messages_through_a_mirror_of_its_entities(tmp_path):

@@ -336,3 +336,50 @@ def test_console_node_runs_and_exits_cleanly_on_sigint(channel):
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_loop_at_the_command_rate_is_not_held_for_the_next_bus_tick(channel):
+    """Duties at 50 Hz 5 ms after each bus tick and, once, an extra one 5 ms after a regular
+    one (the rate limit holds it): the held duty goes out half a period after the last frame,
+    and the loop's duties go out at once again (they used to wait for the bus tick from
+    then on, 15 ms each); a loop twice as fast is held to two frames a command period."""
+    g, _plant, driver, probe = make_graph(channel)
+    sent, held = [], []
+    command, callback = driver._command, driver.duty_callback
+
+    def counting(duties, now):
+        sent.append(now)
+        return command(duties, now)
+
+    def on_duty(msg):
+        callback(msg)
+        if driver._pending is not None:
+            held.append(driver.get_clock().now().nanoseconds * 1e-9)
+    driver._command = counting
+    next(s for s in driver.subscriptions if s.topic_name == '/motor/duty').callback = on_duty
+    period_ns = round(CMD_PERIOD * 1e9)
+    try:
+        g.run(0.5)                      # no duty yet: the watchdog sends zero frames
+
+        def loop(t_ns):
+            if t_ns % period_ns == 5_000_000 or t_ns == 700_000_000 + 10_000_000:
+                probe.publish([0.3, 0.3, 0.3, 0.3])
+        g.run(1.0, on_tick=loop)
+        assert held == [pytest.approx(0.71)]
+        # the held duty half a period after the frame before it, the loop's next one at once
+        assert [round(t, 6) for t in sent if 0.7 < t < 0.75] == [0.705, 0.715, 0.725, 0.745]
+        late = [t for t in sent if t > 0.8]
+        assert len(late) == 35 and all(round(t * 1000) % 20 == 5 for t in late)
+
+        def fast(t_ns):
+            if t_ns % (period_ns // 2) == 5_000_000:
+                probe.publish([0.2, 0.2, 0.2, 0.2])
+        sent.clear()
+        g.run(1.0, on_tick=fast)
+        # 100 duties in 1 s: at most two frames in any command period, none closer than
+        # half a period
+        times = np.array(sent)
+        assert 50 <= len(times) <= 101
+        assert min(np.diff(times)) >= 0.5 * CMD_PERIOD - 1e-9
+    finally:
+        g.shutdown()

@@ -145,6 +145,8 @@ class MotorDriverNode(Node):
         self.faults_pub = self.create_publisher(UInt8MultiArray, FAULTS_TOPIC, qos.RELIABLE)
         self.create_subscription(Float64MultiArray, DUTY_TOPIC, self.duty_callback, qos.RELIABLE)
         self.create_timer(self.period, self.bus_callback)
+        self._flush = self.create_timer(0.5 * self.period, self.flush_callback)
+        self._flush.cancel()                  # armed by duty_callback when it holds a duty
         self.get_logger().info(f'{self.n_jets} jets {self.jets} on CAN {self.bus.description}, '
                                f'commands at {self.p["command_rate"]:g} Hz, watchdog '
                                f'{self.p["watchdog_timeout"]:g} s')
@@ -170,25 +172,45 @@ class MotorDriverNode(Node):
             return
         self.diag.count('duty_accepted')
         self._last_duty_rx = now
-        if self._last_tx is not None and 0.0 <= now - self._last_tx < 0.5 * self.period:
-            self._pending = duties     # rate limit: the bus tick sends the latest one
+        last = self._last_tx
+        if last is not None and 0.0 <= now - last < 0.5 * self.period:
+            # rate limit: frames at least half a period apart. The latest duty goes out when
+            # that half period is over (a one-shot timer), not at the next bus tick: a loop at
+            # the command rate whose steps fall within half a period after the tick would
+            # otherwise wait for the tick at every step once one frame had left from it
+            self._pending = duties
+            if self._flush.is_canceled():
+                self._flush.timer_period_ns = max(1, round((last + 0.5 * self.period - now)
+                                                           * 1e9))
+                self._flush.reset()
             return
         self._pending = None
         self._command(duties, now)
 
+    def flush_callback(self) -> None:
+        """One shot, half a period after the last frame: send the duty held by the rate limit."""
+        self._flush.cancel()
+        if self._pending is not None and not self.driver.watchdog_active:
+            self._command(self._pending, self._now())
+        self._pending = None
+
     def bus_callback(self) -> None:
-        """Bus upkeep, watchdog, heartbeat, pending or repeated duty, status in, state out."""
+        """Bus upkeep, watchdog, heartbeat, repeated duty, status in, state out."""
         now = self._now()
         if self._last_tx is not None and now < self._last_tx:
             self._last_tx = None         # sim time restarted
         self.driver.tick(now)
         if self._pending is not None and not self.driver.watchdog_active:
-            self._command(self._pending, now)
+            if now - self._last_tx >= 0.5 * self.period:
+                self._flush.cancel()
+                self._command(self._pending, now)
+                self._pending = None
         elif (self._last_tx is None or now - self._last_tx >= 1.5 * self.period) \
                 and self.driver.repeat(now):
             # the control loop is slower than the command rate: the frame stays cyclic
             self._last_tx = now
-        self._pending = None
+        if self.driver.watchdog_active:
+            self._pending = None
         if self.driver.poll(now):
             self._publish_state()
         self._publish_faults(now)
