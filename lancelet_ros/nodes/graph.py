@@ -483,10 +483,21 @@ class Graph:
         if self.sim_time:
             self.clock = ClockPublisher(node)
         else:
+            timer, anchor = None, []
+
             def driver_tick() -> None:
+                # step to the latest time on the timer's schedule (rcl keeps a timer on it), not
+                # to the moment the tick got the CPU: a clock-driven plant keeps the phase of
+                # its first step, so its outputs would lag the wall clock by the first tick's
+                # lateness modulo the period (0 to 5 ms, a different figure each run). The
+                # schedule: the first tick's due time (from the timer), then whole periods.
                 self._ticks += 1
-                self._step(node.get_clock().now().nanoseconds)
-            node.create_timer(period, driver_tick)
+                now, period = node.get_clock().now().nanoseconds, self._period_ns
+                if not anchor or now < anchor[0]:
+                    until = timer.time_until_next_call() if timer is not None else None
+                    anchor[:] = [now if until is None else min(now, now + until - period)]
+                self._step(anchor[0] + (now - anchor[0]) // period * period)
+            timer = node.create_timer(period, driver_tick)
 
     def lateness_of(self, timer: Any, node: Node) -> TimerLateness:
         """The lateness record of one of the graph's timers (made on first use)."""

@@ -61,7 +61,7 @@ from lancelet_ros.nodes.can_link import CAN_PARAMS, RPM_TO_RAD_S, load_protocol,
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
-from lancelet_ros.nodes.simtime import ClockPublisher
+from lancelet_ros.nodes.simtime import ClockPublisher, uses_sim_time
 from lancelet_ros.paths import vehicle_path
 
 NODE_NAME = 'plant_node'
@@ -175,6 +175,7 @@ class PlantNode(Node):
         # drive sim starts sim time at 0; otherwise the plant starts at its clock's time
         self._t_ns = 0 if p['drive'] == 'sim' else self.get_clock().now().nanoseconds
         self._overruns = 0
+        self._on_wall_clock = p['drive'] != 'sim' and not uses_sim_time(self)
         self._wall0, self._sim0 = time.perf_counter(), self._t_ns
         self._rtf = float('nan')
 
@@ -246,7 +247,12 @@ class PlantNode(Node):
         if t_ns < self._t_ns:
             self._t_ns = t_ns           # the clock restarted: go on from its time
             return
-        if (t_ns - self._t_ns) * 1e-9 > MAX_CATCH_UP and self.p['drive'] != 'sim':
+        if self.steps == 0 and self._on_wall_clock:
+            # on the wall clock the plant's time starts at its first step, whatever the set-up
+            # took, so its integration grid keeps its driver's phase (its outputs are not
+            # late by the phase of its construction time)
+            self._t_ns = t_ns - self.dt_ns
+        elif (t_ns - self._t_ns) * 1e-9 > MAX_CATCH_UP and self.p['drive'] != 'sim':
             # far behind the clock: jump ahead instead of integrating the backlog in one call.
             # Before the first step the backlog is the set-up time (the plant's time starts
             # at its first step), later an overrun of the machine.
