@@ -10,6 +10,7 @@ on SIGINT and SIGTERM, so an interrupted recording opens with everything up to t
 """
 from __future__ import annotations
 
+import array
 import collections
 import os
 import re
@@ -123,6 +124,11 @@ def _record_bytes(record) -> bytes:
     return builder.end()
 
 
+def _index_columns() -> tuple[array.array, array.array]:
+    """A channel's message index in the open chunk: log times and offsets (uint64)."""
+    return array.array('Q'), array.array('Q')
+
+
 # Message record head: opcode, record length, channel id, sequence, log time, publish time
 _MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 _MESSAGE_HEAD_LENGTH = 22      # the record's fields before the data
@@ -162,7 +168,7 @@ class McapWriter:
         self._chunk = bytearray()
         self._chunk_messages = 0
         self._chunk_order: list[int] = []
-        self._chunk_index: dict[int, tuple[list[int], list[int]]] = {}
+        self._chunk_index: dict[int, tuple[array.array, array.array]] = {}
         # summary: written by the worker, read at close
         self._pos = 0
         self._chunk_indexes: list[ChunkIndex] = []
@@ -241,7 +247,7 @@ class McapWriter:
         chunk (log time = publish time, as rosbag2 writes)."""
         channel_id = self._channels[topic]
         sequence = self._sequence[topic]
-        times, offsets = self._chunk_index.setdefault(channel_id, ([], []))
+        times, offsets = self._chunk_index.setdefault(channel_id, _index_columns())
         chunk, order, head, size = self._chunk, self._chunk_order, _MESSAGE_HEAD.pack, \
             self._chunk_size
 
@@ -270,7 +276,7 @@ class McapWriter:
             return
         channel_id = self._channels[topic]
         sequence = self._sequence[topic]
-        times, offsets = self._chunk_index.setdefault(channel_id, ([], []))
+        times, offsets = self._chunk_index.setdefault(channel_id, _index_columns())
         log_time = int(log_time_ns)
         publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
         if not times:
@@ -299,15 +305,19 @@ class McapWriter:
         for channel_id in self._chunk_order:
             times, offsets = self._chunk_index[channel_id]
             index.append((channel_id, times[:], offsets[:]))
-            times.clear()
-            offsets.clear()
+            del times[:], offsets[:]
         self._chunk_order.clear()
         self._submit(self._write_chunk, data, index)
 
     def _write_chunk(self, data: bytes, index: list) -> None:
         # what mcap.writer.Writer.__finalize_chunk writes, in the same order
-        start = min(min(times) for _, times, _ in index)
-        end = max(0, max(max(times) for _, times, _ in index))
+        # the index as numpy views of the arrays: the thread holds the GIL for microseconds
+        # (a list of 10,000 ints turned into an array held it for milliseconds, stalling the
+        # graph's callbacks on the wall clock)
+        index = [(channel_id, np.frombuffer(times, dtype=np.uint64),
+                  np.frombuffer(offsets, dtype=np.uint64)) for channel_id, times, offsets in index]
+        start = min(int(times.min()) for _, times, _ in index)
+        end = max(0, max(int(times.max()) for _, times, _ in index))
         self._times.append((start, end))
         for channel_id, times, _ in index:
             self._channel_counts[channel_id] = self._channel_counts.get(channel_id, 0) + \
