@@ -318,3 +318,21 @@ def test_a_diverging_plant_reports_it_and_raises(channel):
         status = plant.diag.collect().status[0]       # the node's own status
         assert status.level == b'\x02'
         assert status.message.startswith('simulation diverged: non-finite input at t = 0 s')
+
+
+@pytest.mark.parametrize('setup_s', [0.05, 0.4])
+def test_wall_clock_plant_steps_on_its_timers_schedule(channel, setup_s):
+    """On the wall clock the truth is stamped on the driver timer's schedule (rcl keeps the
+    timer on it), whatever the set-up took before the first step: short (the plant used to
+    integrate from its construction time, at another phase) or long (a jump)."""
+    with Graph(sim_time=False) as g:
+        plant = add_to_graph(g, parameter_overrides=can_params(channel))
+        probe = g.add(TruthProbe)
+        timer = next(t for t in plant.timers if t.timer_period_ns == STEP_NS)
+        time.sleep(setup_s)
+        g.run(0.3)
+        phase = (plant.get_clock().now().nanoseconds + timer.time_until_next_call()) % STEP_NS
+        stamps = [ns_from_stamp(m.header.stamp) for m in probe.odom]
+    assert len(stamps) > 20
+    # the same phase to a few microseconds (two clock reads apart)
+    assert all(min((s - phase) % STEP_NS, (phase - s) % STEP_NS) < 50_000 for s in stamps)
