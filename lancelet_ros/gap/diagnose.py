@@ -51,13 +51,6 @@ from lancelet_ros.ident.output_error import IdentificationError, fit_states, ide
 from lancelet_ros.ident.replay import Replay, Trial, prepare_trial, simulate_rows
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
-# channels a sensor effect may act on (the trial CSV's, as the replay fits them)
-# s: replay segment. An open-loop replay of a trial flown closed loop drifts off (the finless
-# hull's Munk moment makes pitch and yaw unstable at speed), so segments restart with fitted
-# initial states; shorter ones follow the trial more closely but absorb the effect into their
-# starts (2 s segments left 16% of a 0.2 N buoyancy offset's gap to explain on a dive, 10 s
-# segments 67%; a doubled drag closes 95% of the gap of a zigzag with 10 s segments).
-SEGMENT = 10.0
 # every initial state of a segment is fitted (ident's default): a segment's start then
 # carries no sensor error, and what is left over the segment is the dynamics
 FREE_STATES = STATE_KEYS
@@ -82,7 +75,11 @@ class DiagnoseOptions:
     group: bool = False
     calibration: dict | None = None      # a vehicle document replacing the file's (--reference)
     none_gap: float | None = None        # held-out gap the reference trials reach (none below)
-    block: float = 4.0                   # s: trials are cut into blocks of this length
+    # s: trials are cut into blocks of this length, each replayed as one segment with fitted
+    # initial states (an open-loop replay of a closed-loop trial drifts off: the finless hull
+    # is unstable in pitch and yaw at speed); shorter segments absorb more of an effect into
+    # their starts, longer ones let an unstable replay wander
+    block: float = 4.0
     held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
     segment_length: float | None = None  # s, replay segment; None: the block
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
@@ -350,10 +347,9 @@ def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nomin
     e_nc = _held_residual(vrep, nominal_params, S_c)
     e_cn = _held_residual(vrep, res.vehicle, ctx['held_S'])
     w = ctx['weights']
-    gap_before, gap_after, per = ctx['gap_before'], math.inf, {}
-    for e in (e_nc,):
-        gap_before = min(gap_before, _gap(_traces_of(vrep, e), 2, ctx['scale'],
-                                          ctx['channels'], w)[0])
+    gap_before = min(ctx['gap_before'],
+                     _gap(_traces_of(vrep, e_nc), 2, ctx['scale'], ctx['channels'], w)[0])
+    gap_after, per = math.inf, {}
     for e in (e_c, e_cn):
         g, p = _gap(_traces_of(vrep, e), 2, ctx['scale'], ctx['channels'], w)
         if g < gap_after:
@@ -362,7 +358,6 @@ def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nomin
             'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
             'score': _score(ctx['n_eff'], gap_after, gap_before, len(paths)),
             'k': len(paths), 'check': 'replay', 'per_channel_after': per,
-            'replays': float(len(res.history) * (len(paths) + 1)),
             'doc': res.doc}
 
 
