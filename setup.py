@@ -18,6 +18,8 @@ def config_files():
 
 NODES = ['plant_node', 'sensor_board_node', 'estimator_node', 'main_control_node',
          'motor_driver_node']
+# console scripts beside the nodes: `ros2 run lancelet_ros recorder` records the graph to MCAP
+TOOLS = ['recorder']
 
 setup(
     name=package_name,
@@ -40,6 +42,6 @@ setup(
     entry_points={
         'console_scripts': [
             'lancelet = lancelet_ros.cli.main:main',
-        ] + [f'{n} = lancelet_ros.nodes.{n}:main' for n in NODES],
+        ] + [f'{n} = lancelet_ros.nodes.{n}:main' for n in NODES + TOOLS],
     },
 )

@@ -11,7 +11,7 @@ import pytest
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COLCON = os.path.join(os.path.dirname(sys.executable), 'colcon')
 NODES = ['plant_node', 'sensor_board_node', 'estimator_node', 'main_control_node',
-         'motor_driver_node']
+         'motor_driver_node', 'recorder']
 
 
 def ros2_run_lookup(package, executable, env):
@@ -103,3 +103,23 @@ def test_installed_node_runs_as_its_own_process_and_publishes(install):
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=c)
+
+
+def test_package_xml_names_every_ros_package_the_nodes_import():
+    """rosdep installs what package.xml lists: every ROS package a module of lancelet_ros
+    imports (rclpy, the message packages, ament_index_python) is an exec_depend."""
+    import re
+    import xml.etree.ElementTree as ET
+    deps = {e.text for e in ET.parse(os.path.join(REPO, 'package.xml')).getroot()
+            .iter('exec_depend')}
+    ros = re.compile(r'^\s*(?:from|import)\s+'
+                     r'(rclpy|ament_index_python|\w+_(?:msgs|srvs|interfaces))\b', re.MULTILINE)
+    imported = set()
+    for root, _, files in os.walk(os.path.join(REPO, 'lancelet_ros')):
+        for f in files:
+            if f.endswith('.py'):
+                with open(os.path.join(root, f)) as fh:
+                    imported.update(ros.findall(fh.read()))
+    assert {'rclpy', 'rcl_interfaces', 'ament_index_python'} <= imported
+    missing = sorted(imported - deps)
+    assert not missing, f'package.xml lacks exec_depend for {missing}'
