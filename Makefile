@@ -13,11 +13,14 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt setup.py setup.cfg package.xml interfaces/requirements.txt \
+		$(wildcard interfaces/*/*.txt interfaces/*/*.xml interfaces/*/msg/*.msg)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
+	# the interface packages the wheels lack (tf2_msgs for /tf_static): cmake and a compiler
+	interfaces/build.sh $(VENV)
 	touch $(STAMP)
 
 sim: $(STAMP)
