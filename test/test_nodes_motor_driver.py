@@ -309,7 +309,8 @@ def test_console_node_runs_and_exits_cleanly_on_sigint(channel):
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     proc = subprocess.Popen(
         [sys.executable, '-m', 'lancelet_ros.nodes.motor_driver_node', '--ros-args', '-p',
-         'interface:=virtual', '-p', f'channel:={channel}', '-p', 'diagnostics_period:=0.2'],
+         'interface:=virtual', '-p', f'channel:={channel}', '-p', 'diagnostics_period:=0.2',
+         '-p', 'use_sim_time:=false'],      # alone: no /clock, so the wall clock
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = Context()
     rclpy.init(context=ctx)
@@ -329,6 +330,8 @@ def test_console_node_runs_and_exits_cleanly_on_sigint(channel):
         out, _ = proc.communicate(timeout=15)
         assert proc.returncode == 0, out
         assert 'Traceback' not in out
+        # a virtual bus in a process of its own has no peer: the node says so
+        assert "CAN interface 'virtual'" in out and 'reaches only nodes in this process' in out
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -305,7 +305,9 @@ def run_console_node_until_signal(module, node_name, sig):
     returns (exit code, output)."""
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-m', module], env=env, stdout=subprocess.PIPE,
+    # alone, nothing publishes /clock: the wall clock instead of the file's use_sim_time
+    proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', '-p',
+                             'use_sim_time:=false'], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     ctx = Context()
     rclpy.init(context=ctx)

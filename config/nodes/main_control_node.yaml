@@ -3,6 +3,10 @@
 # declare is an error. Failsafe and setpoint limits are read-only: they change on a restart.
 main_control_node:
   ros__parameters:
+    # on the plant's /clock (sim time), as in `lancelet sim` and `lancelet launch`; a node
+    # started by hand beside plant_node needs it too. false (-p use_sim_time:=false): the
+    # wall clock, for a real vehicle or a plant with drive clock
+    use_sim_time: true
     # vehicle file (name in config/vehicles or a path): thruster layout and curves for the allocation
     vehicle: lancelet_4jet
     # mission file (name in config/missions or a path); '' = no mission, external setpoints only

@@ -3,6 +3,10 @@
 # node does not declare is an error.
 motor_driver_node:
   ros__parameters:
+    # on the plant's /clock (sim time), as in `lancelet sim` and `lancelet launch`; a node
+    # started by hand beside plant_node needs it too. false (-p use_sim_time:=false): the
+    # wall clock, for a real vehicle or a plant with drive clock
+    use_sim_time: true
     # vehicle file (name in config/vehicles or a path): jet names and count
     vehicle: lancelet_4jet
     # jet names in thruster order; [] = the vehicle file's

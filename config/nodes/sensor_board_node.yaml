@@ -2,6 +2,10 @@
 # Same layout as `--ros-args --params-file`; a key the node does not declare is an error.
 sensor_board_node:
   ros__parameters:
+    # on the plant's /clock (sim time), as in `lancelet sim` and `lancelet launch`; a node
+    # started by hand beside plant_node needs it too. false (-p use_sim_time:=false): the
+    # wall clock, for a real vehicle or a plant with drive clock
+    use_sim_time: true
     # vehicle file (name in config/vehicles or a path): sensor specs, rates, link latency, current
     vehicle: lancelet_4jet
     # seed of the sensor noise streams (same seed, same readings)

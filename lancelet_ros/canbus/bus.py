@@ -205,10 +205,7 @@ class ReconnectingBus:
     def shutdown(self) -> None:
         """Release the underlying bus (if this wrapper opened it or was given it)."""
         if self._bus is not None:
-            try:
-                self._bus.shutdown()
-            except BUS_ERRORS:
-                pass
+            _shutdown(self._bus)
         self._up = False
         self._next_attempt = float('inf')
 
@@ -229,10 +226,7 @@ class ReconnectingBus:
         self._up = False
         self._next_attempt = now + self._backoff
         if self._opener is not None and self._bus is not None:
-            try:
-                self._bus.shutdown()
-            except BUS_ERRORS:
-                pass
+            _shutdown(self._bus)
             self._bus = None
 
     def _clock(self, now: float) -> None:
@@ -242,6 +236,16 @@ class ReconnectingBus:
                 self._next_attempt is not None and self._next_attempt != float('inf'):
             self._next_attempt = min(self._next_attempt, now + self._backoff)
         self._last_now = now
+
+
+def _shutdown(bus: can.BusABC) -> None:
+    """Release `bus`, whatever state it is in. When the interface's own shutdown fails (the
+    remote CAN server is gone: its socket is already closed), the base class still marks the
+    bus shut down, so that its __del__ does not try again and raise in the collector."""
+    try:
+        bus.shutdown()
+    except BUS_ERRORS:
+        can.BusABC.shutdown(bus)
 
 
 def as_reconnecting(bus: can.BusABC | ReconnectingBus, **kwargs: Any) -> ReconnectingBus:

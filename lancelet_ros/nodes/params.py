@@ -199,6 +199,21 @@ def _declare_args(spec: ParamSpec, value: Any) -> tuple:
     return value, descriptor
 
 
+def _use_sim_time_from_file(node: Node, value: Any, path: str) -> None:
+    """`use_sim_time` of the node's params file: rclpy declared it in Node.__init__ from the
+    command line and `parameter_overrides` only, so it is set here, unless one of those gave
+    it (they win over the file, as for every other parameter)."""
+    if not isinstance(value, bool):
+        # a config error like every other bad value in the file: ValueError
+        raise ValueError(f"parameter 'use_sim_time' of node {node.get_name()!r}: "  # noqa: TRY004
+                         f'{value!r} (from {path}) has type {type(value).__name__}, expected bool')
+    # rclpy keeps the command line's and parameter_overrides' values in this dict
+    if 'use_sim_time' in getattr(node, '_parameter_overrides', {}):
+        return
+    if node.get_parameter('use_sim_time').value != value:
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, value)])
+
+
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
                        params_file: str | None = None) -> dict[str, Any]:
     """Declare `specs` on `node`, validate them, refuse bad later changes.
@@ -218,6 +233,8 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     if unknown:
         raise ValueError(f'{path}: unknown parameter(s) {", ".join(unknown)} for node '
                          f'{node.get_name()!r} (known: {", ".join(sorted(by_name))})')
+    if 'use_sim_time' in file_values:
+        _use_sim_time_from_file(node, file_values['use_sim_time'], path)
     values: dict[str, Any] = {}
     for spec in specs:
         value, source = spec.default, 'default'

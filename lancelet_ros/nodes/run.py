@@ -13,6 +13,7 @@ import sys
 from typing import Any
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -22,6 +23,24 @@ def param_error(node: Node, name: str, value: Any, why: str) -> ValueError:
     """ValueError "parameter 'name' of node 'node': value why", for a value refused at start-up
     (run_node turns it into exit status 2 with this message)."""
     return ValueError(f'parameter {name!r} of node {node.get_name()!r}: {value!r} {why}')
+
+
+NO_CLOCK_HINT_AFTER = 5.0   # s of wall time on sim time without a /clock before the hint
+
+
+def warn_without_clock(node: Node, after: float = NO_CLOCK_HINT_AFTER) -> None:
+    """On sim time, log once if no /clock came within `after` s of wall time: the node's
+    timers wait for it, so it would otherwise stay silent with no hint why."""
+    def check() -> None:
+        timer.cancel()
+        if node.get_parameter('use_sim_time').value and \
+                node.get_clock().now().nanoseconds == 0:
+            node.get_logger().warning(
+                f'no /clock after {after:g} s: this node runs on sim time (use_sim_time true, '
+                'the default of config/nodes) and its timers wait for plant_node\'s /clock. '
+                'Start plant_node (or `lancelet launch`), or pass -p use_sim_time:=false for '
+                'the wall clock')
+    timer = node.create_timer(after, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def run_node(factory: type[Node], args: list[str] | None = None) -> int:
@@ -40,6 +59,7 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
         except ValueError as e:
             print(f'{factory.__name__}: {e}', file=sys.stderr, flush=True)
             return 2
+        warn_without_clock(node)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
