@@ -134,13 +134,13 @@ class RawProbe(Node):
             set(spike_static)
         self.static_until = static_until
         self.k = 0
-        self.pubs = {t: self.create_publisher(m, t, qos.SENSOR) for t, m in (
+        self.pubs = {t: self.create_publisher(m, t, qos.SENSOR_PUBLISHER) for t, m in (
             ('imu/data_raw', Imu), ('imu/mag', MagneticField),
             ('pressure/static', FluidPressure), ('pressure/pitot', FluidPressure))}
         self.got = {'imu/data': [], 'estimate/odom': [], '/diagnostics': []}
         for t, m in (('imu/data', Imu), ('estimate/odom', Odometry)):
             self.create_subscription(m, t, lambda msg, t=t: self.got[t].append(msg),
-                                     qos.SENSOR)
+                                     qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(DiagnosticArray, '/diagnostics',
                                  self.got['/diagnostics'].append, qos.DIAGNOSTICS)
 
@@ -302,7 +302,7 @@ class DirectDriver(Node):
         self.got = {'imu/data': [], 'estimate/odom': []}
         for t, m in (('imu/data', Imu), ('estimate/odom', Odometry)):
             self.create_subscription(m, t, lambda msg, t=t: self.got[t].append(msg),
-                                     qos.SENSOR)
+                                     qos.SENSOR_SUBSCRIPTION)
         self.q0 = Q.from_euler(0.2, 0.3, 0.7)
         self.last_p_ns = None
 

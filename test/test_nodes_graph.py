@@ -15,7 +15,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Header
 
@@ -56,7 +56,7 @@ class Plant(Node):
         super().__init__('plant', **kwargs)
         self.rng = np.random.default_rng(7)
         self.truth = {}
-        self.pub = self.create_publisher(Odometry, 'truth', qos.SENSOR)
+        self.pub = self.create_publisher(Odometry, 'truth', qos.SENSOR_PUBLISHER)
 
     def step(self, t_ns):
         z = float(self.rng.normal())
@@ -73,8 +73,8 @@ class Sensor(Node):
     def __init__(self, **kwargs):
         super().__init__('sensor', **kwargs)
         self.latest = None
-        self.create_subscription(Odometry, 'truth', self.truth_callback, qos.SENSOR)
-        self.pub = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+        self.create_subscription(Odometry, 'truth', self.truth_callback, qos.SENSOR_SUBSCRIPTION)
+        self.pub = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR_PUBLISHER)
         self.create_timer(0.005, self.sample_callback)
 
     def truth_callback(self, msg):
@@ -94,8 +94,8 @@ class Filter(Node):
 
     def __init__(self, **kwargs):
         super().__init__('filter', **kwargs)
-        self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR)
-        self.pub = self.create_publisher(Imu, 'imu/data', qos.SENSOR)
+        self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR_SUBSCRIPTION)
+        self.pub = self.create_publisher(Imu, 'imu/data', qos.SENSOR_PUBLISHER)
 
     def imu_callback(self, msg):
         out = Imu(header=msg.header)
@@ -108,7 +108,7 @@ class Probe(Node):
         super().__init__('probe', **kwargs)
         self.got = []
         self.create_subscription(Imu, 'imu/data', lambda m: self.got.append(
-            (ns_from_stamp(m.header.stamp), m.linear_acceleration.z)), qos.SENSOR)
+            (ns_from_stamp(m.header.stamp), m.linear_acceleration.z)), qos.SENSOR_SUBSCRIPTION)
 
 
 def run_pipeline(fast_clock, dispatch='lockstep', dispatched=None):
@@ -188,7 +188,7 @@ def test_discovery_names_a_qos_mismatch():
     with Graph() as g:
         pub_node = g.add(Node, 'talker')
         sub_node = g.add(Node, 'listener')
-        pub_node.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+        pub_node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
         # a reliable subscription never matches a best-effort publisher
         sub_node.create_subscription(Imu, 'imu/data_raw', lambda m: None,
                                      QoSProfile(depth=10,
@@ -254,7 +254,7 @@ class Sampler(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sampler', **kwargs)
-        self.pub = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+        self.pub = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR_PUBLISHER)
         self.create_timer(0.005, lambda: self.pub.publish(Imu(header=Header(
             stamp=now_stamp(self)))))
 
@@ -266,7 +266,8 @@ class Loop(Node):
         super().__init__('loop', **kwargs)
         self.latest = None
         self.log = []
-        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback, qos.SENSOR)
+        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_timer(0.02, self.loop_callback)
 
     def sample_callback(self, msg):
@@ -300,7 +301,7 @@ class LateJoiner(Node):
     def start(self):
         self.destroy_timer(self._start)
         self.create_subscription(Imu, 'imu/data_raw', lambda m: self.samples.append(
-            ns_from_stamp(m.header.stamp)), qos.SENSOR)
+            ns_from_stamp(m.header.stamp)), qos.SENSOR_SUBSCRIPTION)
         self.create_timer(0.01, lambda: self.fired.append(self.get_clock().now().nanoseconds))
 
 
@@ -398,7 +399,8 @@ class AsyncListener(Node):
     def __init__(self, **kwargs):
         super().__init__('async_listener', **kwargs)
         self.stamps = []
-        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback, qos.SENSOR)
+        self.create_subscription(Imu, 'imu/data_raw', self.sample_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
 
     async def sample_callback(self, msg):
         self.stamps.append(ns_from_stamp(msg.header.stamp))

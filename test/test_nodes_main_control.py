@@ -36,7 +36,7 @@ class Probe(Node):
         self.depth = depth
         self.estimating = True
         self.duty, self.diags = [], []
-        self.est_pub = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR)
+        self.est_pub = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR_PUBLISHER)
         self.sp_pub = {f: self.create_publisher(Float64, f'setpoint/{f}', qos.RELIABLE)
                        for f in ('depth', 'pitch', 'heading', 'speed')}
         self.faults_pub = self.create_publisher(UInt8MultiArray, 'motor/faults', qos.RELIABLE)

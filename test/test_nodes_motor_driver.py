@@ -58,10 +58,12 @@ class Probe(Node):
         self.duty = None
         self.state, self.faults, self.jets, self.diags = [], [], [], []
         self.pub = self.create_publisher(Float64MultiArray, 'motor/duty', qos.RELIABLE)
-        self.create_subscription(JointState, 'motor/state', self.state.append, qos.SENSOR)
+        self.create_subscription(JointState, 'motor/state', self.state.append,
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(UInt8MultiArray, 'motor/faults', self.faults.append,
                                  qos.RELIABLE)
-        self.create_subscription(JointState, 'truth/jets', self.jets.append, qos.SENSOR)
+        self.create_subscription(JointState, 'truth/jets', self.jets.append,
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(DiagnosticArray, '/diagnostics', self.diags.append,
                                  qos.DIAGNOSTICS)
         self.create_timer(CMD_PERIOD, self.timer_callback)

@@ -113,6 +113,92 @@ def test_ros_args_params_file_overrides_defaults(tmp_path):
         rclpy.try_shutdown(context=c)
 
 
+def _ros_context(monkeypatch, argv):
+    """A context initialised from `argv` as a console node's is (rclpy.init reads sys.argv)."""
+    monkeypatch.setattr('sys.argv', ['lancelet_test', *argv])
+    c = Context()
+    rclpy.init(args=list(__import__('sys').argv), context=c)
+    return c
+
+
+def test_user_params_file_is_as_strict_as_the_packages(tmp_path, monkeypatch):
+    # rclpy ignores a key no node declares; a typo in the user's file is an error naming both
+    user = tmp_path / 'mine.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    gian: 0.3\n')
+    c = _ros_context(monkeypatch, ['--ros-args', '--params-file', str(user)])
+    try:
+        node = Node('lancelet_cli', context=c)
+        with pytest.raises(ValueError, match="'gian'") as e:
+            declare_parameters(node, TABLE)
+        assert str(user) in str(e.value) and 'lancelet_cli' in str(e.value)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=c)
+    # an undeclared -p is refused too, said to come from the command line
+    c = _ros_context(monkeypatch, ['--ros-args', '-p', 'jest:=3'])
+    try:
+        node = Node('lancelet_cli', context=c)
+        with pytest.raises(ValueError, match="'jest' \\(from the command line"):
+            declare_parameters(node, TABLE)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=c)
+
+
+def test_bad_value_in_user_params_file_names_the_file(tmp_path, monkeypatch):
+    user = tmp_path / 'mine.yaml'
+    user.write_text('lancelet_cli:\n  ros__parameters:\n    gain: 3.0\n')
+    c = _ros_context(monkeypatch, ['--ros-args', '--params-file', str(user)])
+    try:
+        node = Node('lancelet_cli', context=c)
+        with pytest.raises(ValueError, match='gain') as e:
+            declare_parameters(node, TABLE)
+        assert str(user) in str(e.value) and 'outside the range [0.0, 1.0]' in str(e.value)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=c)
+
+
+@pytest.mark.parametrize('source', ['-p', 'file', 'overrides'])
+def test_integer_for_a_double_is_accepted_from_every_source(tmp_path, monkeypatch, source):
+    # `-p gain:=1`, `gain: 1` in a user's file and Parameter('gain', 1) all mean the double 1.0,
+    # as the package's own file already did; an int list for a double list likewise
+    user = tmp_path / 'mine.yaml'
+    user.write_text('lancelet_cli:\n  ros__parameters:\n    gain: 1\n    bias: [0, 1, 0]\n')
+    argv = {'-p': ['--ros-args', '-p', 'gain:=1', '-p', 'bias:=[0, 1, 0]'],
+            'file': ['--ros-args', '--params-file', str(user)], 'overrides': []}[source]
+    kwargs = {}
+    if source == 'overrides':
+        kwargs['parameter_overrides'] = [Parameter('gain', value=1),
+                                         Parameter('bias', value=[0, 1, 0])]
+    c = _ros_context(monkeypatch, argv)
+    try:
+        node = Node('lancelet_cli', context=c, **kwargs)
+        p = declare_parameters(node, TABLE)
+        assert p['gain'] == 1.0 and isinstance(p['gain'], float)
+        assert p['bias'] == [0.0, 1.0, 0.0] and all(isinstance(x, float) for x in p['bias'])
+        assert node.get_parameter('gain').type_ == Parameter.Type.DOUBLE
+        # and the parameter stays a double for later changes (an int is not one)
+        assert node.set_parameters([Parameter('gain', value=0.5)])[0].successful
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=c)
+
+
+def test_console_node_with_a_typo_in_its_params_file_exits_2_naming_file_and_key(tmp_path):
+    import subprocess
+    import sys
+    user = tmp_path / 'rec.yaml'
+    user.write_text('recorder:\n  ros__parameters:\n    chunk_sise: 4096\n')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'lancelet_ros.nodes.recorder', '--ros-args', '--params-file',
+         str(user), '-p', f'path:={tmp_path / "r.mcap"}'],
+        capture_output=True, text=True, timeout=60, check=False,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+    assert proc.returncode == 2, proc.stderr
+    assert 'chunk_sise' in proc.stderr and str(user) in proc.stderr
+
+
 def test_later_changes_are_validated(context, tmp_path):
     node, p = make(context, tmp_path)
     try:

@@ -13,6 +13,7 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu
@@ -71,8 +72,8 @@ def check_decoded(topic, m, k):
 class Talker(Node):
     def __init__(self, **kwargs):
         super().__init__('talker', **kwargs)
-        profile = {'/imu/data_raw': qos.SENSOR, '/odom': qos.SENSOR,
-                   '/pressure/static': qos.SENSOR, '/diagnostics': qos.DIAGNOSTICS,
+        profile = {'/imu/data_raw': qos.SENSOR_PUBLISHER, '/odom': qos.SENSOR_PUBLISHER,
+                   '/pressure/static': qos_profile_sensor_data, '/diagnostics': qos.DIAGNOSTICS,
                    '/clock': qos.CLOCK_PUBLISHER}
         self.pubs = {t: self.create_publisher(type(m), t, profile[t])
                      for t, m in sample_messages(0).items()}

@@ -58,13 +58,14 @@ class TruthProbe(Node):
     def __init__(self, truth, topics=RAW_TOPICS, **kwargs):
         super().__init__('probe', **kwargs)
         self.truth = truth
-        self.pub_odom = self.create_publisher(Odometry, 'truth/odom', qos.SENSOR)
-        self.pub_accel = self.create_publisher(AccelStamped, 'truth/accel', qos.SENSOR)
-        self.pub_water = self.create_publisher(TwistStamped, 'truth/water_velocity', qos.SENSOR)
+        self.pub_odom = self.create_publisher(Odometry, 'truth/odom', qos.SENSOR_PUBLISHER)
+        self.pub_accel = self.create_publisher(AccelStamped, 'truth/accel', qos.SENSOR_PUBLISHER)
+        self.pub_water = self.create_publisher(TwistStamped, 'truth/water_velocity',
+                                               qos.SENSOR_PUBLISHER)
         self.got = {t: [] for t in topics}
         for topic, mtype in topics.items():
             self.create_subscription(mtype, topic, lambda m, t=topic: self.got[t].append(
-                (self.get_clock().now().nanoseconds, m)), qos.SENSOR)
+                (self.get_clock().now().nanoseconds, m)), qos.SENSOR_SUBSCRIPTION)
 
     def step(self, t_ns):
         eta, nu, nu_dot, *rest = self.truth(t_ns * 1e-9)

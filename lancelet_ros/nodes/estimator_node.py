@@ -251,14 +251,15 @@ class EstimatorNode(Node):
                       for t in _INPUTS if _SENSOR_OF[t] in spec}
         self.rate_out = self.diag.add_frequency('imu/data', float(spec['gyro']['rate']))
         self._make_messages()
-        self.pub_imu = self.create_publisher(Imu, 'imu/data', qos.SENSOR)
-        self.pub_odom = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR)
-        self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR)
-        self.create_subscription(MagneticField, 'imu/mag', self.mag_callback, qos.SENSOR)
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', qos.SENSOR_PUBLISHER)
+        self.pub_odom = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR_PUBLISHER)
+        self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR_SUBSCRIPTION)
+        self.create_subscription(MagneticField, 'imu/mag', self.mag_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(FluidPressure, 'pressure/static', self.static_callback,
-                                 qos.SENSOR)
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(FluidPressure, 'pressure/pitot', self.pitot_callback,
-                                 qos.SENSOR)
+                                 qos.SENSOR_SUBSCRIPTION)
         self.add_post_set_parameters_callback(self._parameters_changed)
         self.add_on_set_parameters_callback(self._check_new_gate)
 

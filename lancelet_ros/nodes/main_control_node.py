@@ -196,14 +196,16 @@ class MainControlNode(Node):
 
         self.duty_pub = self.create_publisher(Float64MultiArray, DUTY_TOPIC, qos.RELIABLE)
         self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, qos.RELIABLE)
-        self.create_subscription(Odometry, ESTIMATE_TOPIC, self.estimate_callback, qos.SENSOR)
+        self.create_subscription(Odometry, ESTIMATE_TOPIC, self.estimate_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
         for field, topic in SETPOINT_TOPICS.items():
             self.create_subscription(Float64, topic,
                                      lambda msg, f=field: self.setpoint_callback(f, msg.data),
                                      qos.RELIABLE)
         self.create_subscription(UInt8MultiArray, FAULTS_TOPIC, self.faults_callback,
                                  qos.RELIABLE)
-        self.create_subscription(JointState, STATE_TOPIC, self.motor_state_callback, qos.SENSOR)
+        self.create_subscription(JointState, STATE_TOPIC, self.motor_state_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
         self.create_service(Trigger, START_SERVICE, self.start_mission_callback)
         self.create_service(Trigger, RESET_SERVICE, self.reset_failsafe_callback)
         self.create_timer(self.period, self.timer_callback)

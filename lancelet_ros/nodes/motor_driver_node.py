@@ -141,7 +141,7 @@ class MotorDriverNode(Node):
         self._faults_msg = UInt8MultiArray()
         self._faults_msg.layout.dim = [MultiArrayDimension(label='jets', size=self.n_jets,
                                                            stride=self.n_jets)]
-        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.SENSOR)
+        self.state_pub = self.create_publisher(JointState, STATE_TOPIC, qos.SENSOR_PUBLISHER)
         self.faults_pub = self.create_publisher(UInt8MultiArray, FAULTS_TOPIC, qos.RELIABLE)
         self.create_subscription(Float64MultiArray, DUTY_TOPIC, self.duty_callback, qos.RELIABLE)
         self.create_timer(self.period, self.bus_callback)

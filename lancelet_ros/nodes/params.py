@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -135,7 +136,7 @@ def check_value(spec: ParamSpec, value: Any) -> str | None:
             return 'is not finite'
         if spec.range is not None and t in (int, float) and not (
                 spec.range[0] <= x <= spec.range[1]):
-            return f'is outside [{spec.range[0]}, {spec.range[1]}]'
+            return f'is outside the range [{spec.range[0]}, {spec.range[1]}]'
     if spec.choices is not None and value not in spec.choices:
         return 'is not one of ' + ', '.join(repr(c) for c in spec.choices)
     return None
@@ -214,13 +215,61 @@ def _use_sim_time_from_file(node: Node, value: Any, path: str) -> None:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, value)])
 
 
+def _as_declared_type(spec: ParamSpec, value: Any) -> Any:
+    """An integer for a double parameter (YAML `1`, `-p kp_acc:=1`) is the double the user
+    meant, wherever it comes from; anything else is left for check_value to judge."""
+    t, is_list = spec.kind
+    if t is not float:
+        return value
+    if not is_list:
+        return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+    if isinstance(value, (list, tuple)):
+        return [float(x) if isinstance(x, int) and not isinstance(x, bool) else x
+                for x in value]
+    return value
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The `--params-file FILE` arguments inside the `--ros-args` sections of `argv`."""
+    files, in_ros, i = [], False, 0
+    while i < len(argv):
+        a = argv[i]
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--':
+            in_ros = False
+        elif in_ros and a == '--params-file' and i + 1 < len(argv):
+            files.append(argv[i + 1])
+            i += 1
+        i += 1
+    return files
+
+
+def _override_source(name: str) -> str:
+    """Where a command-line value of parameter `name` came from: the --params-file(s) of this
+    process holding the key in some node's section, else the command line or overrides."""
+    holding = []
+    for path in params_files(sys.argv):
+        try:
+            with open(path) as f:
+                doc = yaml.safe_load(f) or {}
+        except (OSError, yaml.YAMLError):
+            continue
+        if isinstance(doc, dict) and any(
+                isinstance(sec, dict) and isinstance(sec.get('ros__parameters'), dict)
+                and name in _flatten(sec['ros__parameters']) for sec in doc.values()):
+            holding.append(path)
+    return ', '.join(holding) if holding else 'the command line / parameter_overrides'
+
+
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
                        params_file: str | None = None) -> dict[str, Any]:
     """Declare `specs` on `node`, validate them, refuse bad later changes.
 
     Returns a dict name -> value that stays current when parameters are changed at run time.
     Raises ValueError naming the parameter, the value and its source for an invalid value, and
-    for a key in the params file that is not in the table (a typo must not pass silently).
+    for a key that is not in the table (a typo must not pass silently), whether it is in the
+    package's file, a `--params-file` or a `-p` (rclpy itself would ignore the last two).
     """
     specs = list(specs)
     by_name = {s.name: s for s in specs}
@@ -235,36 +284,41 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
                          f'{node.get_name()!r} (known: {", ".join(sorted(by_name))})')
     if 'use_sim_time' in file_values:
         _use_sim_time_from_file(node, file_values['use_sim_time'], path)
+    # --params-file and -p values (rcl applied the files' sections that match this node):
+    # held to the same table as the package's own file
+    overrides = dict(getattr(node, '_parameter_overrides', {}))
+    rclpy_own = set(getattr(node, '_parameters', {}))     # use_sim_time, type description
+    stray = sorted(n for n in overrides if n not in known and n not in rclpy_own
+                   and not n.startswith('qos_overrides.'))
+    if stray:
+        where = ', '.join(f'{n!r} (from {_override_source(n)})' for n in stray)
+        raise ValueError(f'unknown parameter(s) {where} for node {node.get_name()!r} '
+                         f'(known: {", ".join(sorted(by_name))})')
     values: dict[str, Any] = {}
     for spec in specs:
         value, source = spec.default, 'default'
         if spec.name in file_values:
-            value, source = file_values[spec.name], path
-            # YAML '1' for a float parameter is a float the user meant
-            t, is_list = spec.kind
-            if t is float and not is_list and isinstance(value, int) \
-                    and not isinstance(value, bool):
-                value = float(value)
-            elif t is float and is_list and isinstance(value, list):
-                value = [float(x) if isinstance(x, int) and not isinstance(x, bool) else x
-                         for x in value]
+            value, source = _as_declared_type(spec, file_values[spec.name]), path
+        if spec.name in overrides:
+            value = _as_declared_type(spec, overrides[spec.name].value)
+            source = _override_source(spec.name)
+        if spec.kind[1] and isinstance(value, tuple):
+            value = list(value)
         problem = check_value(spec, value)
         if problem:
             raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
                              f'{value!r} (from {source}) {problem}')
         try:
-            p = node.declare_parameter(spec.name, *_declare_args(spec, value))
+            # the override is already in `value`, converted to the declared type
+            p = node.declare_parameter(spec.name, *_declare_args(spec, value),
+                                       ignore_override=True)
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterException) as e:
             raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
-                             f'invalid override: {e}') from e
+                             f'{value!r} (from {source}) refused: {e}') from e
         final = p.value
         if isinstance(final, tuple) or (spec.kind[1] and not isinstance(final, list)):
             final = list(final)
-        problem = check_value(spec, final)
-        if problem:
-            raise ValueError(f'parameter {spec.name!r} of node {node.get_name()!r}: '
-                             f'{final!r} (from the command line / overrides) {problem}')
         values[spec.name] = final
 
     def on_set(params: list[Parameter]) -> SetParametersResult:

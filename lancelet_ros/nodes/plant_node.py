@@ -181,10 +181,10 @@ class PlantNode(Node):
 
         self._has_current = bool(np.any(self.vehicle.current != 0.0))
         self._make_messages()
-        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, qos.SENSOR)
-        self.accel_pub = self.create_publisher(AccelStamped, ACCEL_TOPIC, qos.SENSOR)
-        self.water_pub = self.create_publisher(TwistStamped, WATER_TOPIC, qos.SENSOR)
-        self.jets_pub = self.create_publisher(JointState, JETS_TOPIC, qos.SENSOR)
+        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, qos.SENSOR_PUBLISHER)
+        self.accel_pub = self.create_publisher(AccelStamped, ACCEL_TOPIC, qos.SENSOR_PUBLISHER)
+        self.water_pub = self.create_publisher(TwistStamped, WATER_TOPIC, qos.SENSOR_PUBLISHER)
+        self.jets_pub = self.create_publisher(JointState, JETS_TOPIC, qos.SENSOR_PUBLISHER)
 
         self.clock: ClockPublisher | None = None
         if p['drive'] == 'sim':

@@ -151,15 +151,16 @@ class SensorBoardNode(Node):
         self.pub_imu = self.pub_mag = None
         self.pub_pressure = {}
         if 'gyro' in s or 'accelerometer' in s:
-            self.pub_imu = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR)
+            self.pub_imu = self.create_publisher(Imu, 'imu/data_raw', qos.SENSOR_PUBLISHER)
             imu_rate = (s.get('gyro') or s['accelerometer']).rate
             self.rates['imu'] = self.diag.add_frequency('imu/data_raw', imu_rate)
         if 'magnetometer' in s:
-            self.pub_mag = self.create_publisher(MagneticField, 'imu/mag', qos.SENSOR)
+            self.pub_mag = self.create_publisher(MagneticField, 'imu/mag', qos.SENSOR_PUBLISHER)
             self.rates['magnetometer'] = self.diag.add_frequency('imu/mag', s['magnetometer'].rate)
         for name, topic in _PRESSURE_TOPICS.items():
             if name in s:
-                self.pub_pressure[name] = self.create_publisher(FluidPressure, topic, qos.SENSOR)
+                self.pub_pressure[name] = self.create_publisher(FluidPressure, topic,
+                                                                qos.SENSOR_PUBLISHER)
                 self.rates[name] = self.diag.add_frequency(topic, s[name].rate)
         self.var = {name: reading_variance(m) for name, m in s.items()}
         self.imu_frame = self.p['imu_frame_id']
@@ -174,11 +175,13 @@ class SensorBoardNode(Node):
         self._first_truth_ns: int | None = None
         self._last_truth_rx_ns: int | None = None
         self._queue: collections.deque = collections.deque()
-        self.create_subscription(Odometry, 'truth/odom', self.odom_callback, qos.SENSOR)
-        self.create_subscription(AccelStamped, 'truth/accel', self.accel_callback, qos.SENSOR)
+        self.create_subscription(Odometry, 'truth/odom', self.odom_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
+        self.create_subscription(AccelStamped, 'truth/accel', self.accel_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
         if 'water' in self._parts:
             self.create_subscription(TwistStamped, 'truth/water_velocity', self.water_callback,
-                                     qos.SENSOR)
+                                     qos.SENSOR_SUBSCRIPTION)
         if self.latency_ns > 0:
             self.create_timer(self.p['delivery_period'], self.delivery_callback)
         self.diag.add_task('truth input', self._truth_status)
