@@ -1,13 +1,24 @@
-"""Model tools: the hydrodynamic coefficient and derivative table (lancelet model coefficients)."""
+"""Model tools: the coefficient and derivative table, and modular composition.
+
+    lancelet model coefficients --vehicle FILE [--speed U] [--json OUT]
+    lancelet model compose --sections A1,M1,B2 [--reference REF] [--library DIR] --out FILE
+    lancelet model compose --report DIR [--seed N]
+"""
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import os
 
 from lancelet_ros.errors import CommandError
 from lancelet_ros.model.added_mass import added_mass
-from lancelet_ros.model.derivatives import KEYS, PRESTERO_REMUS100, UNITS, derivative_table
+from lancelet_ros.model.derivatives import (
+    KEYS,
+    PRESTERO_REMUS100,
+    UNITS,
+    derivative_table,
+)
 from lancelet_ros.model.hydrodynamics import water_model
 from lancelet_ros.model.params import load_vehicle
 
@@ -124,6 +135,94 @@ def _run_coefficients(args) -> int:
 
 ACTIONS['coefficients'] = (_add_coefficients, _run_coefficients,
                            'hydrodynamic coefficient and derivative table')
+
+
+def _add_compose(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--sections', metavar='A1,M1,B1',
+                   help='sections nose first, tail last, appendages anywhere (config/sections/)')
+    p.add_argument('--reference', metavar='REF',
+                   help='identified vehicle file of a reference configuration (the '
+                        'vehicle.yaml `lancelet identify` writes from a composed one): predict '
+                        'by the standard reference model method; default: geometry alone')
+    p.add_argument('--library', metavar='DIR', help='section library (default config/sections)')
+    p.add_argument('--name', help='vehicle name (default lancelet_<sections>)')
+    p.add_argument('--out', metavar='FILE', help='vehicle file to write')
+    p.add_argument('--json', metavar='OUT', help='also write the coefficients as JSON')
+    p.add_argument('--report', metavar='DIR',
+                   help='run the verification on A1B1, A2B1, A1B2, A2B2 (synthetic trials, '
+                        'identification): DIR/report.md, report.json, plots')
+    p.add_argument('--seed', type=int, default=1, help='--report: first noise seed')
+    p.add_argument('--no-plot', action='store_true', help='--report: no figures')
+
+
+def _fmt(c) -> str:
+    return '  '.join(f'{v:10.4g}' for v in c.as_dict().values())
+
+
+def _run_compose(args) -> int:
+    from lancelet_ros.modular.axes import KINDS
+    if args.report:
+        if args.sections or args.out or args.reference:
+            raise CommandError('--report runs its own configurations: give it without '
+                               '--sections, --reference and --out')
+        from lancelet_ros.cli.compose_report import relative_errors, run_report
+        rep = run_report(args.report, seed=args.seed, library=args.library,
+                         plot=not args.no_plot, progress=lambda s: print(s, flush=True))
+        err = relative_errors(rep)
+        print(f"{'config':6s} {'coefficient':11s} {'predicted':>10s} {'geometry':>10s} "
+              f"{'identified':>10s} {'pred err':>9s} {'geo err':>9s}")
+        for cfg, coefs in rep.items():
+            for c, v in coefs.items():
+                pe, ge = err[cfg][c]
+                print(f"{cfg:6s} {c:11s} {v['predicted']:10.4g} {v['geometry']:10.4g} "
+                      f"{v['identified']:10.4g} {100 * pe:+8.1f}% {100 * ge:+8.1f}%")
+        for name in ('report.md', 'report.json', 'details.json'):
+            print(f'wrote {os.path.join(args.report, name)}')
+        return 0
+    if not args.sections:
+        raise CommandError('give --sections A1,M1,B1 (or --report DIR)')
+    if not args.out:
+        raise CommandError('give --out FILE for the composed vehicle file')
+    from lancelet_ros.modular.compose import compose, write_vehicle
+    comp = compose(args.sections, reference=args.reference, library=args.library,
+                   name=args.name)
+    d = comp.family.d
+    h = comp.hull
+    print(f'{comp.doc["name"]}: {", ".join(comp.names)}; hull a {h.a:g}, b {h.b:g}, c {h.c:g} m '
+          f'(l {h.length:.4g} m, d {h.d:g} m), CB {h.x_cb:.4g} m aft of the nose; m '
+          f'{comp.m:.4g} kg, r_G {[round(float(v), 5) for v in comp.r_G]} m')
+    print(f"normal-force axes, A_f = pi d^2/4, reference length d = {d:g} m:")
+    print(f"{'':22s}" + '  '.join(f'{k:>10s}' for k in KINDS))
+    for p in comp.placements:
+        if p.section.is_hull:
+            print(f'  {p.name:4s} about its joint {_fmt(p.own)}')
+    print(f"  {'geometry, about CB':20s}{_fmt(comp.geometry)}")
+    if comp.method == 'reference':
+        for o in comp.offsets:
+            if o.section != o.replaced:
+                print(f'  offset {o.section or "-"} for {o.replaced or "-"}: '
+                      f'{_fmt(o.offset)}')
+    for plane, c in comp.coefficients.items():
+        print(f"  {comp.method + ', ' + plane:20s}{_fmt(c)}")
+    write_vehicle(comp, args.out)
+    print(f'wrote {args.out}')
+    if args.json:
+        doc = {'vehicle': comp.doc['name'], 'sections': comp.names, 'method': comp.method,
+               'coefficients': {p: c.as_dict() for p, c in comp.coefficients.items()},
+               'geometry': comp.geometry.as_dict(),
+               'sections_about_joints': {p.name: p.own.as_dict() for p in comp.placements
+                                         if p.section.is_hull},
+               'offsets': [{'role': o.role, 'section': o.section, 'replaced': o.replaced,
+                            **o.offset.as_dict()} for o in comp.offsets],
+               'terms': comp.doc['coefficients']}
+        with open(args.json, 'w') as f:
+            json.dump(doc, f, indent=2)
+        print(f'wrote {args.json}')
+    return 0
+
+
+ACTIONS['compose'] = (_add_compose, _run_compose,
+                      'compose a vehicle file from sections (thesis ch. 5)')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -151,6 +151,17 @@ class HullGeometry:
                           + self.radius_xi(np.array([self._xi3]))[0] ** 2)
         return side + ends
 
+    def side_area(self, xi_lo: float, xi_hi: float) -> float:
+        """Surface area of revolution between xi_lo and xi_hi (m, untrimmed-profile
+        coordinates) within one of the nose, mid-body and tail, m^2; no flat ends."""
+        if not xi_hi > xi_lo:
+            return 0.0
+        xi = 0.5 * (xi_hi - xi_lo) * _GL_X + 0.5 * (xi_hi + xi_lo)
+        w = 0.5 * (xi_hi - xi_lo) * _GL_W
+        R = self.radius_xi(xi)
+        RdR = R * self._slope_xi(xi)           # finite even where dR/dxi is not
+        return float(np.sum(w * 2.0 * math.pi * np.sqrt(R**2 + RdR**2)))
+
     @property
     def x_centroid(self) -> float:
         """Body x of the centroid of volume, m; 0 when x_cb is at the centroid."""
