@@ -110,7 +110,7 @@ class ReconnectingBus:
     def from_params(cls, interface: str, channel: str | int | None, bitrate: int | None = None,
                     *, require_open: bool = True, initial_backoff: float = 1.0,
                     max_backoff: float = 16.0, send_timeout: float = 0.0,
-                    **kwargs: Any) -> ReconnectingBus:
+                    description: str = '', **kwargs: Any) -> ReconnectingBus:
         """From node parameters. With `require_open` the first open happens now and its
         error (python-can's, naming interface and channel) propagates, so bad parameters
         stop a node at start-up; later failures are retried."""
@@ -119,7 +119,8 @@ class ReconnectingBus:
 
         bus = opener() if require_open else None
         return cls(opener, bus=bus, initial_backoff=initial_backoff, max_backoff=max_backoff,
-                   send_timeout=send_timeout, description=f'{interface}:{channel}')
+                   send_timeout=send_timeout,
+                   description=description or f'{interface}:{channel}')
 
     # -- state ------------------------------------------------------------------------------
     @property

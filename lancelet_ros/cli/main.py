@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     'trial': 'trial',
     'bench': 'bench',
     'sim': 'sim',
+    'launch': 'launch',
     'identify': 'identify',
     'gap': 'gap',
 }
