@@ -104,7 +104,7 @@ def static_thrust_by_hand(duty):
 
 
 def test_duty_reaches_the_pumps_and_status_comes_back(channel):
-    g, plant, _driver, probe = make_graph(channel)
+    g, plant, driver, probe = make_graph(channel)
     try:
         duty = [0.5, 0.5, -0.5, 0.25]
         probe.duty = duty
@@ -129,7 +129,12 @@ def test_duty_reaches_the_pumps_and_status_comes_back(channel):
         assert last.velocity[2] == pytest.approx(-5000 * 2 * math.pi / 60, abs=0.2)
         F0 = static_thrust_by_hand(0.5)
         Vj = math.sqrt(F0 / (1000.0 * VEHICLE.thrusters[0].nozzle_area))
-        assert last.effort[0] == pytest.approx(0.5 * F0 * Vj / (0.3 * 7.4), abs=0.011)
+        # JointState.effort means thrust (N) on every topic: the board measures current, which
+        # goes to /diagnostics, not into effort
+        assert list(last.effort) == []
+        current = driver.driver.motor_state[0].current_a
+        assert current == pytest.approx(0.5 * F0 * Vj / (0.3 * 7.4), abs=0.011)
+        assert driver.diag.collect().status[0].hardware_id == 'motor_board'
         # the plant's thrust responds: forward jets push forward (less than static: inflow),
         # the reversed one pulls
         jets = probe.jets[-1]

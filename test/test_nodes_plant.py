@@ -98,7 +98,7 @@ def test_pose_is_enu_and_twist_is_body(channel):
         finally:
             main.bus.shutdown()
         first, last = probe.odom[0], probe.odom[-1]
-        assert first.header.frame_id == 'odom' and first.child_frame_id == 'base_link'
+        assert first.header.frame_id == 'odom' and first.child_frame_id == 'base_link_truth'
         assert first.pose.pose.position.z == pytest.approx(-2.0, abs=1e-3)
         o = first.pose.pose.orientation
         assert (o.x, o.y, o.z, o.w) == pytest.approx(
@@ -109,7 +109,7 @@ def test_pose_is_enu_and_twist_is_body(channel):
         assert tw.x > 0.2 and abs(tw.y) < 0.1 * tw.x         # forward in the body frame
         # early in the run the jets accelerate it forward (body x)
         a = probe.accel[60].accel.linear
-        assert a.x > 0.1 and probe.accel[60].header.frame_id == 'base_link'
+        assert a.x > 0.1 and probe.accel[60].header.frame_id == 'base_link_truth'
         # no current: the velocity through the water is the body velocity
         w = probe.water[-1].twist.linear
         assert (w.x, w.y, w.z) == pytest.approx((tw.x, tw.y, tw.z), abs=1e-12)

@@ -52,9 +52,8 @@ estimator_node:
     mag_timeout: 0.5
     # depth / speed older than this is published as NaN (s)
     pressure_timeout: 0.5
-    # frame_id of estimate/odom (ENU)
-    odom_frame_id: odom
-    # child_frame_id of estimate/odom (FLU)
-    base_frame_id: base_link
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0
+    # prefix of every frame id the node writes and of its /diagnostics names (e.g. 'auv1/');
+    # empty: from the node's namespace ('/auv1' -> 'auv1/'), none at the root (nodes.frames)
+    frame_prefix: ''

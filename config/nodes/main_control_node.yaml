@@ -43,7 +43,8 @@ main_control_node:
     setpoint_max_reverse_speed: 0.3
     # motor/state older than this is reported stale on /diagnostics (s)
     motor_state_timeout: 0.5
-    # frame_id of control/wrench (body FLU)
-    base_frame_id: base_link
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0
+    # prefix of every frame id the node writes and of its /diagnostics names (e.g. 'auv1/');
+    # empty: from the node's namespace ('/auv1' -> 'auv1/'), none at the root (nodes.frames)
+    frame_prefix: ''

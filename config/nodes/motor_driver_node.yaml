@@ -33,3 +33,6 @@ motor_driver_node:
     dbc: ''
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0
+    # prefix of every frame id the node writes and of its /diagnostics names (e.g. 'auv1/');
+    # empty: from the node's namespace ('/auv1' -> 'auv1/'), none at the root (nodes.frames)
+    frame_prefix: ''

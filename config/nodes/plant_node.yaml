@@ -19,10 +19,6 @@ plant_node:
     drive: sim
     # drive sim: sim seconds per wall second
     real_time_factor: 1.0
-    # earth-fixed ENU frame of truth/odom
-    frame_id: odom
-    # body FLU frame (origin at the CB)
-    child_frame_id: base_link
     # emulated board's own watchdog: zero duty when no valid MOTOR_COMMAND arrived for this long (s)
     board_watchdog_timeout: 0.2
     # pump speed at full duty and nominal voltage (rpm)
@@ -45,3 +41,6 @@ plant_node:
     dbc: ''
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0
+    # prefix of every frame id the node writes and of its /diagnostics names (e.g. 'auv1/');
+    # empty: from the node's namespace ('/auv1' -> 'auv1/'), none at the root (nodes.frames)
+    frame_prefix: ''

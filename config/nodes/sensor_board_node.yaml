@@ -10,10 +10,6 @@ sensor_board_node:
     vehicle: lancelet_4jet
     # seed of the sensor noise streams (same seed, same readings)
     seed: 0
-    # frame_id of imu/data_raw and imu/mag (axes = body FLU)
-    imu_frame_id: imu_link
-    # frame_id of the pressure messages
-    pressure_frame_id: base_link
     # period of the timer that delivers readings after the link latency (s)
     delivery_period: 0.001
     # nu_r from truth/water_velocity (true), or from nu and the vehicle file's current (false)
@@ -22,3 +18,6 @@ sensor_board_node:
     truth_timeout: 0.5
     # period of the node's /diagnostics status (s)
     diagnostics_period: 1.0
+    # prefix of every frame id the node writes and of its /diagnostics names (e.g. 'auv1/');
+    # empty: from the node's namespace ('/auv1' -> 'auv1/'), none at the root (nodes.frames)
+    frame_prefix: ''

@@ -180,6 +180,24 @@ class HullGeometry:
         """Length over diameter, l/d."""
         return self.length / self.hull.d
 
+    def surface_triangles(self, n_x: int = 48, n_around: int = 24) -> np.ndarray:
+        """The hull surface as triangles (n, 3 vertices, xyz) in body FLU, m: the Myring
+        profile revolved about x at `n_x` stations (cosine-spaced, finer at the ends) and
+        `n_around` angles; for drawing (a visualization_msgs/Marker TRIANGLE_LIST)."""
+        if n_x < 2 or n_around < 3:
+            raise ValueError(f'surface_triangles needs n_x >= 2 and n_around >= 3, got '
+                             f'{n_x}, {n_around}')
+        s = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, n_x)))
+        x = self.x_nose - s * self.length
+        r = self.radius(x)
+        phi = np.linspace(0.0, 2.0 * np.pi, n_around + 1)
+        ring = np.stack([np.broadcast_to(x[:, None], (n_x, n_around + 1)),
+                         r[:, None] * np.cos(phi), r[:, None] * np.sin(phi)], axis=-1)
+        a, b = ring[:-1, :-1], ring[:-1, 1:]          # station i, angles j and j + 1
+        c, d = ring[1:, :-1], ring[1:, 1:]            # station i + 1
+        tris = np.concatenate([np.stack([a, c, b], axis=-2), np.stack([b, c, d], axis=-2)])
+        return tris.reshape(-1, 3, 3)
+
     def strips(self, n: int | None = None) -> HullStrips:
         """`n` equal-width strips over the hull (default hull.strips), nose first."""
         n = self.hull.strips if n is None else int(n)

@@ -8,8 +8,11 @@ A `Diagnostics` object on a node publishes one `diagnostic_msgs/DiagnosticArray`
   FrequencyStatus semantics);
 - the counters (`count('bad_checksum')`) as key/values of the node status, monotonic totals.
 
-Status names follow diagnostic_updater: `<node name>: <task>`. Levels are the message's
-byte constants `OK`, `WARN`, `ERROR`, `STALE`.
+Status names follow diagnostic_updater: `<node name>: <task>`, with the vehicle's frame prefix
+in front (`auv1/estimator_node: status`, nodes.frames), and `hardware_id` is the board of that
+vehicle (`auv1/main_board`), so two vehicles on one /diagnostics never merge in
+rqt_robot_monitor or the aggregator. Levels are the message's byte constants `OK`, `WARN`,
+`ERROR`, `STALE`.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ from std_msgs.msg import Header
 
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import stamp_from_ns
+from lancelet_ros.nodes.frames import vehicle_prefix
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -99,10 +103,14 @@ class Diagnostics:
 
     def __init__(self, node: Node, period: float = 1.0, hardware_id: str = 'lancelet',
                  topic: str = '/diagnostics'):
+        """`hardware_id` names the board; the vehicle's prefix is put in front of it and of
+        the status names."""
         if not period > 0.0:
             raise ValueError(f'diagnostics period must be > 0 s, got {period}')
         self._node = node
-        self.hardware_id = hardware_id
+        prefix = vehicle_prefix(node)
+        self.hardware_id = prefix + hardware_id
+        self.prefix = prefix + node.get_name()
         self.counters: dict[str, int] = {}
         self._frequencies: list[FrequencyStatus] = []
         self._tasks: list[tuple[str, Callable[[], StatusTuple]]] = []
@@ -137,7 +145,7 @@ class Diagnostics:
 
     def _status(self, name: str, level: bytes, message: str,
                 values: dict[str, object]) -> DiagnosticStatus:
-        return DiagnosticStatus(level=level, name=f'{self._node.get_name()}: {name}',
+        return DiagnosticStatus(level=level, name=f'{self.prefix}: {name}',
                                 message=message, hardware_id=self.hardware_id,
                                 values=_kv(values))
 

@@ -18,7 +18,7 @@ pressure in a 2-state Kalman filter (`DepthFilter`, the port offset removed with
 estimated attitude, innovation gate against spikes), speed through the water from the pitot
 and static samples of the same stamp (`PitotSpeed`).
 
-`estimate/odom` (frame `odom` ENU, child `base_link` FLU):
+`estimate/odom` (frame `odom` ENU, child `base_link` FLU, prefixed per vehicle: nodes.frames):
 - pose.position.z = -depth (x, y not estimated: variance 1e6); orientation = the filter's;
 - twist.angular = bias-corrected gyro rates;
 - twist.linear = the body velocity [u, v, w] that matches the depth rate exactly (its earth
@@ -62,6 +62,7 @@ from lancelet_ros.nodes.conversions import (
     vector3_from_msg,
 )
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
+from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.trials.recording import (  # ROS-free: recordings are read without rclpy
@@ -136,9 +137,6 @@ PARAMS = [
               range=(1e-3, 60.0)),
     ParamSpec('pressure_timeout', 0.5, 'depth / speed older than this is published as NaN (s)',
               range=(1e-3, 60.0)),
-    ParamSpec('odom_frame_id', 'odom', 'frame_id of estimate/odom (ENU)', read_only=True),
-    ParamSpec('base_frame_id', 'base_link', 'child_frame_id of estimate/odom (FLU)',
-              read_only=True),
 ]
 
 _INPUTS = ('imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot')
@@ -419,7 +417,8 @@ class EstimatorNode(Node):
         # objects, filled once a sample for both.
         self._imu_out = out = Imu()
         self._odom = o = Odometry()
-        o.header.frame_id, o.child_frame_id = self.p['odom_frame_id'], self.p['base_frame_id']
+        frames = Frames.of(self)
+        o.header.frame_id, o.child_frame_id = frames.odom, frames.base_link
         o.pose.pose.orientation = out.orientation
         o.twist.twist.angular = out.angular_velocity
         pc = o.pose.covariance

@@ -30,7 +30,7 @@ Topics (relative names):
   out  motor/duty         std_msgs/Float64MultiArray, reliable: one duty in [-1, 1] per jet, in
                           the vehicle file's thruster order (what motor_driver_node expects)
   out  control/wrench     geometry_msgs/WrenchStamped, reliable: the controllers' desired body
-                          wrench tau (N, N m, `base_frame_id` FLU), stamped with the estimate it
+                          wrench tau (N, N m, `base_link` FLU), stamped with the estimate it
                           comes from
   out  /diagnostics       `<node>: status`: level, message (the failsafe reason: why it stops
                           and surfaces), mode, mission segment, failsafe code, recovery;
@@ -72,6 +72,7 @@ from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.estimator_node import decode_estimate
+from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.paths import vehicle_path
@@ -128,8 +129,6 @@ PARAMS = [
               'setpoint accepted (m/s)', range=(0.0, 5.0), read_only=True),
     ParamSpec('motor_state_timeout', 0.5, 'motor/state older than this is reported stale on '
               '/diagnostics (s)', range=(0.01, 60.0)),
-    ParamSpec('base_frame_id', 'base_link', 'frame_id of control/wrench (body FLU)',
-              read_only=True),
 ]
 
 
@@ -214,7 +213,7 @@ class MainControlNode(Node):
         self._duty_msg.layout.dim = [MultiArrayDimension(label='jets', size=self.n_jets,
                                                          stride=self.n_jets)]
         self._wrench_msg = WrenchStamped()
-        self._wrench_msg.header.frame_id = p['base_frame_id']
+        self._wrench_msg.header.frame_id = Frames.of(self).base_link
         self.get_logger().info(
             f'{self.params.name}: {self.n_jets} jets {self.jets}, loop {p["rate"]:g} Hz'
             f'{" synced to the estimate" if p["sync_to_estimate"] else ""}, mission '

@@ -8,7 +8,9 @@ Topics (relative names, so a namespace or remapping moves them):
                      wrong length, with a NaN/inf or a value outside [-1, 1], is refused: it
                      never reaches the bus, is counted (`duty_refused`) and named on /diagnostics.
   out  motor/state   sensor_msgs/JointState, sensor QoS: name = jet names, velocity = pump speed
-                     [rad/s], effort = motor current [A] (not a torque), position empty; stamped
+                     [rad/s]; position and effort empty: JointState.effort is thrust [N] on
+                     every lancelet topic (truth/jets), which the board does not measure; its
+                     motor currents [A] are on /diagnostics (`motors`); stamped
                      with the node time of the poll that received the status frames.
   out  motor/faults  std_msgs/UInt8MultiArray, reliable, every bus tick: per jet in thruster
                      order the fault bits that must stop the vehicle: the board's hard faults
@@ -240,7 +242,6 @@ class MotorDriverNode(Node):
         msg = self._state_msg
         msg.header.stamp = now_stamp(self)
         msg.velocity = [m.speed_rpm * RPM_TO_RAD_S for m in motors]
-        msg.effort = [m.current_a for m in motors]
         self.state_pub.publish(msg)
         self._state_rate.tick()
 

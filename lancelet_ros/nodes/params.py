@@ -359,5 +359,8 @@ def params_yaml(node_name: str, specs: Iterable[ParamSpec]) -> str:
 COMMON_PARAMS = [
     ParamSpec('diagnostics_period', 1.0, "period of the node's /diagnostics status (s)",
               range=(0.01, 60.0)),
+    ParamSpec('frame_prefix', '', "prefix of every frame id the node writes and of its "
+              "/diagnostics names (e.g. 'auv1/'); empty: from the node's namespace ('/auv1' -> "
+              "'auv1/'), none at the root (nodes.frames)", read_only=True),
 ]
 """Parameters every lancelet node declares (after its own table): `PARAMS + COMMON_PARAMS`."""

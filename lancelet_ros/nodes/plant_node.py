@@ -11,8 +11,10 @@ A thin wrapper over `lancelet_ros.model.Vehicle` (RK4 at a fixed internal `step`
                                    the lagged thruster level (`pump_readings`), supply voltage
 
 Topics (truth, sensor QoS, stamped with the plant time t of the state they describe):
-  truth/odom            nav_msgs/Odometry: pose of the CB in `frame_id` (ENU), orientation
-                        body FLU -> ENU; twist = nu in the body frame (`child_frame_id`, REP-105)
+  truth/odom            nav_msgs/Odometry: pose of the CB in `odom` (ENU), orientation body
+                        FLU -> ENU; twist = nu, the motion over ground in the body frame
+                        (child frame `base_link_truth`, REP-105; not the estimate's
+                        `base_link`); frames prefixed per vehicle (nodes.frames)
   truth/accel           geometry_msgs/AccelStamped, body frame: nu_dot = d/dt [u v w p q r]
                         (Fossen's; the inertial acceleration in body axes is nu_dot[:3] +
                         omega x v: what sensors.imu.specific_force computes from eta, nu, nu_dot)
@@ -59,6 +61,7 @@ from lancelet_ros.model.vehicle import SimulationError, Vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.can_link import CAN_PARAMS, RPM_TO_RAD_S, load_protocol, open_can_bus
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
+from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.nodes.simtime import ClockPublisher, uses_sim_time
@@ -96,9 +99,6 @@ PARAMS = [
               choices=DRIVES, read_only=True),
     ParamSpec('real_time_factor', 1.0, 'drive sim: sim seconds per wall second',
               range=(0.01, 1000.0), read_only=True),
-    ParamSpec('frame_id', 'odom', 'earth-fixed ENU frame of truth/odom', read_only=True),
-    ParamSpec('child_frame_id', 'base_link', 'body FLU frame (origin at the CB)',
-              read_only=True),
     ParamSpec('board_watchdog_timeout', 0.2, "emulated board's own watchdog: zero duty when "
               'no valid MOTOR_COMMAND arrived for this long (s)', range=(0.01, 60.0)),
     ParamSpec('pump_max_speed', 10000.0, 'pump speed at full duty and nominal voltage (rpm)',
@@ -344,9 +344,10 @@ class PlantNode(Node):
     def _make_messages(self) -> None:
         # Built once and refilled: a message constructor costs ten times the field updates,
         # and publish() serialises at once, so reusing the object is safe.
-        body = self.p['child_frame_id']
+        frames = Frames.of(self)
+        body = frames.base_link_truth
         self._odom = Odometry()
-        self._odom.header.frame_id = self.p['frame_id']
+        self._odom.header.frame_id = frames.odom
         self._odom.child_frame_id = body
         self._accel = AccelStamped()
         self._accel.header.frame_id = body

@@ -40,7 +40,13 @@ from mcap.records import (
 from mcap.writer import MCAP0_MAGIC
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
 from lancelet_ros.nodes.params import ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import run_node
@@ -405,6 +411,52 @@ class McapWriter:
             summary_crc=crc)) + MCAP0_MAGIC)
 
 
+_POLICY_NAMES = {
+    'history': {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST:
+                'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'},
+    'reliability': {ReliabilityPolicy.SYSTEM_DEFAULT: 'system_default',
+                    ReliabilityPolicy.RELIABLE: 'reliable',
+                    ReliabilityPolicy.BEST_EFFORT: 'best_effort',
+                    ReliabilityPolicy.BEST_AVAILABLE: 'best_available',
+                    ReliabilityPolicy.UNKNOWN: 'unknown'},
+    'durability': {DurabilityPolicy.SYSTEM_DEFAULT: 'system_default',
+                   DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local',
+                   DurabilityPolicy.VOLATILE: 'volatile',
+                   DurabilityPolicy.BEST_AVAILABLE: 'best_available',
+                   DurabilityPolicy.UNKNOWN: 'unknown'},
+    'liveliness': {LivelinessPolicy.SYSTEM_DEFAULT: 'system_default',
+                   LivelinessPolicy.AUTOMATIC: 'automatic',
+                   LivelinessPolicy.MANUAL_BY_TOPIC: 'manual_by_topic',
+                   LivelinessPolicy.BEST_AVAILABLE: 'best_available',
+                   LivelinessPolicy.UNKNOWN: 'unknown'},
+}
+
+
+def _duration_yaml(ns: int) -> list[str]:
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return [f'    sec: {sec}', f'    nsec: {nsec}']
+
+
+def offered_qos_yaml(profiles: list[QoSProfile]) -> str:
+    """The channel metadata `offered_qos_profiles` as rosbag2 (Jazzy, bag version 9) writes
+    it: a YAML list, one entry per publisher, policies by name, durations as sec/nsec
+    (infinite = 9223372036 s 854775807 ns), so a replay can offer the recorded QoS."""
+    lines = []
+    for q in profiles:
+        lines += [f'- history: {_POLICY_NAMES["history"][q.history]}',
+                  f'  depth: {int(q.depth)}',
+                  f'  reliability: {_POLICY_NAMES["reliability"][q.reliability]}',
+                  f'  durability: {_POLICY_NAMES["durability"][q.durability]}',
+                  '  deadline:', *_duration_yaml(q.deadline.nanoseconds),
+                  '  lifespan:', *_duration_yaml(q.lifespan.nanoseconds),
+                  f'  liveliness: {_POLICY_NAMES["liveliness"][q.liveliness]}',
+                  '  liveliness_lease_duration:',
+                  *_duration_yaml(q.liveliness_lease_duration.nanoseconds),
+                  '  avoid_ros_namespace_conventions: '
+                  + ('true' if q.avoid_ros_namespace_conventions else 'false')]
+    return '\n'.join(lines) + ('\n' if lines else '')
+
+
 def _qos_for(publishers) -> QoSProfile:
     """rosbag2's rule: reliable only if every publisher is, transient local only if all are."""
     reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
@@ -465,7 +517,8 @@ class RecorderNode(Node):
             if not publishers:
                 continue  # only our own subscription is left: nobody to record
             msg_type = _import_type(types[0])
-            self.writer.add_topic(topic, types[0])
+            self.writer.add_topic(topic, types[0],
+                                  offered_qos_yaml([p.qos_profile for p in publishers]))
             self._subs[topic] = self.create_subscription(
                 msg_type, topic, self._recorder_of(topic), _qos_for(publishers), raw=True)
             added.append(topic)

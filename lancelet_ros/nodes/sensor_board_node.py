@@ -18,6 +18,9 @@ each sensor at its own rate from the vehicle file, and each is published (sensor
     pressure/static   sensor_msgs/FluidPressure  Pa, absolute, at the static port
     pressure/pitot    sensor_msgs/FluidPressure  Pa, absolute total pressure at the nose port
 
+in the frames `imu_link` (IMU topics) and `static_port_link`, `pitot_port_link` (pressures),
+which it publishes on `/tf_static` from `base_link` at their positions in the vehicle file,
+with the hull on `vehicle/marker` (nodes.description), all prefixed per vehicle (nodes.frames),
 stamped with the measurement time (the truth stamp) and delivered `link_latency` (vehicle file,
 board -> main board) later on the node's clock, by a delivery timer of period
 `delivery_period`: on sim time in lock step the delay is rounded up to the graph's tick.
@@ -47,7 +50,9 @@ from lancelet_ros.nodes.conversions import (
     quaternion_from_msg,
     vector3_from_msg,
 )
+from lancelet_ros.nodes.description import Description, tf_available
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics
+from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.sensors import SensorSuite
@@ -59,10 +64,6 @@ PARAMS = [
               'sensor specs, rates, link latency, current', read_only=True),
     ParamSpec('seed', 0, 'seed of the sensor noise streams (same seed, same readings)',
               range=(0, 2**31 - 1), read_only=True),
-    ParamSpec('imu_frame_id', 'imu_link', 'frame_id of imu/data_raw and imu/mag (axes = body '
-              'FLU)', read_only=True),
-    ParamSpec('pressure_frame_id', 'base_link', 'frame_id of the pressure messages',
-              read_only=True),
     ParamSpec('delivery_period', 0.001, 'period of the timer that delivers readings after the '
               'link latency (s)', range=(1e-4, 0.1), read_only=True),
     ParamSpec('water_velocity_from_truth', True, 'nu_r from truth/water_velocity (true), or '
@@ -163,8 +164,20 @@ class SensorBoardNode(Node):
                                                                 qos.SENSOR_PUBLISHER)
                 self.rates[name] = self.diag.add_frequency(topic, s[name].rate)
         self.var = {name: reading_variance(m) for name, m in s.items()}
-        self.imu_frame = self.p['imu_frame_id']
-        self.pressure_frame = self.p['pressure_frame_id']
+        # each sensor in its own frame, a static transform from base_link at its position in
+        # the vehicle file (REP-145); base_link itself where /tf_static cannot be published
+        frames = Frames.of(self)
+        links = {}
+        if self.pub_imu is not None or self.pub_mag is not None:
+            acc = s.get('accelerometer')
+            links[frames.imu_link] = acc.position if acc is not None else (0.0, 0.0, 0.0)
+        for name in self.pub_pressure:
+            links[frames.sensor_link(name)] = s[name].position
+        self.description = Description(self, frames, self.vehicle, links)
+        tf = tf_available()
+        self.imu_frame = frames.imu_link if tf else frames.base_link
+        self.pressure_frames = {name: frames.sensor_link(name) if tf else frames.base_link
+                                for name in self.pub_pressure}
         self._make_messages()
 
         # the halves of the truth waiting for the rest of their stamp
@@ -275,7 +288,7 @@ class SensorBoardNode(Node):
         for name in _PRESSURE_TOPICS:
             if name in s:
                 self._pressure_msgs[name] = FluidPressure(variance=self.var[name])
-                self._pressure_msgs[name].header.frame_id = self.pressure_frame
+                self._pressure_msgs[name].header.frame_id = self.pressure_frames[name]
 
     def _publish(self, t_ns: int, readings: dict) -> None:
         """Publish the readings of sample time t_ns, each on its topic, stamped t_ns."""

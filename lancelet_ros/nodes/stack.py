@@ -95,13 +95,16 @@ def truth_rate_for(vehicle: str, step: float | None = None) -> float | None:
 
 def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'default',
                 seed: int = 0, record: str | None = None, channel: str | None = None,
-                overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Stack:
+                overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                namespace: str = '') -> Stack:
     """Add plant, sensor board, estimator, main control and motor driver (and a recorder
     writing `record`) to `graph`, the plant as its driver; CAN on a private virtual channel;
     truth at `truth_rate_for(vehicle)` unless overridden.
 
     `vehicle`: a name in config/vehicles or a path; `mission`: a name in config/missions, a
     path, or '' for none. `overrides`: node name -> {parameter: value}, applied last.
+    `namespace` (e.g. '/auv1'): every node in it, so its topics, frames (`auv1/base_link`) and
+    /diagnostics names are the vehicle's own; several stacks can share one graph that way.
     """
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     unknown = sorted(set(overrides) - {'plant_node', 'sensor_board_node', 'estimator_node',
@@ -118,19 +121,20 @@ def build_stack(graph: Graph, vehicle: str = 'lancelet_4jet', mission: str = 'de
     truth_rate = truth_rate_for(vehicle, overrides.get('plant_node', {}).get('step'))
     if truth_rate is not None:
         plant_base['truth_rate'] = truth_rate
-    plant = add_to_graph(graph, parameter_overrides=ov('plant_node', plant_base))
+    ns = {'namespace': namespace} if namespace else {}
+    plant = add_to_graph(graph, parameter_overrides=ov('plant_node', plant_base), **ns)
     board = graph.add(SensorBoardNode, parameter_overrides=ov(
-        'sensor_board_node', {'vehicle': vehicle, 'seed': int(seed)}))
+        'sensor_board_node', {'vehicle': vehicle, 'seed': int(seed)}), **ns)
     estimator = graph.add(EstimatorNode, parameter_overrides=ov('estimator_node',
-                                                                {'vehicle': vehicle}))
+                                                                {'vehicle': vehicle}), **ns)
     control = graph.add(MainControlNode, parameter_overrides=ov(
-        'main_control_node', {'vehicle': vehicle, 'mission': mission}))
+        'main_control_node', {'vehicle': vehicle, 'mission': mission}), **ns)
     driver = graph.add(MotorDriverNode, parameter_overrides=ov('motor_driver_node',
-                                                               {'vehicle': vehicle, **can}))
+                                                               {'vehicle': vehicle, **can}), **ns)
     recorder = None
     if record is not None:
         recorder = graph.add(RecorderNode, parameter_overrides=ov(
-            'recorder', {'path': str(record), 'discovery_period': 0.0}))
+            'recorder', {'path': str(record), 'discovery_period': 0.0}), **ns)
         vpath = vehicle_path(vehicle)
         recorder.writer.add_metadata(METADATA_NAME, sim_metadata(
             vpath, _read_text(vpath), seed, mission, plant.now_ns))

@@ -237,9 +237,10 @@ def _control_and_voltage(t: float, statuses, ctrl: list, volt: list) -> None:
     """main control's status (segment, setpoints, errors) and the board's supply voltage, from
     one DiagnosticArray's (name, [(key, value)]) at time t."""
     for name, values in statuses:
-        if name == 'main_control_node: control':
+        # a vehicle's prefix may stand before the node name ('auv1/main_control_node: ...')
+        if name.endswith('main_control_node: control'):
             ctrl.append((t, dict(values)))
-        elif name == 'motor_driver_node: motors':
+        elif name.endswith('motor_driver_node: motors'):
             v = [float(value) for key, value in values if key.endswith('voltage (V)')]
             v = [x for x in v if math.isfinite(x) and x > 0]
             if v:
