@@ -57,8 +57,7 @@ import yaml
 from lancelet_ros.control.maneuvers import Maneuver
 from lancelet_ros.errors import CommandError
 from lancelet_ros.estimation.complementary import ComplementaryFilter, initial_attitude
-from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
-from lancelet_ros.estimation.surge import SurgeModel
+from lancelet_ros.estimation.offline import aided_attitude
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import vehicle_from_dict
 from lancelet_ros.paths import vehicle_path
@@ -300,52 +299,16 @@ def run_lancelet_imu(data: dict, **settings) -> tuple[np.ndarray, float]:
 
 
 def aided_run(data: dict, **settings) -> tuple[np.ndarray, dict]:
-    """The estimator node's path, sample by sample: the static and pitot pressures through
-    DepthFilter and PitotSpeed (with the attitude estimate of their time, as estimator_node),
-    the duties through SurgeModel, and each IMU sample through ComplementaryFilter.update with
-    speed, depth rate and surge acceleration -> (q (N, 4), the aiding values used (N,) each,
-    with the surge model's time per sample `surge_us`). `settings` go to the filter."""
-    spec = data['vehicle']['sensors']
-    env, fluid = data['vehicle']['environment'], data['vehicle']['fluid']
-    f = ComplementaryFilter(gravity=data['g'], mag_reference=data['B'], **settings)
-    depth = DepthFilter.from_spec(spec['static_port'], env, fluid)
-    pitot = PitotSpeed(float(fluid['density']), float(fluid['gravity']),
-                       spec['pitot_port']['position'], spec['static_port']['position'])
-    surge = None
-    if 'cmd' in data:
-        params = data.get('params') or vehicle_from_dict(copy.deepcopy(data['vehicle']))
-        surge = SurgeModel(params)
-    n_thr = surge.n if surge is not None else 0
-    t, g, a, m, dt = data['t'], data['gyro'], data['accel'], data['mag'], data['dt']
-    t_p, p_s, p_t = data['t_p'].tolist(), data['p_static'].tolist(), data['p_total'].tolist()
-    n = len(t)
-    q_out = np.empty((n, 4))
-    aid = {k: np.full(n, np.nan) for k in ('speed', 'depth_rate', 'surge_accel')}
-    j, t_depth, t_pitot, surge_s = 0, None, None, 0.0
-    for i in range(n):
-        while j < len(t_p) and t_p[j] <= t[i] + 1e-9:
-            # estimator_node.static_callback / _pair_pressures: depth only once the attitude
-            # is initialised (the port offset is removed with it), speed from both ports
-            q = f.q if f.initialised else None
-            if q is not None:
-                depth.update(p_s[j], 0.0 if t_depth is None else t_p[j] - t_depth, q)
-                t_depth = t_p[j]
-            pitot.update(p_t[j], p_s[j], 0.0 if t_pitot is None else t_p[j] - t_pitot, q)
-            t_pitot = t_p[j]
-            j += 1
-        u = pitot.u
-        w = depth.depth_rate if depth.initialised else math.nan
-        ud = math.nan
-        if surge is not None:
-            qw, qx, qy, qz = f.q.tolist() if f.initialised else (math.nan,) * 4
-            t0 = time.perf_counter()
-            surge.set_duty(data['cmd'][i, :n_thr])
-            u, ud = surge.update(u, dt, 2.0 * (qx * qz - qw * qy))
-            surge_s += time.perf_counter() - t0
-        aid['speed'][i], aid['depth_rate'][i], aid['surge_accel'][i] = u, w, ud
-        q_out[i] = f.update(g[i], a[i], m[i], dt, speed=u, depth_rate=w, surge_accel=ud)
-    aid['surge_us'] = surge_s / n * 1e6
-    return q_out, aid
+    """The estimator node's path, sample by sample (estimation.offline.aided_attitude): the
+    pressures through DepthFilter and PitotSpeed, the duties through SurgeModel, each IMU
+    sample through ComplementaryFilter.update with speed, depth rate and surge acceleration
+    -> (q (N, 4), the aiding values used (N,) each, with the surge model's time per sample
+    `surge_us`). `settings` go to the filter."""
+    params = data.get('params') or vehicle_from_dict(copy.deepcopy(data['vehicle']))
+    return aided_attitude(params, data['t'], data['gyro'], data['accel'], data['mag'],
+                          data['dt'], data['t_p'], data['p_static'], data['p_total'],
+                          data.get('cmd'), sensors=data['vehicle']['sensors'],
+                          gravity=data['g'], mag_reference=data['B'], **settings)
 
 
 def run_lancelet(data: dict, **settings) -> tuple[np.ndarray, float]:

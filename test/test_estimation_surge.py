@@ -81,7 +81,9 @@ def test_surge_acceleration_follows_the_plant(params):
     u_dot = traj['nu_dot'][idx, 0]
     err = aid['surge_accel'][1:] - u_dot[1:]
     assert np.sqrt(np.mean(err ** 2)) < 0.3 * np.sqrt(np.mean(u_dot ** 2))
-    u_err = aid['speed'] - traj['nu'][idx, 0]
+    # (the first sample initialises the filter: it takes no aiding)
+    assert np.isnan(aid['speed'][0])
+    u_err = aid['speed'][1:] - traj['nu'][idx[1:], 0]
     assert np.sqrt(np.mean(u_err ** 2)) < 0.2                     # m/s
 
 

@@ -13,6 +13,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+from std_msgs.msg import Float64MultiArray
 from test_nodes_sensor_board import TruthProbe, run_console_node_until_signal
 
 from lancelet_ros.model import quaternion as Q
@@ -417,3 +418,123 @@ def test_published_estimates_are_the_filter_state_and_each_message_its_own():
     # then stale, after which the covariance entries set before are cleared again
     assert n_ok > 80 and n_nan > 30
     assert np.count_nonzero(np.asarray(odoms[60].twist.covariance)[:15]) > 3
+
+
+class AidingDriver(Node):
+    """Feeds the estimator's callbacks directly as the sensor board and main control would: a
+    tilted vehicle surging on commanded duties, IMU at 100 Hz, magnetometer and pressures at
+    50 Hz before the IMU sample of their stamp, a duty after every second IMU sample (none
+    after `duty_until`); keeps the same inputs as arrays for estimation.offline."""
+
+    def __init__(self, est, duty_until=math.inf, **kwargs):
+        super().__init__('aiding_driver', **kwargs)
+        self.est, self.k, self.duty_until = est, 0, duty_until
+        self.got = {}                # IMU stamp -> the filter's attitude after the sample
+        self.q0 = Q.from_euler(0.05, -0.1, 0.7)
+        self.rec = {'t_ns': [], 'gyro': [], 'accel': [], 'mag': [], 't_p': [], 'p_static': [],
+                    'p_total': [], 'cmd': []}
+        self.duty, self.duty_ns = None, None      # the last duty sent, and its IMU stamp
+
+    def step(self, t_ns):
+        est, k, rec = self.est, self.k, self.rec
+        self.k += 1
+        t = t_ns * 1e-9
+        stamp = stamp_from_ns(t_ns)
+        mag_v = [math.nan] * 3
+        if k % 2 == 0:
+            mag_v = Q.rotate_inverse(self.q0, VEHICLE.environment.magnetic_field).tolist()
+            mag = MagneticField(magnetic_field=vector3_to_msg(mag_v))
+            mag.header.stamp = stamp
+            est.mag_callback(mag)
+            u = 0.6 * min(1.0, t / 4.0)
+            p_static = P_ATM + RHO * G * (1.0 + 0.02 * t)
+            p_total = p_static + 0.5 * RHO * u * u
+            for cb, p in ((est.static_callback, p_static), (est.pitot_callback, p_total)):
+                m = FluidPressure(fluid_pressure=p, variance=450.0)
+                m.header.stamp = stamp
+                cb(m)
+            rec['t_p'].append(t), rec['p_static'].append(p_static)
+            rec['p_total'].append(p_total)
+        # a surge of 0.15 m/s^2 while turning slowly, and the noise-free gravity
+        gyro = [0.002, -0.001, 0.05]
+        accel = (Q.rotate_inverse(self.q0, [0.0, 0.0, G]) + np.array(
+            [0.15 if t < 4.0 else 0.0, 0.03, 0.0])).tolist()
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.angular_velocity = vector3_to_msg(gyro)
+        imu.linear_acceleration = vector3_to_msg(accel)
+        est.imu_callback(imu)
+        if est.attitude.initialised:
+            self.got[t_ns] = est.attitude.q
+        # the sample was estimated with the duty in force since the last one
+        rec['t_ns'].append(t_ns), rec['gyro'].append(gyro), rec['accel'].append(accel)
+        # (older than duty_timeout, counted in IMU stamps: none in force)
+        stale = self.duty_ns is None or (t_ns - self.duty_ns) * 1e-9 > 0.5
+        rec['mag'].append(mag_v), rec['cmd'].append([math.nan] * 4 if stale else self.duty)
+        if k % 2 == 1 and t < self.duty_until:
+            self.duty = [0.6, 0.6, 0.3 + 0.01 * (k % 7), 0.3]
+            self.duty_ns = t_ns
+            est.duty_callback(Float64MultiArray(data=self.duty))
+
+
+def test_aided_node_is_the_offline_aided_path():
+    # the node's aiding (surge model on motor/duty, pitot speed, depth rate; duties that stop
+    # at 3 s) and estimation.offline.aided_attitude on the same inputs: the same attitude
+    from lancelet_ros.estimation.offline import aided_attitude
+    with Graph(fast_clock=True) as g:
+        est = g.add(EstimatorNode)
+        drv = g.add(AidingDriver, est, duty_until=3.0)
+        g.set_driver(drv, drv.step, period=0.01)
+        g.run(6.0)
+        got, rec = drv.got, drv.rec
+    assert est.p['attitude_aiding'] and est.attitude.aiding_rejected == 0
+    t_ns = np.array(rec['t_ns'])
+    dt = np.diff(t_ns, prepend=t_ns[0]) * 1e-9
+    q, aid = aided_attitude(VEHICLE, t_ns * 1e-9, np.array(rec['gyro']), np.array(rec['accel']),
+                            _held(np.array(rec['mag'])), dt, np.array(rec['t_p']),
+                            np.array(rec['p_static']), np.array(rec['p_total']),
+                            np.array(rec['cmd']), **_filter_settings(est))
+    assert len(got) >= len(t_ns) - 1
+    i = np.searchsorted(t_ns, sorted(got))
+    q_node = np.array([got[k] for k in sorted(got)])
+    np.testing.assert_allclose(q_node, q[i], rtol=0, atol=1e-12)
+    # the aiding was in use: a signed speed and a surge acceleration were taken out while
+    # the duties were current (to 3 s, and duty_timeout after), the pitot speed alone after
+    t = t_ns * 1e-9
+    assert np.all(np.isfinite(aid['surge_accel'][(t > 0.1) & (t < 3.4)]))
+    assert np.all(np.isnan(aid['surge_accel'][t > 3.6])) and np.nanmax(aid['speed']) > 0.3
+    assert est.diag.counters['duty_timeouts'] == 1
+
+
+def _held(mag):
+    """Each IMU sample with the latest magnetometer sample (the node holds it)."""
+    out = mag.copy()
+    for i in range(1, len(out)):
+        if np.isnan(out[i, 0]):
+            out[i] = out[i - 1]
+    return out
+
+
+def _filter_settings(est):
+    p = est.p
+    return {k: p[k] for k in ('kp_acc', 'kp_mag', 'ki', 'recovery_time', 'startup_time',
+                              'startup_gain', 'rest_rate', 'bias_limit')} | {
+        'acc_gate': (p['acc_gate_low'], p['acc_gate_high'])}
+
+
+def test_stale_duties_stop_the_surge_acceleration_aiding():
+    # duties stop at 1 s: after duty_timeout (0.5 s) the surge model's pumps stop with the
+    # watchdog's, and the filter gets the pitot speed and no surge acceleration
+    with Graph(fast_clock=True) as g:
+        est = g.add(EstimatorNode)
+        drv = g.add(AidingDriver, est, duty_until=1.0)
+        g.set_driver(drv, drv.step, period=0.01)
+        g.run(1.3)
+        assert est.diag.counters.get('duty_timeouts', 0) == 0
+        assert est._aiding(est.last_ns['imu/data_raw'] + 10_000_000, 0.01)[2] == \
+            pytest.approx(est.surge.u_dot)
+        g.run(0.5)
+        assert est.diag.counters['duty_timeouts'] == 1
+        assert est.surge.duty == [0.0] * 4
+        u, _, u_dot = est._aiding(est.last_ns['imu/data_raw'] + 10_000_000, 0.01)
+        assert u_dot is None and u == est.speed.u

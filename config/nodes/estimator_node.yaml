@@ -8,28 +8,30 @@ estimator_node:
     use_sim_time: true
     # vehicle file (name in config/vehicles or a path): gravity, magnetic field, atmosphere, port positions, sensor noise and rates
     vehicle: lancelet_4jet
-    # attitude filter: accelerometer (tilt) correction gain (1/s). The step-2 gains: the
-    # core's new defaults are tuned for the speed-aided filter, which this node does not feed
-    # yet (issue 6: motor/duty, pitot and depth rate into CompFilter.update)
-    kp_acc: 0.25
+    # attitude filter: accelerometer (tilt) correction gain (1/s)
+    kp_acc: 2.0
     # attitude filter: magnetometer (heading) correction gain (1/s)
-    kp_mag: 0.1
+    kp_mag: 1.0
     # attitude filter: gyro bias integral gain (1/s^2)
-    ki: 0.01
+    ki: 0.08
     # apparent linear acceleration (g) below which the accelerometer has full weight
-    acc_gate_low: 0.01
+    acc_gate_low: 0.0075
     # apparent linear acceleration (g) above which the accelerometer is ignored (> acc_gate_low)
-    acc_gate_high: 0.03
+    acc_gate_high: 0.015
     # accelerometer rejected this long (s): trusted again
     recovery_time: 10.0
     # boosted gains for this long after the start (s)
     startup_time: 3.0
     # gain boost factor during start-up (1)
-    startup_gain: 10.0
+    startup_gain: 5.0
     # start-up boost only at rest: body rate above this (rad/s) ends it
     rest_rate: 0.2
     # largest gyro bias estimate (rad/s)
     bias_limit: 0.1
+    # take the hull acceleration (surge model on motor/duty, pitot speed, depth rate) out of the accelerometer before it corrects the tilt
+    attitude_aiding: true
+    # commanded duties older than this count as zero (s)
+    duty_timeout: 0.5
     # depth filter: white vertical acceleration spectral density ((m/s^2)^2/Hz)
     depth_accel_psd: 0.05
     # depth filter: innovation gate (standard deviations) against pressure spikes

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lancelet_ros.control.setpoint import Estimate, Setpoint, heading_pitch, wrap_angle
+from lancelet_ros.estimation.surge import SurgeObserver
 
 
 def _check_gain(name: str, v: float) -> float:
@@ -185,63 +186,6 @@ class ControllerConfig:
             g.update(max_pitch_moment=moment_limit, max_yaw_moment=moment_limit)
         g.update(changes)
         return cls(**g)
-
-
-class SurgeObserver:
-    """Signed surge speed through the water (m/s) from an unsigned pitot speed.
-
-    Model: m u_dot = X - c u |u| (m = m - X_udot, c = -X_uu), driven by the surge force that
-    acts over the step (the commanded one; the pumps' 0.15 s lag is left out). Where the pitot
-    reads above `floor`, the model is pulled toward the pitot's magnitude with the model's own
-    sign (time constant `tau`) and the output is that signed pitot reading, so a speed loop
-    regulates the sensor without a model bias. Below the floor the output is the model, pulled
-    down to the floor if it is faster (the reading still bounds a forward speed). The
-    correction never changes the sign: only the force can push the speed through zero, and a
-    zero reading (the wake of a hull going backwards) is taken for what it is, no information.
-    While the force brakes a speed below twice the floor there is no correction at all: the
-    model alone carries the speed through zero.
-    """
-
-    def __init__(self, mass: float, drag: float, floor: float = 0.15, tau: float = 0.3):
-        for name, v in (('surge mass', mass), ('correction tau', tau)):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f'{name} must be positive, got {v!r}')
-        self.mass = float(mass)
-        self.drag = _check_gain('surge drag', drag)
-        self.floor = _check_gain('pitot floor', floor)
-        self.tau = float(tau)
-        self.reset()
-
-    def reset(self, u: float = 0.0) -> None:
-        self.u_model = float(u)
-        self.u = float(u)
-
-    def update(self, measured: float, X: float, dt: float) -> float:
-        """Speed (m/s, signed) after dt (s) with force X (N) held, given the pitot speed."""
-        dt = _check_dt(dt)
-        u = self.u_model
-        # semi-implicit drag: stable and sign-keeping for any dt
-        u = (u + dt * X / self.mass) / (1.0 + dt * self.drag * abs(u) / self.mass)
-        a = 1.0 - math.exp(-dt / self.tau)
-        V = abs(measured) if math.isfinite(measured) else math.nan
-        if X * u < 0.0 and abs(u) < 2.0 * self.floor:
-            # braking near zero: the reading is no guide through the sign change (a pitot
-            # backing up reads its bias, 0.2 m/s on the sensor chain), the force is
-            self.u_model = self.u = u
-            return u
-        if V > self.floor:
-            # a forward prior at exactly zero: a torpedo hull is normally going forward
-            signed = math.copysign(V, u) if u != 0.0 else V
-            u += a * (signed - u)
-            self.u_model = u
-            self.u = signed
-            return signed
-        if V <= self.floor and abs(u) > self.floor:
-            # a low reading still says "not faster than the floor" (more drag than the
-            # model's, at the surface say): the model may not hold a speed the pitot denies
-            u += a * (math.copysign(self.floor, u) - u)
-        self.u_model = self.u = u
-        return u
 
 
 class RateLimiter:

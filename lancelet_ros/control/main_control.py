@@ -313,10 +313,7 @@ def surge_config(params, speed: float = 0.5) -> ControllerConfig:
     feedforward; the loop gains are the defaults."""
     import dataclasses
 
-    from lancelet_ros.model.hydrodynamics import HydroModel
-    hydro = HydroModel(params)
-    mass = float(params.mass.m + hydro.M_A[0, 0])
-    drag = -float(hydro.wrench(np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0]))[0]) / speed ** 2
-    drag = max(drag, 0.0)
+    from lancelet_ros.model.hydrodynamics import surge_mass_and_drag
+    mass, drag = surge_mass_and_drag(params, speed)
     return dataclasses.replace(ControllerConfig(), surge_mass=mass, surge_drag=drag,
                                drag_feedforward=drag)

@@ -486,6 +486,12 @@ class ComplementaryFilter:
         """Current attitude, body -> ENU, [w, x, y, z]."""
         return np.array(self._s[:4])
 
+    def up_in_body(self) -> tuple[float, float, float]:
+        """The earth's up axis in body axes (the third row of R) of the current estimate."""
+        qw, qx, qy, qz = self._s[0], self._s[1], self._s[2], self._s[3]
+        return (2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx),
+                1.0 - 2.0 * (qx * qx + qy * qy))
+
     @property
     def bias(self) -> np.ndarray:
         """Current gyro bias estimate, rad/s."""

@@ -9,10 +9,11 @@ onboard software already has, driven by what it commands:
     s_i' = (duty_i - s_i) / time_constant_i        pump lag (exact for a duty held over dt)
     T_i = inflow_thrust(static_thrust(s_i), u_in)   the vehicle file's curve and jet inflow
     X = sum_i T_i d_i,x + (B - W) up_x              thrust along body x, net buoyancy
-    m u_dot = X - c u |u|                           m = m - X_udot, c = -X_uu (surge_config)
+    m u_dot = X - c u |u|                           m = m - X_udot, c = -X_uu
+                                                    (model.hydrodynamics.surge_mass_and_drag)
 
-and the speed from control's `SurgeObserver` (signed: the model gives the sign, the pitot the
-magnitude above its noise floor), the same observer the speed loop uses. Ignored: the sway,
+and the speed from `SurgeObserver` (signed: the model gives the sign, the pitot the magnitude
+above its noise floor), the same observer the control loop's speed loop uses. Ignored: the sway,
 heave and rotation couplings of the surge equation, and the free surface (at the surface the
 model's u_dot is wrong; the filter's gate is what protects the tilt there).
 """
@@ -21,13 +22,80 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 
-import numpy as np
-
-from lancelet_ros.control.controllers import SurgeObserver
-from lancelet_ros.control.main_control import surge_config
+from lancelet_ros.model.hydrodynamics import surge_mass_and_drag
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.restoring import weight_and_buoyancy
 from lancelet_ros.model.thrusters import curve_duty, inflow_coefficient
+
+
+def _check_gain(name: str, v: float) -> float:
+    v = float(v)
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f'{name} must be a finite non-negative number, got {v!r}')
+    return v
+
+
+def _check_dt(dt: float) -> float:
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f'dt must be a positive finite time step in s, got {dt!r}')
+    return float(dt)
+
+
+class SurgeObserver:
+    """Signed surge speed through the water (m/s) from an unsigned pitot speed.
+
+    Model: m u_dot = X - c u |u| (m = m - X_udot, c = -X_uu), driven by the surge force that
+    acts over the step (the commanded one; the pumps' 0.15 s lag is left out). Where the pitot
+    reads above `floor`, the model is pulled toward the pitot's magnitude with the model's own
+    sign (time constant `tau`) and the output is that signed pitot reading, so a speed loop
+    regulates the sensor without a model bias. Below the floor the output is the model, pulled
+    down to the floor if it is faster (the reading still bounds a forward speed). The
+    correction never changes the sign: only the force can push the speed through zero, and a
+    zero reading (the wake of a hull going backwards) is taken for what it is, no information.
+    While the force brakes a speed below twice the floor there is no correction at all: the
+    model alone carries the speed through zero.
+    """
+
+    def __init__(self, mass: float, drag: float, floor: float = 0.15, tau: float = 0.3):
+        for name, v in (('surge mass', mass), ('correction tau', tau)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be positive, got {v!r}')
+        self.mass = float(mass)
+        self.drag = _check_gain('surge drag', drag)
+        self.floor = _check_gain('pitot floor', floor)
+        self.tau = float(tau)
+        self.reset()
+
+    def reset(self, u: float = 0.0) -> None:
+        self.u_model = float(u)
+        self.u = float(u)
+
+    def update(self, measured: float, X: float, dt: float) -> float:
+        """Speed (m/s, signed) after dt (s) with force X (N) held, given the pitot speed."""
+        dt = _check_dt(dt)
+        u = self.u_model
+        # semi-implicit drag: stable and sign-keeping for any dt
+        u = (u + dt * X / self.mass) / (1.0 + dt * self.drag * abs(u) / self.mass)
+        a = 1.0 - math.exp(-dt / self.tau)
+        V = abs(measured) if math.isfinite(measured) else math.nan
+        if X * u < 0.0 and abs(u) < 2.0 * self.floor:
+            # braking near zero: the reading is no guide through the sign change (a pitot
+            # backing up reads its bias, 0.2 m/s on the sensor chain), the force is
+            self.u_model = self.u = u
+            return u
+        if V > self.floor:
+            # a forward prior at exactly zero: a torpedo hull is normally going forward
+            signed = math.copysign(V, u) if u != 0.0 else V
+            u += a * (signed - u)
+            self.u_model = u
+            self.u = signed
+            return signed
+        if V <= self.floor and abs(u) > self.floor:
+            # a low reading still says "not faster than the floor" (more drag than the
+            # model's, at the surface say): the model may not hold a speed the pitot denies
+            u += a * (math.copysign(self.floor, u) - u)
+        self.u_model = self.u = u
+        return u
 
 
 class SurgeModel:
@@ -37,8 +105,7 @@ class SurgeModel:
     """
 
     def __init__(self, params: VehicleParams, floor: float = 0.15, tau: float = 0.3):
-        cfg = surge_config(params)
-        self.mass, self.drag = cfg.surge_mass, cfg.surge_drag
+        self.mass, self.drag = surge_mass_and_drag(params)
         self.observer = SurgeObserver(self.mass, self.drag, floor, tau)
         W, B = weight_and_buoyancy(params)
         self.net_buoyancy = B - W                         # N, along the earth's up axis
@@ -59,43 +126,42 @@ class SurgeModel:
         self.u = 0.0
         self.u_dot = 0.0
         self.force = 0.0
+        self._lag_dt = math.nan
+        self._lag: list = []
 
     def set_duty(self, duty) -> None:
         """The latest commanded duties (one per thruster, fractions; clipped to [-1, 1])."""
-        d = np.asarray(duty, dtype=float).ravel()
-        if d.shape != (self.n,) or not np.all(np.isfinite(d)):
+        try:
+            d = [float(x) for x in duty]
+        except (TypeError, ValueError):
+            d = []
+        if len(d) != self.n or not all(math.isfinite(x) for x in d):
             raise ValueError(f'duty must be {self.n} finite values, got {duty!r}')
-        self.duty = np.clip(d, -1.0, 1.0).tolist()
+        self.duty = [min(max(x, -1.0), 1.0) for x in d]
 
     def _thrust(self, i: int, s: float, u: float) -> float:
+        """Thrust (N) of thruster i at lagged level s and surge speed u (m/s)."""
         _, db, curves, scale, rA, dx = self._thr[i]
-        if abs(s) <= db:
-            return 0.0
-        xs, ys = curves[0] if s > 0.0 else curves[1]
-        c = curve_duty(abs(s), db, xs[0])
-        k = min(max(bisect_right(xs, c), 1), len(xs) - 1)       # np.interp, clamped ends
-        x0, x1 = xs[k - 1], xs[k]
-        F0 = ys[k - 1] + (ys[k] - ys[k - 1]) * min(max((c - x0) / (x1 - x0), 0.0), 1.0)
-        F0 *= scale
-        # thrusters.inflow_thrust: the jet's momentum law with the inflow along its thrust
-        Vj = math.sqrt(F0 / rA)
-        u_in = max((u if s > 0.0 else -u) * dx, 0.0)
-        T = rA * Vj * max(Vj - u_in, 0.0)
-        return T if s > 0.0 else -T
+        return _thrust(s, u, db, curves, scale, rA, dx)
 
     def update(self, pitot_speed: float, dt: float, up_x: float = 0.0) -> tuple[float, float]:
         """Advance dt (s) with the held duties: pitot speed (m/s, unsigned; NaN: none) and the
         x component of the earth's up axis in body axes (attitude) -> (u, u_dot)."""
         if not (dt > 0.0):
             return self.u, self.u_dot
+        if dt != self._lag_dt:
+            # pump lag over a held duty: exact, the same factor while dt does not change
+            self._lag = [None if tc <= 0.0 else 1.0 - math.exp(-dt / tc)
+                         for tc, *_rest in self._thr]
+            self._lag_dt = dt
         u = self.observer.u_model
         X = 0.0
-        for i, (tc, *_rest, dx) in enumerate(self._thr):
-            d = self.duty[i]
-            s = self.level[i]
-            s = d if tc <= 0.0 else s + (1.0 - math.exp(-dt / tc)) * (d - s)
-            self.level[i] = s
-            X += self._thrust(i, s, u) * dx
+        level, duty = self.level, self.duty
+        for i, (_tc, db, curves, scale, rA, dx) in enumerate(self._thr):
+            d, k = duty[i], self._lag[i]
+            s = d if k is None else level[i] + k * (d - level[i])
+            level[i] = s
+            X += _thrust(s, u, db, curves, scale, rA, dx) * dx
         if math.isfinite(up_x):
             X += self.net_buoyancy * up_x
         self.force = X
@@ -103,3 +169,21 @@ class SurgeModel:
         um = self.observer.u_model
         self.u_dot = (X - self.drag * um * abs(um)) / self.mass
         return self.u, self.u_dot
+
+
+def _thrust(s: float, u: float, db: float, curves: tuple, scale: float, rA: float,
+            dx: float) -> float:
+    """model.thrusters' static curve and jet inflow law in floats: level s, surge speed u."""
+    if abs(s) <= db:
+        return 0.0
+    xs, ys = curves[0] if s > 0.0 else curves[1]
+    c = curve_duty(abs(s), db, xs[0])
+    k = min(max(bisect_right(xs, c), 1), len(xs) - 1)       # np.interp, clamped ends
+    x0, x1 = xs[k - 1], xs[k]
+    F0 = ys[k - 1] + (ys[k] - ys[k - 1]) * min(max((c - x0) / (x1 - x0), 0.0), 1.0)
+    F0 *= scale
+    # thrusters.inflow_thrust: the jet's momentum law with the inflow along its thrust
+    Vj = math.sqrt(F0 / rA)
+    u_in = max((u if s > 0.0 else -u) * dx, 0.0)
+    T = rA * Vj * max(Vj - u_in, 0.0)
+    return T if s > 0.0 else -T

@@ -419,3 +419,13 @@ def damping_wrench_add_nb(c, nu_r, scale, out):
                        + au * (c[22] * w + c[26] * q))
     out[5] += scale * (c[5] * r + c[9] * v + c[15] * r * abs(r) + c[19] * v * abs(v)
                        + au * (c[23] * v + c[27] * r))
+
+
+def surge_mass_and_drag(params: VehicleParams, speed: float = 0.5) -> tuple[float, float]:
+    """The surge equation m u_dot = X - c u |u| of the vehicle's model: (m, c) with
+    m = m - X_udot (kg) and c = -X(u) / u^2 at `speed` (m/s; kg/m, at least 0), the water's
+    whole surge force at that speed (a lumped vehicle's model included)."""
+    hydro = HydroModel(params)
+    mass = float(params.mass.m + hydro.M_A[0, 0])
+    drag = -float(hydro.wrench(np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0]))[0]) / speed ** 2
+    return mass, max(drag, 0.0)

@@ -5,6 +5,8 @@ In (sensor QoS), from sensor_board_node:
     imu/mag           sensor_msgs/MagneticField  T (only its direction is used)
     pressure/static   sensor_msgs/FluidPressure  Pa, absolute
     pressure/pitot    sensor_msgs/FluidPressure  Pa, absolute total pressure
+In (reliable), from main_control_node:
+    motor/duty        std_msgs/Float64MultiArray the commanded duties, one per thruster
 Out (sensor QoS), each stamped with the IMU sample it comes from:
     imu/data          sensor_msgs/Imu   orientation body FLU -> ENU (x, y, z, w) from the
                                         ComplementaryFilter; angular velocity with the
@@ -17,6 +19,17 @@ that has a magnetometer sample to go with it. Depth and depth rate come from the
 pressure in a 2-state Kalman filter (`DepthFilter`, the port offset removed with the
 estimated attitude, innovation gate against spikes), speed through the water from the pitot
 and static samples of the same stamp (`PitotSpeed`).
+
+Aiding (`attitude_aiding`, estimation.complementary's module doc): before the accelerometer
+corrects the tilt, the hull's own acceleration u_dot + omega x v is taken out of it. The
+speed, signed, and u_dot come from estimation.surge.SurgeModel, which runs the latest
+commanded duties through the pump lag and thrust curves of the vehicle file, corrected by the
+pitot speed; the depth rate from the depth filter. A depth or speed older than
+`pressure_timeout` is not used. Without current duties (none yet, or the last one older than
+`duty_timeout`: the motor driver's watchdog has stopped the pumps, and the model follows them
+down) the speed is the pitot's and no surge acceleration is taken out.
+estimation.offline.aided_attitude is the same path over arrays (`lancelet trial`, `lancelet
+bench estimator`).
 
 `estimate/odom` (frame `odom` ENU, child `base_link` FLU, prefixed per vehicle: nodes.frames):
 - pose.position.z = -depth (x, y not estimated: variance 1e6); orientation = the filter's;
@@ -52,9 +65,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
+from std_msgs.msg import Float64MultiArray
 
 from lancelet_ros.estimation.complementary import ComplementaryFilter
 from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
+from lancelet_ros.estimation.surge import SurgeModel
 from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import (
@@ -71,6 +86,8 @@ from lancelet_ros.trials.recording import (  # ROS-free: recordings are read wit
 )
 
 NODE_NAME = 'estimator_node'
+DUTY_TOPIC = 'motor/duty'
+_DUTY_FROM_NEXT_IMU = -1    # a duty that came before any IMU sample: its age counts from the next
 UNKNOWN_VARIANCE = 1e6     # m^2, (m/s)^2: a component that is not estimated
 
 
@@ -108,6 +125,11 @@ PARAMS = [
               range=(1e-4, 10.0), read_only=True),
     ParamSpec('bias_limit', _default(ComplementaryFilter, 'bias_limit'),
               'largest gyro bias estimate (rad/s)', range=(1e-6, 10.0)),
+    ParamSpec('attitude_aiding', True, 'take the hull acceleration (surge model on motor/duty, '
+              'pitot speed, depth rate) out of the accelerometer before it corrects the tilt',
+              read_only=True),
+    ParamSpec('duty_timeout', 0.5, 'commanded duties older than this count as zero (s)',
+              range=(1e-3, 60.0)),
     ParamSpec('depth_accel_psd', _default(DepthFilter, 'accel_psd'),
               'depth filter: white vertical acceleration spectral density ((m/s^2)^2/Hz)',
               range=(1e-9, 100.0), read_only=True),
@@ -231,6 +253,7 @@ class EstimatorNode(Node):
                                     spec['pitot_port']['position'],
                                     spec['static_port']['position'], tau=p['speed_tau'])
         self.has_mag = 'magnetometer' in spec
+        self.surge = SurgeModel(vehicle) if p['attitude_aiding'] else None
         self.sigma_dp = math.nan
         if self.speed is not None:
             # differential-pressure error (Pa): white noise of both ports through the
@@ -258,6 +281,9 @@ class EstimatorNode(Node):
                                  qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(FluidPressure, 'pressure/pitot', self.pitot_callback,
                                  qos.SENSOR_SUBSCRIPTION)
+        if self.surge is not None:
+            self.create_subscription(Float64MultiArray, DUTY_TOPIC, self.duty_callback,
+                                     qos.RELIABLE)
         self.add_post_set_parameters_callback(self._parameters_changed)
         self.add_on_set_parameters_callback(self._check_new_gate)
 
@@ -268,6 +294,7 @@ class EstimatorNode(Node):
         self._pitot: dict[int, float] = {}
         self._depth_ns = self._speed_ns = None           # stamps of the current depth, speed
         self._speed_prev_ns: int | None = None
+        self._duty_ns: int | None = None              # IMU stamp when the current duty came
         self.accel_rejected_samples = 0
         self.diag.add_task('inputs', self._inputs_status)
         self.diag.add_task('attitude', self._attitude_status)
@@ -331,13 +358,48 @@ class EstimatorNode(Node):
             dt = (t_ns - last) * 1e-9
             if dt > self.p['imu_timeout']:
                 self.diag.count('imu_gaps')
-            q = f.update(gyro, accel, mag, dt)
+            if self.surge is None:
+                q = f.update(gyro, accel, mag, dt)
+            else:
+                q = f.update(gyro, accel, mag, dt, *self._aiding(t_ns, dt))
             if f.accel_rejected:
                 self.accel_rejected_samples += 1
         self.last_ns['imu/data_raw'] = t_ns
         self.rates['imu/data_raw'].tick()
         bx, by, bz = f.bias.tolist()
         self._publish(msg, t_ns, q.tolist(), (gyro[0] - bx, gyro[1] - by, gyro[2] - bz))
+
+    def _aiding(self, t_ns: int, dt: float) -> tuple:
+        """(speed, depth_rate, surge_accel) for the IMU sample at t_ns, dt after the last one
+        (module doc, "aiding"), None where not known: the surge model advanced over dt with
+        the duties in force; without current duties the pitot's speed and no surge
+        acceleration."""
+        sp, d, sm = self.speed, self.depth, self.surge
+        u = sp.u if sp is not None and self._fresh(t_ns, self._speed_ns) else math.nan
+        w = d.depth_rate if d is not None and d.initialised and \
+            self._fresh(t_ns, self._depth_ns) else None
+        if self._duty_ns == _DUTY_FROM_NEXT_IMU:
+            self._duty_ns = t_ns
+        elif self._duty_ns is not None and \
+                (t_ns - self._duty_ns) * 1e-9 > self.p['duty_timeout']:
+            # the motor driver's watchdog has stopped the pumps: the model follows them down
+            sm.set_duty([0.0] * sm.n)
+            self._duty_ns = None
+            self.diag.count('duty_timeouts')
+        u_signed, u_dot = sm.update(u, dt, self.attitude.up_in_body()[0])
+        if self._duty_ns is None:
+            return (None if math.isnan(u) else u), w, None
+        return u_signed, w, u_dot
+
+    def duty_callback(self, msg: Float64MultiArray) -> None:
+        try:
+            self.surge.set_duty(msg.data)
+        except ValueError:
+            self.diag.count('duty_refused')
+            return
+        # its age is counted in IMU time (the stamps), whatever the node's clock
+        last = self.last_ns['imu/data_raw']
+        self._duty_ns = _DUTY_FROM_NEXT_IMU if last is None else last
 
     def _mag_for(self, t_ns: int) -> np.ndarray | None:
         m_ns = self.last_ns['imu/mag']
@@ -513,7 +575,12 @@ class EstimatorNode(Node):
         values = {'initialised': f.initialised, 'gyro bias x (rad/s)': float(b[0]),
                   'gyro bias y (rad/s)': float(b[1]), 'gyro bias z (rad/s)': float(b[2]),
                   'accel rejected samples': self.accel_rejected_samples,
-                  'accel rejecting now': f.accel_rejected}
+                  'accel rejecting now': f.accel_rejected,
+                  'aiding': self.surge is not None}
+        if self.surge is not None:
+            values.update({'aiding surge speed (m/s)': self.surge.u,
+                           'aiding surge accel (m/s^2)': self.surge.u_dot,
+                           'aiding values rejected': f.aiding_rejected})
         if not f.initialised:
             return WARN, 'waiting for the first IMU (and magnetometer) sample', values
         return OK, 'accelerometer gated' if f.accel_rejected else 'running', values

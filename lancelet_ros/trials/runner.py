@@ -12,8 +12,9 @@ state. Why: the sensor models run after the plant in batch, so an injected senso
 never change the truth (the same seed with or without `sensor_bias` gives the same truth.csv),
 and the estimator's attitude error (well under a degree) is far below the scripts' thresholds,
 so a loop over the measured state would behave the same. The closed loop over the estimator is
-step 2's main_control_node. The trial CSV's roll, pitch and yaw come from the onboard
-complementary filter run over the IMU readings (lancelet_ros.estimation.offline).
+step 2's main_control_node. The trial CSV's roll, pitch and yaw come from estimator_node's
+path run over the readings and the commanded duties (estimation.offline: the complementary
+filter aided by the pitot speed, the depth rate and the surge model).
 """
 from __future__ import annotations
 
@@ -150,7 +151,8 @@ def run_trial(vehicle: str | VehicleParams, maneuver: str | Maneuver,
     readings = suite.sample_batch(T, X[:, :7], NR, X[:, 7:13], ND)
     idx = np.arange(0, len(T), every)
     tg = T[idx]
-    t_imu, q_est = estimate_attitude(readings, truth_params)
+    # the onboard estimator knows the nominal vehicle and what it commanded, not the truth
+    t_imu, q_est = estimate_attitude(readings, nominal, cmd=(T, U))
     ch = trial_channels(tg, readings, suite, q_attitude=hold(tg, t_imu, q_est))
     ch['voltage'] = np.full(len(tg), truth_params.environment.supply_voltage)
     missing = [c for c in MEASURED_CHANNELS if c not in ch]
