@@ -13,8 +13,8 @@ identified part the geometry misses (C_ref - geometry of the reference) is carri
 datum. Each plane (Z/M and Y/N) is predicted from its own identified values, so composing the
 reference's own sections gives back the reference's coefficients.
 
-Sections are paired by role: the nose with the nose, the tail with the tail, mid-body modules
-in order; a module the reference does not have is added (its own coefficients), one it has and
+Sections are paired by role: the nose with the nose, the tail with the tail, a mid-body
+module with the same module, the others in order; a module the reference does not have is added (its own coefficients), one it has and
 the new vehicle does not is taken away. What the method cannot know: a correction of the
 identified reference that belongs to a section which moves relative to the datum (the tail of a
 longer mid-body) is carried at the datum's distance, and a section whose own correction differs
@@ -85,10 +85,23 @@ def _pairs(new: list, ref: list) -> list[tuple[str, object, object]]:
         a = [p for p in new if p.kind == role]
         b = [p for p in ref if p.kind == role]
         out.append((role, a[0], b[0]))
+    # mid-body modules: the same module with itself first, then the others in order
     a = [p for p in new if p.kind == 'mid']
     b = [p for p in ref if p.kind == 'mid']
-    for i in range(max(len(a), len(b))):
-        out.append(('mid', a[i] if i < len(a) else None, b[i] if i < len(b) else None))
+    same = []
+    for p in a:
+        match = next((q for q in b if q.name == p.name and q not in [s for _, s in same]),
+                     None)
+        if match is not None:
+            same.append((p, match))
+    rest_a = [p for p in a if p not in [s for s, _ in same]]
+    rest_b = [q for q in b if q not in [s for _, s in same]]
+    pairs = same + [(rest_a[i] if i < len(rest_a) else None,
+                     rest_b[i] if i < len(rest_b) else None)
+                    for i in range(max(len(rest_a), len(rest_b)))]
+    order = {id(p): i for i, p in enumerate(a)}
+    pairs.sort(key=lambda ab: order.get(id(ab[0]), len(a)))
+    out += [('mid', p, q) for p, q in pairs]
     return out
 
 
