@@ -46,12 +46,23 @@ Figures that mean the same on any machine are ratios measured in the same run:
   the loop. `overruns` (timer ticks skipped because the machine was behind, Graph.timing),
   `late_ticks`, `worst_lateness_ms`. `without_recorder`: the same without the recorder.
   The top-level jitter_*/latency_*/overruns keys are one_process's (with the recorder).
+- per_node_processes: the same jitter_*/latency_* keys with the stack as `lancelet launch
+  --realtime --record` starts it, one process per node (and the recorder, and the CAN
+  server: python-can-remote on 127.0.0.1), every node on the wall clock. Measured from a
+  probe in this process: jitter from the arrivals of motor/duty, latency from the IMU stamp
+  (control/wrench carries the estimate's stamp) to the arrival of the MOTOR_COMMAND frame
+  with that step's duties at the probe's own client of the CAN server (`match_latencies`;
+  a step with the previous step's duties is ambiguous and left out). Both include one
+  delivery to the probe more than one_process's in-process hooks (~0.1 ms each on an idle
+  machine). `stack_cpus`: the CPU the stack's processes used; `other_processes_cpus` here
+  excludes them. `--no-processes` skips it.
 - load: wall-clock figures depend on what else the machine runs. Each phase carries
   `load_average` (os.getloadavg at its end: 1, 5, 15 min) and `other_processes_cpus`: the CPUs'
   worth of time the rest of the machine used during it (/proc/stat busy time minus this
   process's, over the wall time; 0 on an idle machine, up to cpu_count).
-Targets (issues 3 and 6): rtf_fraction >= 0.7, postprocess_fraction <= 0.1, p99 jitter <= 2 ms,
-p99 latency <= 5 ms, RSS growth < 50 MB per hour of sim time.
+Targets (issues 3, 6 and 7): rtf_fraction >= 0.7, postprocess_fraction <= 0.1, p99 jitter <= 2
+ms, p99 latency <= 5 ms (one_process and per_node_processes), RSS growth < 50 MB per hour of
+sim time.
 
 Domains: the stack runs on --domain-id (default: a free one claimed with the test suite's lock
 files, counting down from 100, so another run on the machine never mixes with it), the floor
@@ -108,6 +119,8 @@ def add_arguments(parser) -> None:
                              '(default 30; 0 = none)')
     parser.add_argument('--no-postprocess', action='store_true',
                         help='skip the lancelet sim run that measures postprocess_fraction')
+    parser.add_argument('--no-processes', action='store_true',
+                        help='skip per_node_processes (the stack as one process per node)')
     parser.add_argument('--vehicle', default='lancelet_4jet', help='vehicle file or name')
     parser.add_argument('--domain-id', type=int, default=None, metavar='N',
                         help='ROS domain of the stack (default: a free one, claimed)')
@@ -443,6 +456,205 @@ def realtime_run(vehicle: str, seconds: float, tmp: str, record: bool = True,
             if timing.get('worst_lateness_ms') is not None else None, **machine}
 
 
+# ---- one process per node --------------------------------------------------------------------
+
+def _proc_ticks(pid: int) -> int:
+    """utime + stime of process `pid` (clock ticks); 0 once it is gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return 0
+    return int(fields[11]) + int(fields[12])
+
+
+def match_latencies(steps: list[tuple[int, tuple[float, ...]]],
+                    frames: list[tuple[int, tuple[float, ...]]], resolution: float,
+                    window_ns: int = 200_000_000) -> tuple[list[int], int]:
+    """(latencies in ns, ambiguous steps) of the control steps whose MOTOR_COMMAND frame was
+    seen. `steps`: (stamp of the estimate behind it, its duties) in step order; `frames`:
+    (arrival, decoded duties) in arrival order, on the same clock. A step's frame is the first
+    frame not taken yet that arrived after its stamp, within `window_ns`, carrying its duties
+    to the DBC's `resolution`. A step with the same duties as the one before is left out
+    (ambiguous: its frame and a repeat of the previous one look alike). Latency = arrival -
+    stamp."""
+    out: list[int] = []
+    ambiguous = 0
+    tol = 0.51 * resolution
+
+    def same(a, b) -> bool:
+        return len(a) == len(b) and all(abs(x - y) <= tol for x, y in zip(a, b))
+    j = 0
+    previous = None
+    for stamp_ns, duties in steps:
+        if previous is not None and same(duties, previous):
+            ambiguous += 1
+            continue
+        previous = duties
+        k = j
+        while k < len(frames) and frames[k][0] < stamp_ns:
+            k += 1
+        while k < len(frames) and frames[k][0] <= stamp_ns + window_ns:
+            if same(frames[k][1], duties):
+                out.append(frames[k][0] - stamp_ns)
+                j = k + 1
+                break
+            k += 1
+    return out, ambiguous
+
+
+def _measure(stack, ex, measuring, warmup: float, seconds: float):
+    """Spin the probe through the warm-up, then `seconds` with `measuring` set: (wall s, the
+    stack's CPUs, MachineLoad report, pids)."""
+    t_end = time.monotonic() + warmup
+    while time.monotonic() < t_end:
+        ex.spin_once(timeout_sec=0.05)
+        if (died := stack.poll()) is not None:
+            raise RuntimeError(f'{died[0]} exited with status {died[1]} (log '
+                               f'{stack.log_of(died[0])})')
+    pids = [r.popen.pid for r in stack.running]
+    load = MachineLoad()
+    cpu0 = sum(_proc_ticks(p) for p in pids)
+    wall0 = time.monotonic()
+    measuring.set()
+    while time.monotonic() - wall0 < seconds:
+        ex.spin_once(timeout_sec=0.05)
+    measuring.clear()
+    wall = time.monotonic() - wall0
+    stack_cpus = (sum(_proc_ticks(p) for p in pids) - cpu0) / os.sysconf('SC_CLK_TCK') / wall
+    machine = load.report()
+    if (died := stack.poll()) is not None:
+        raise RuntimeError(f'{died[0]} exited with status {died[1]} during the run')
+    return wall, stack_cpus, machine, pids
+
+
+def _shutdown_bus(bus) -> None:
+    from lancelet_ros.canbus.bus import BUS_ERRORS
+    try:
+        bus.shutdown()
+    except BUS_ERRORS:
+        pass
+
+
+def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = None,
+                  warmup: float = 5.0) -> dict:
+    """The stack as `lancelet launch --realtime --record` starts it (one process per node,
+    CAN over python-can-remote's server on 127.0.0.1), watched from this process: a probe
+    node takes motor/duty and control/wrench (stamped with the estimate's IMU stamp), a CAN
+    client on the server takes the MOTOR_COMMAND frames; every arrival is stamped with
+    time.time_ns() as it is taken. jitter_*: the period between successive motor/duty
+    arrivals minus the control period (includes DDS delivery to the probe, ~0.1 ms);
+    latency_*: from the IMU stamp to the frame's arrival at the probe's CAN client (one server
+    hop more than the driver's hand-over, ~0.1 ms; plant time = system time on the wall
+    clock). `stack_cpus`: the CPU the stack's processes used over the run (CPUs' worth);
+    `other_processes_cpus`: the rest of the machine's, neither this process's nor the
+    stack's."""
+    import threading
+
+    import can
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from lancelet_ros.canbus.bus import open_bus
+    from lancelet_ros.canbus.protocol import CommandFrame, FrameError, Protocol
+    from lancelet_ros.cli.launch import CanChoice, Launch, Settings
+    from lancelet_ros.nodes import qos
+    from lancelet_ros.nodes.conversions import ns_from_stamp
+    from lancelet_ros.nodes.stack import truth_rate_for
+
+    settings = Settings(vehicle=vehicle, mission='default', realtime=True,
+                        can=CanChoice('remote', serve=True), record=os.path.join(tmp, 'pp.mcap'),
+                        truth_rate=truth_rate_for(vehicle), domain_id=domain)
+    protocol = Protocol()
+    duties: list[tuple[int, tuple[float, ...]]] = []
+    wrenches: list[tuple[int, int]] = []
+    frames: list[tuple[int, tuple[float, ...]]] = []
+    measuring = threading.Event()
+    done = threading.Event()
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node('bench_probe', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    control_period_ns = 20_000_000
+
+    def on_duty(msg) -> None:
+        if measuring.is_set():
+            duties.append((time.time_ns(), tuple(msg.data)))
+
+    def on_wrench(msg) -> None:
+        if measuring.is_set():
+            wrenches.append((time.time_ns(), ns_from_stamp(msg.header.stamp)))
+
+    node.create_subscription(Float64MultiArray, 'motor/duty', on_duty, qos.RELIABLE)
+    node.create_subscription(WrenchStamped, 'control/wrench', on_wrench, qos.RELIABLE)
+
+    def listen(bus: can.BusABC) -> None:
+        while not done.is_set():
+            msg = bus.recv(timeout=0.1)
+            if msg is None or not measuring.is_set() or \
+                    msg.arbitration_id != protocol.command_id:
+                continue
+            t = time.time_ns()
+            try:
+                frame = protocol.decode(msg)
+            except FrameError:
+                continue
+            if isinstance(frame, CommandFrame):
+                frames.append((t, tuple(frame.duties)))
+
+    try:
+        with tempfile.TemporaryDirectory(prefix='lancelet-bench-launch-') as logs, \
+                Launch(settings, logs) as stack:
+            bus = open_bus('remote', stack.can_channel)
+            listener = threading.Thread(target=listen, args=(bus,), daemon=True)
+            listener.start()
+            try:
+                wall, stack_cpus, machine, pids = _measure(stack, ex, measuring, warmup,
+                                                           seconds)
+            finally:
+                # off the bus before the launch stops its server
+                done.set()
+                listener.join(2.0)
+                _shutdown_bus(bus)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    # a step publishes its duty, then its wrench (the estimate's stamp): the wrench arriving
+    # within half a control period of a duty is its step's
+    steps = []
+    w = 0
+    for rx, d in duties:
+        while w < len(wrenches) and wrenches[w][0] < rx - control_period_ns // 2:
+            w += 1
+        if w < len(wrenches) and abs(wrenches[w][0] - rx) <= control_period_ns // 2:
+            steps.append((wrenches[w][1], d))
+            w += 1
+    matched, ambiguous = match_latencies(steps, frames, protocol.duty_resolution)
+    lat = np.array(matched) * 1e-6
+    arrivals = np.array([rx for rx, _ in duties], dtype=np.int64)
+    jitter = np.abs(np.diff(arrivals) - control_period_ns) * 1e-6
+    machine['other_processes_cpus'] = round(max(0.0, machine['other_processes_cpus']
+                                                - stack_cpus), 2)
+    return {'jitter_p50_ms': _pct(jitter, 50), 'jitter_p99_ms': _pct(jitter, 99),
+            'jitter_max_ms': round(float(jitter.max()), 3) if jitter.size else None,
+            'control_steps': len(duties), 'control_rate_hz': round(len(duties) / wall, 2),
+            'latency_p50_ms': _pct(lat, 50), 'latency_p99_ms': _pct(lat, 99),
+            'latency_max_ms': round(float(lat.max()), 3) if lat.size else None,
+            'latency_samples': int(lat.size), 'ambiguous_steps': ambiguous,
+            'unmatched_steps': len(steps) - ambiguous - int(lat.size),
+            'realtime_wall_s': round(wall, 2), 'processes': len(pids),
+            'stack_cpus': round(stack_cpus, 2), **machine,
+            'method': 'lancelet launch --realtime --record (CAN: python-can-remote server); '
+                      'arrivals at a probe process: motor/duty for jitter, MOTOR_COMMAND '
+                      'frames on the CAN server for latency'}
+
+
 def postprocess_run(vehicle: str, tmp: str, domain: int | None = None) -> dict:
     """`lancelet sim` on the default mission (its `run`, in this process): the wall time of
     its `write_outputs` (recording -> CSVs, metrics, summary, plots) over the run's wall time
@@ -536,6 +748,9 @@ def run(args) -> dict:
         out['without_recorder'] = {k: bare[k] for k in (
             'jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms', 'overruns',
             'load_average', 'other_processes_cpus')}
+        if not args.no_processes:
+            out['per_node_processes'] = processes_run(args.vehicle, args.realtime_seconds,
+                                                      tmp, domain=domain)
     out['cpu_count'] = os.cpu_count()
     out['load_average'] = [round(x, 2) for x in os.getloadavg()]
     out['load_average_1min'] = out['load_average'][0]
