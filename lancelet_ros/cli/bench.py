@@ -12,6 +12,7 @@ BENCHMARKS = {
     'control': 'control',
     'identify': 'identify',
     'gap': 'gap',
+    'compose': 'compose',
 }
 
 
