@@ -4,34 +4,35 @@
 
 Each trial is cut into blocks of `block` s; every `held_every`-th block is held out, so both
 parts see every phase of the manoeuvre, and nothing is fitted on a held-out block but the
-initial states of its replay segments (HELD_SEGMENT s; state estimation done the same way
-for every candidate and for the nominal model, and each side of a comparison gets the
-better of the two state fits).
+initial states of its replay segments (done the same way for every candidate and for the
+nominal model; each side of a comparison gets the better of the two state fits).
 
-1. Replay: the nominal model on the logged commands (lancelet_ros.ident: the batch kernel,
-   segments of `segment_length` s whose initial states are fitted, so a closed-loop or
-   unstable trial cannot make the replay diverge, while an effect of realistic size still
-   builds up within a segment). A channel's NRMS is RMS(residual) / scale, the scale being
-   the RMS of its measured deviation from the start in quadrature with its noise, floored at
-   SCALE_FLOOR; only channels that move beyond their noise and floor take part. The overall
-   gap weights each channel by its share of the nominal model's squared NRMS: the channels
-   where the gap is.
+1. Replay: the nominal model on the logged commands, in segments whose initial states are
+   fitted (lancelet_ros.ident's batch replay: a closed-loop or unstable trial cannot make the
+   replay diverge, while an effect of realistic size still builds up within a segment), with
+   the trial's gyro biases fitted on the training part (gap.screen.NUISANCE). A channel's
+   gap is the RMS of its model error (the residual with the channel's white noise taken out
+   in quadrature: a perfect model scores 0) over its scale, the RMS of its measured
+   deviation from the start in quadrature with its noise, floored at SCALE_FLOOR; only
+   channels that move beyond their noise and floor take part. The overall gap weights each
+   channel by its share of the nominal model's squared gap: the channels where the gap is.
 2. Where: channels, time segments (input regimes) and degrees of freedom by their share of
    the normalised residual (gap.where); the degrees of freedom from the force and moment the
    nominal model misses at the measured motion, M (nu_dot_measured - nu_dot_model).
-3. Which: every plant effect of the library identified on the training part (ident.identify
-   with the effect's vehicle-file parameters, `effect_paths`) and scored on the held-out part;
-   every sensor effect by the consistency of channels that measure the same thing
-   (gap.consistency: depth against the static pressure, attitude against the accelerometer's
-   tilt and the integrated gyro), which a plant effect cannot break. A candidate's score is an
-   information criterion on the held-out part, n ln(gap_after^2 / gap_before^2) + k ln(n),
-   n the held-out segments times the channels. The best two plant effects are also fitted
-   together when neither closes most of the gap alone.
+3. Which: every plant effect of the library fitted on the training part from one
+   linearisation (gap.screen: chord iterations for all, the step-3 identification for the
+   best few) and scored on the held-out part; every sensor effect by the consistency of
+   channels that measure the same thing (gap.consistency: depth against the static pressure,
+   attitude against the accelerometer's tilt and the integrated gyro), which a plant effect
+   cannot break. A candidate's score is an information criterion on the held-out part,
+   n ln(gap_after^2 / gap_before^2) + k ln(n), n the held-out segments times the channels.
+   The best two plant effects are also fitted together when neither closes most of the gap.
 4. How far: the held-out gap before and after, overall and per channel. Verdict: a visible
    sensor inconsistency first; else the best plant candidate whose score is below
-   -`significance` and which closes at least `min_shrink` of the gap; else `none` (no
-   candidate is significant, or the gap is within what the reference trials show,
-   `none_gap`) or `unexplained` (a significant candidate exists but closes too little).
+   -`significance` and which closes at least `min_shrink` of the gap (a pair only if it
+   beats each of its effects alone by the significance); else `none` (no candidate is
+   significant, or the gap is within what the reference trials show, `none_gap`) or
+   `unexplained` (a significant candidate exists but closes too little).
 """
 from __future__ import annotations
 
@@ -44,21 +45,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lancelet_ros.errors import InputError
-from lancelet_ros.gap import consistency, where
+from lancelet_ros.gap import consistency, screen, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
 from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
-from lancelet_ros.ident.output_error import IdentificationError, fit_states, identify
-from lancelet_ros.ident.replay import Replay, Trial, prepare_trial, simulate_rows
+from lancelet_ros.ident.replay import Replay, Trial, prepare_trial
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
 # every initial state of a segment is fitted (ident's default): a segment's start then
 # carries no sensor error, and what is left over the segment is the dynamics
 FREE_STATES = STATE_KEYS
-STATE_ITERATIONS = 30           # Gauss-Newton iterations of the held-out initial states
-# s: the held-out blocks are replayed in shorter segments than the fit uses: their initial
-# states are all that is fitted there, and a short segment's state fit converges to the same
-# optimum for every candidate (over 4 s an unstable dive made it land in different ones)
-HELD_SEGMENT = 2.0
 # the smallest scale a channel's residual is divided by: what a user would call a visible
 # difference (1 degree, 2 cm, 0.5 deg/s, ...), so a channel that hardly moves in the trial is
 # not ranked by the model's small wiggles in it
@@ -82,6 +77,8 @@ class DiagnoseOptions:
     block: float = 4.0
     held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
     segment_length: float | None = None  # s, replay segment; None: the block
+    held_segment: float | None = None    # s, held-out replay segment; None: segment_length
+    prior_noise: float | None = 1.0      # held-out initial states within this many noises
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
     pairs: int = 2                       # best single candidates combined in pairs
@@ -100,22 +97,9 @@ class DiagnosisError(InputError):
     """A trial that cannot be diagnosed with this vehicle (names the trial and why)."""
 
 
-# ---- the replay ------------------------------------------------------------------------------
-
-class _Replay(Replay):
-    """ident's replay, which also hands out the replayed states (for the DOF residual)."""
-
-    def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
-        """(n_seg, steps + 1, n_state) replayed states of one parameter set."""
-        X0 = self.x0(params, free)
-        X = simulate_rows([params], np.zeros(self.n_seg, dtype=int), X0, self.U_sim,
-                          self.dt / self.substeps)
-        return X[:, ::self.substeps] if self.substeps > 1 else X
-
-
 # ---- DOF residual --------------------------------------------------------------------------
 
-def _dof_residual(rp: _Replay, nominal: VehicleParams, S: np.ndarray) -> np.ndarray:
+def _dof_residual(rp: Replay, nominal: VehicleParams, S: np.ndarray) -> np.ndarray:
     """(N, 6) generalised force the nominal model misses at the measured motion, over all
     segments: M (nu_dot_measured - nu_dot_model(x_hybrid, u)), x_hybrid the replayed state
     with the measured depth, attitude and rates in (and the pitot speed where measured)."""
@@ -171,7 +155,7 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
     """(training pieces, held-out pieces, held-out intervals [t0, t1]) of a trial cut into
     blocks of `block` s, every `every`-th block (the 2nd, the 2nd + every, ...) held out, so
     both parts see every phase of the manoeuvre (a time split would hold out only its end,
-    where a manoeuvre often idles)."""
+    where a manoeuvre often idles). The pieces keep the trial's time."""
     n = len(tr.t)
     m = max(10, round(block / tr.dt))
     bounds = list(range(0, n, m))
@@ -185,7 +169,7 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
 
     def part(k0: int, k1: int, name: str) -> Trial:
         return Trial(name=f'{tr.name} ({name} {tr.t[k0]:.1f}-{tr.t[k1 - 1]:.1f} s)',
-                     t=tr.t[k0:k1] - tr.t[k0], dt=tr.dt, U=tr.U[k0:k1],
+                     t=tr.t[k0:k1], dt=tr.dt, U=tr.U[k0:k1],
                      y={c: v[k0:k1] for c, v in tr.y.items()})
     train, held, intervals = [], [], []
     for i, (k0, k1) in enumerate(pieces):
@@ -197,43 +181,56 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
     return train, held, intervals
 
 
-def _scales(trials: Sequence[Trial], keep: Sequence[str] | None) -> tuple[dict, list[str]]:
-    """Each channel's scale (gap.where.channel_scale, floored at SCALE_FLOOR) and the channels
-    that move more than their noise and floor (the informative ones, which the gap is over)."""
-    scale, informative = {}, []
+def _scales(trials: Sequence[Trial], keep: Sequence[str] | None
+            ) -> tuple[dict, dict, list[str]]:
+    """Each channel's scale (gap.where.channel_scale, floored at SCALE_FLOOR), its white
+    noise level (gap.where.noise_level) and the channels that move more than their noise
+    and floor (the informative ones, which the gap is over)."""
+    scale, noise, informative = {}, {}, []
     channels = [c for c in trials[0].y if all(c in tr.y for tr in trials)]
     for c in channels:
         yc = np.concatenate([np.unwrap(tr.y[c]) if c in WRAPPED else tr.y[c] for tr in trials])
-        noise = where.noise_level(yc)
-        raw = where.channel_scale(yc, noise)
-        dev = math.sqrt(max(raw * raw - noise * noise, 0.0))
+        noise[c] = where.noise_level(yc)
+        raw = where.channel_scale(yc, noise[c])
+        dev = math.sqrt(max(raw * raw - noise[c] ** 2, 0.0))
         scale[c] = max(raw, SCALE_FLOOR.get(c, 0.0))
-        if (keep is None or c in keep) and dev > max(2.0 * noise, SCALE_FLOOR.get(c, 0.0)):
+        if (keep is None or c in keep) and dev > max(2.0 * noise[c], SCALE_FLOOR.get(c, 0.0)):
             informative.append(c)
-    return scale, informative
+    return scale, noise, informative
 
 
-def _gap(traces: list[dict], which: int, scale: dict, channels: Sequence[str],
-         weights: dict | None = None) -> tuple:
-    """(overall gap, {channel: NRMS}) of traces [{channel: (t, measured, nominal, model)}]
-    (which = 2: the nominal model, 3: the fitted one); NRMS = RMS / scale. The overall gap
-    weights each channel by `weights` (default: its own share of the squared NRMS, so the
-    channels where the gap is count, not those that stay within their noise either way);
-    pass the nominal model's weights to compare a candidate with it."""
+def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> tuple:
+    """(overall gap, {channel: NRMS}) of the residual e (flat, rep's layout) over the gap's
+    channels: a channel's NRMS is the RMS of its model error, the residual with the
+    channel's white noise taken out in quadrature (a perfect model scores 0, not the
+    noise), over its scale. The overall gap weights each channel by `weights` (default: its
+    own share of the squared NRMS, so the channels where the gap is count, not those that
+    stay within their noise either way); pass the nominal model's weights to compare a
+    candidate with it."""
     per = {}
-    for c in channels:
-        errs = []
-        for tr in traces:
-            if c in tr:
-                e = tr[c][1] - tr[c][which]
-                errs.append(wrap(e) if c in WRAPPED else e)
-        if errs:
-            e = np.concatenate(errs)
-            per[c] = math.sqrt(float(np.mean(e * e))) / scale[c]
+    for c in ctx['channels']:
+        if c in rep.slices:
+            v = e[rep.slices[c]]
+            ms = float(np.mean(v * v)) - ctx['noise'][c] ** 2
+            per[c] = math.sqrt(max(ms, 0.0)) / ctx['scale'][c]
     if not per:
         return 0.0, per
     w = weights if weights is not None else gap_weights(per)
     return math.sqrt(sum(w.get(c, 0.0) * v * v for c, v in per.items())), per
+
+
+def _state_prior(rep: Replay, noise: dict, opt: DiagnoseOptions) -> np.ndarray | None:
+    """Prior standard deviations of the held-out segments' free initial states about their
+    measured values: a measured state within `prior_noise` times its channel's noise, an
+    unmeasured one (v, w) free (None: every state free)."""
+    if opt.prior_noise is None:
+        return None
+    out = []
+    for k in rep.free_states:
+        n = noise.get(k)
+        out.append(screen.STATE_PRIOR_STD if n is None else
+                   max(opt.prior_noise * n, 1e-3 * SCALE_FLOOR.get(k, 1.0)))
+    return np.array(out)
 
 
 def gap_weights(per: dict[str, float]) -> dict[str, float]:
@@ -300,11 +297,18 @@ def effect_from_estimates(effect: Effect, nominal: np.ndarray,
     return Effect(e, effect.target, {f: float(v) for f, v in vals.items()})
 
 
+# no channel a trial logs measures motion over ground (position, a DVL): a uniform current
+# then only changes the segments' fitted initial velocities, which absorb it
+UNOBSERVED = {'current': 'no logged channel measures motion over ground (position, DVL): '
+                         'the fitted initial velocities absorb a uniform current'}
+
+
 def plant_candidates(params: VehicleParams) -> list[Effect]:
-    """Every plant effect of the library for this vehicle (values are placeholders)."""
+    """Every plant effect of the library for this vehicle that the logged channels can
+    show (values are placeholders; UNOBSERVED says why the others are left out)."""
     out = []
     for name, kind in KINDS.items():
-        if kind.sensor:
+        if kind.sensor or name in UNOBSERVED:
             continue
         targets = [t.name for t in params.thrusters] if kind.target == 'actuator' else [None]
         for target in targets:
@@ -313,52 +317,68 @@ def plant_candidates(params: VehicleParams) -> list[Effect]:
     return out
 
 
-def _fit_plant(doc: dict, source: str, train, held, effects: list[Effect], nominal_params,
-               ctx: dict, opt: DiagnoseOptions) -> dict | None:
-    """One plant candidate (one effect, or a pair) identified on the training parts and
-    scored on the held-out parts; None when the trials do not identify it."""
-    paths = [p for e in effects for p in effect_paths(e, nominal_params)]
-    try:
-        res = identify(doc, train, paths, source=source,
-                       segment_length=ctx['segment'], channels=ctx['channels'],
-                       max_iterations=opt.max_iterations)
-    except (IdentificationError, ValueError) as err:
-        ctx['skipped'].append(f'{" + ".join(str(e) for e in effects)}: {err}')
-        return None
-    fitted, k = [], 0
-    for e in effects:
-        n = len(effect_paths(e, nominal_params))
-        f = effect_from_estimates(e, res.nominal[k:k + n], res.estimate[k:k + n])
-        if f is None:
-            ctx['skipped'].append(f'{e.effect}{":" + e.target if e.target else ""}: fitted '
-                                  f'outside its range (estimates {res.estimate[k:k + n]} '
-                                  f'against nominal {res.nominal[k:k + n]})')
-            return None
-        fitted.append(f)
-        k += n
-    # the held-out initial states fitted at the candidate's parameters as they were at the
-    # nominal ones, so the state fit's own quality cancels out of before and after
-    # symmetric: before and after each get the better of the two state fits (the nominal
-    # model's and the candidate's), so a state fit that converged better on one side
-    # cannot pass for the effect
-    vrep = ctx['held_replay']
-    e_c, S_c = fit_states(res.doc, source, [], np.zeros(0), vrep, S0=ctx['held_S'],
-                          max_iterations=STATE_ITERATIONS)[:2]
-    e_nc = _held_residual(vrep, nominal_params, S_c)
-    e_cn = _held_residual(vrep, res.vehicle, ctx['held_S'])
+def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: dict
+                ) -> list[dict]:
+    """Plant candidates (effects, their screen.Fit on the training parts) scored on the
+    held-out parts; those not fitted or fitted outside their effects' ranges are left out
+    (and said so)."""
+    kept = []
+    for effects, fit in candidates:
+        if fit is None:
+            continue
+        fitted, k = [], 0
+        for e in effects:
+            n = len(effect_paths(e, ctx['nominal']))
+            f = effect_from_estimates(e, fit.nominal[k:k + n], fit.estimate[k:k + n])
+            if f is None:
+                ctx['skipped'].append(
+                    f'{e.effect}{":" + e.target if e.target else ""}: fitted outside its '
+                    f'range (estimates {fit.estimate[k:k + n]} against nominal '
+                    f'{fit.nominal[k:k + n]})')
+                break
+            fitted.append(f)
+            k += n
+        else:
+            kept.append((fitted, fit))
+    if not kept:
+        return []
+    # the held-out initial states fitted at each candidate's parameters as at the nominal
+    # ones; symmetric: before and after each get the better of the two state fits (the
+    # nominal model's and the candidate's), so a state fit that converged better on one
+    # side cannot pass for the effect
+    sf: screen.LeastSquares = ctx['held']
+    vehicles = [fit.vehicle for _, fit in kept]
+    e_c, S_c = sf.fit_vehicles(vehicles, ctx['held_S'])
+    rep = sf.replay
+    # the identified ones (the best few, where the verdict comes from) to convergence, with
+    # their own state sensitivities: far from the nominal model its sensitivities mislead
+    for i, (_, fit) in enumerate(kept):
+        if fit.identified:
+            own = screen.LeastSquares(rep, fit.doc, ctx['source'], [], ctx['channels'],
+                                      ctx['scale'], 1.0 / np.sqrt(sf.prior))
+            s = own.start(S=ctx['held_S'], strict=False)
+            if s['e'] is not None:
+                own.fit_states(s)
+                if s['cost'] < sf.cost(e_c[i], S_c[i]):
+                    S_c[i] = s['S']
+                    e_c[i] = own.residuals([fit.vehicle], [s['S']])[0]
+    e_nc = sf.residuals([ctx['nominal']] * len(kept), S_c)
+    e_cn = sf.residuals(vehicles, [ctx['held_S']] * len(kept))
     w = ctx['weights']
-    gap_before = min(ctx['gap_before'],
-                     _gap(_traces_of(vrep, e_nc), 2, ctx['scale'], ctx['channels'], w)[0])
-    gap_after, per = math.inf, {}
-    for e in (e_c, e_cn):
-        g, p = _gap(_traces_of(vrep, e), 2, ctx['scale'], ctx['channels'], w)
-        if g < gap_after:
-            gap_after, per = g, p
-    return {'effects': fitted, 'gap_before': gap_before, 'gap_after': gap_after,
-            'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
-            'score': _score(ctx['n_eff'], gap_after, gap_before, len(paths)),
-            'k': len(paths), 'check': 'replay', 'per_channel_after': per,
-            'doc': res.doc}
+    out = []
+    for i, (fitted, fit) in enumerate(kept):
+        gap_before = min(ctx['gap_before'], _gap(rep, e_nc[i], ctx, w)[0])
+        gap_after, per = math.inf, {}
+        for e in (e_c[i], e_cn[i]):
+            g, p = _gap(rep, e, ctx, w)
+            if g < gap_after:
+                gap_after, per = g, p
+        out.append({'effects': fitted, 'gap_before': gap_before, 'gap_after': gap_after,
+                    'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
+                    'score': _score(ctx['n_eff'], gap_after, gap_before, len(fit.paths)),
+                    'k': len(fit.paths), 'check': 'replay', 'per_channel_after': per,
+                    'doc': fit.doc, 'train_e': fit.e, 'held_e': e_c[i]})
+    return out
 
 
 # ---- the diagnosis ---------------------------------------------------------------------------
@@ -374,45 +394,49 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     parts = [_blocks(tr, opt.block, opt.held_every) for tr in full]
     train = [p for trial in parts for p in trial[0]]
     held = [p for trial in parts for p in trial[1]]
-    scale, channels = _scales(full, opt.channels)
+    owner = ([i for i, trial in enumerate(parts) for _ in trial[0]],
+             [i for i, trial in enumerate(parts) for _ in trial[1]])
+    scale, noise, channels = _scales(full, opt.channels)
     if not channels:
         raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
                              'to diagnose')
     segment = opt.segment_length or opt.block
 
-    # 1. replay: the nominal model on the held-out parts (initial states fitted, no parameter)
-    vrep = Replay(held, HELD_SEGMENT, FREE_STATES, fit_channels=channels)
-    # the held-out initial states, from the measured guess to convergence; every candidate's
-    # are fitted the same way, so before and after differ by the parameters alone
-    e_held, S_held, _, _ = fit_states(doc, source, [], np.zeros(0), vrep,
-                                      max_iterations=STATE_ITERATIONS)
-    held_traces = _traces_of(vrep, e_held)
-    gap_before, per_before = _gap(held_traces, 2, scale, channels)
-    weights = gap_weights(per_before)
-    n_eff = max(2.0, sum(1 for s in vrep.segs) * len(channels))
-    ctx = {'segment': segment, 'channels': channels, 'scale': scale, 'weights': weights,
-           'gap_before': gap_before, 'n_eff': n_eff, 'skipped': [], 'held_replay': vrep,
-           'held_S': S_held}
+    # 1. replay: the nominal model (with the trial's sensor biases fitted on the training
+    # parts, gap.screen) on the training and the held-out parts, initial states fitted
+    effects = plant_candidates(nominal)
+    paths = [effect_paths(e, nominal) for e in effects]
+    sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
+                       segment, nominal)
+    base = sc.nominal_fit()
+    vrep = Replay(held, opt.held_segment or segment, FREE_STATES, fit_channels=channels)
+    held_fit = screen.LeastSquares(vrep, base.doc, source, [], channels, scale,
+                                   _state_prior(vrep, noise, opt))
+    s_held = held_fit.start()
+    held_fit.fit_states(s_held)
+    S_held = s_held['S']
+    e_held = held_fit.residuals([base.vehicle], [S_held])[0]
+    ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
+           'held_S': S_held, 'source': source,
+           'nominal': base.vehicle, 'n_eff': max(2.0, vrep.n_seg * len(channels)),
+           'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
+    gap_before, per_before = _gap(vrep, e_held, ctx)
+    ctx['weights'] = gap_weights(per_before)
+    ctx['gap_before'] = gap_before
 
-    # 2. where: on the whole trial
-    frep = _Replay(full, segment, FREE_STATES, fit_channels=channels)
-    e_full, S_full, _, _ = fit_states(doc, source, [], np.zeros(0), frep)
-    where_doc = _where(frep, e_full, S_full, nominal, scale, channels, full)
-
-    # 3. which: the plant effects by identification, the sensor effects by consistency
-    results = []
-    for effect in plant_candidates(nominal):
-        r = _fit_plant(doc, source, train, held, [effect], nominal, ctx, opt)
-        if r is not None:
-            results.append(r)
+    # 3. which: the plant effects fitted on the training parts from one linearisation
+    # (gap.screen), the sensor effects by consistency
+    fits, notes = screen.fit_candidates(sc, paths)
+    ctx['skipped'] += notes
+    results = _score_fits([([e], f) for e, f in zip(effects, fits)], ctx)
     results.sort(key=lambda r: r['score'])
-    plant_ranked = list(results)
-    if len(plant_ranked) >= 2 and plant_ranked[0]['shrink'] < 0.8 and opt.pairs > 1:
-        a, b = plant_ranked[0]['effects'][0], plant_ranked[1]['effects'][0]
+    if len(results) >= 2 and results[0]['shrink'] < 0.8 and opt.pairs > 1:
+        a, b = results[0]['effects'][0], results[1]['effects'][0]
         if a.effect != b.effect:
-            r = _fit_plant(doc, source, train, held, [a, b], nominal, ctx, opt)
-            if r is not None:
-                results.append(r)
+            pair = [effect_paths(a, nominal) + effect_paths(b, nominal)]
+            fit, notes = screen.fit_candidates(sc, pair, refine=1)
+            ctx['skipped'] += notes
+            results += _score_fits([([a, b], fit[0])], ctx)
     sensors = []
     for log, tr, (_, _, intervals) in zip(logs, full, parts):
         t = tr.t
@@ -426,6 +450,10 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     results.sort(key=lambda r: r['score'])
     verdict = _verdict(results, gap_before, opt)
 
+    # 2. where, on the whole trial: the nominal fits of its training and held-out pieces
+    fits = ((sc.replay, base.e, base.S, owner[0]), (vrep, e_held, S_held, owner[1]))
+    where_doc = _where(fits, nominal, scale, channels, full)
+
     entry = {
         'trial': [log.source for log in logs] if opt.group else logs[0].source,
         'where': where_doc,
@@ -433,7 +461,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
         'verdict': verdict,
         'gap_per_channel': per_before,
         'skipped': ctx['skipped'],
-        'series': _series(frep, e_full, results, verdict, source, channels, parts[0][2]),
+        'series': _series(fits, results, verdict, channels, len(full), parts[0][2]),
         'timing': {'seconds': time.perf_counter() - t0},
     }
     if names is not None:
@@ -448,12 +476,6 @@ def _held_residual(rep: Replay, params: VehicleParams, S: np.ndarray) -> np.ndar
     return e
 
 
-def _traces_of(rep: Replay, e: np.ndarray) -> list[dict]:
-    m, n = rep.split(rep.y), rep.split(rep.y - e)
-    return [{c: (m[i][c][0], m[i][c][1], n[i][c][1], n[i][c][1]) for c in m[i]}
-            for i in range(len(rep.trials))]
-
-
 def _aligned(log, tr: Trial) -> dict:
     """The log's columns on the prepared trial's grid (same rows unless it was resampled)."""
     t = np.asarray(log.t, float)
@@ -466,15 +488,38 @@ def _aligned(log, tr: Trial) -> dict:
     return out
 
 
-def _where(rep: _Replay, e: np.ndarray, S: np.ndarray, nominal: VehicleParams, scale: dict,
-           channels: Sequence[str], full: Sequence[Trial]) -> dict:
-    split = rep.split(e)
-    resid = {c: np.concatenate([sp[c][1] for sp in split if c in sp]) for c in channels}
-    timed = {c: (np.concatenate([sp[c][0] for sp in split if c in sp]), resid[c])
-             for c in channels}
+def _stitch(pieces: Sequence[tuple[Replay, np.ndarray, list[int]]], n_trials: int
+            ) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """Per trial {channel: (t, values)} in time order of flat vectors over the replays of
+    its pieces (training and held-out): (replay, flat vector, trial of each piece)."""
+    acc: list[dict] = [{} for _ in range(n_trials)]
+    for rep, flat, owner in pieces:
+        for i, d in enumerate(rep.split(flat)):
+            for c, tv in d.items():
+                acc[owner[i]].setdefault(c, []).append(tv)
+    out = []
+    for d in acc:
+        o = {}
+        for c, parts in d.items():
+            t = np.concatenate([p[0] for p in parts])
+            v = np.concatenate([p[1] for p in parts])
+            k = np.argsort(t, kind='stable')
+            o[c] = (t[k], v[k])
+        out.append(o)
+    return out
+
+
+def _where(fits, nominal: VehicleParams, scale: dict, channels: Sequence[str],
+           full: Sequence[Trial]) -> dict:
+    """Channels, segments of the first trial and degrees of freedom by their share of the
+    nominal model's residual; fits: (replay, residual, free states, trial of each piece)."""
+    stitched = _stitch([(rep, e, own) for rep, e, _, own in fits], len(full))
+    resid = {c: np.concatenate([d[c][1] for d in stitched if c in d]) for c in channels}
+    timed = {c: stitched[0][c] for c in channels if c in stitched[0]}
     segs = where.regimes(full[0].t, full[0].U)
     try:
-        dof = where.dof_shares(_dof_residual(rep, nominal, S))
+        dof = where.dof_shares(np.concatenate([_dof_residual(rep, nominal, S)
+                                               for rep, _, S, _ in fits]))
     except ValueError:
         dof = []
     return {'channels': where.channel_shares(resid, scale),
@@ -506,8 +551,18 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     sensor = [r for r in results if r['check'] == 'consistency' and ok(r)
               and r['shrink'] >= 0.5 and r.get('visible', False)]
     plant = [r for r in results if r['check'] == 'replay']
+
+    def single(e: Effect) -> float:
+        return min((r['score'] for r in plant if len(r['effects']) == 1
+                    and r['effects'][0].effect == e.effect
+                    and r['effects'][0].target == e.target), default=0.0)
+
+    # a pair is named only if it beats each of its effects alone by the significance: a
+    # second effect that adds nothing held out is not reported
     qualified = [r for r in plant if ok(r) and (not opt.effect_ranges
-                                                or _abnormal(r, opt.effect_ranges))]
+                                                or _abnormal(r, opt.effect_ranges))
+                 and (len(r['effects']) == 1 or all(r['score'] < single(e) - opt.significance
+                                                    for e in r['effects']))]
     scores = np.array([r['score'] for r in plant] + [0.0])
     weights = np.exp(-0.5 * (scores - scores.min()))
     weights /= weights.sum()
@@ -557,18 +612,20 @@ def _abnormal(r: dict, ranges: dict) -> bool:
     return False
 
 
-def _series(rep: Replay, e_nom: np.ndarray, results: list[dict], verdict: dict, source: str,
-            channels: Sequence[str], held: list) -> dict:
+def _series(fits, results: list[dict], verdict: dict, channels: Sequence[str],
+            n_trials: int, held: list) -> dict:
     """Measured, nominal and corrected channels of the first trial, and its held-out
-    intervals, for the report's plots."""
-    measured = rep.split(rep.y)[0]
-    nominal = rep.split(rep.y - e_nom)[0]
+    intervals, for the report's plots (training and held-out pieces stitched together)."""
+    pieces = [(rep, own) for rep, _, _, own in fits]
+    measured = _stitch([(rep, rep.y, own) for rep, own in pieces], n_trials)[0]
+    nominal = _stitch([(rep, rep.y - e, own) for rep, e, _, own in fits], n_trials)[0]
     corrected = nominal
     if verdict['effect'] not in ('none', 'unexplained') and results:
         best = results[0]
-        if best['check'] == 'replay' and best.get('doc') is not None:
-            e_c = fit_states(best['doc'], source, [], np.zeros(0), rep)[0]
-            corrected = rep.split(rep.y - e_c)[0]
+        if best['check'] == 'replay':
+            (rep_t, own_t), (rep_h, own_h) = pieces
+            corrected = _stitch([(rep_t, rep_t.y - best['train_e'], own_t),
+                                 (rep_h, rep_h.y - best['held_e'], own_h)], n_trials)[0]
         else:
             cols = {c: v[1] for c, v in nominal.items()}
             t = next(iter(nominal.values()))[0]

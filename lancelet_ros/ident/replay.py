@@ -390,6 +390,13 @@ class Replay:
             out[i] = self._observe(p, X[i], names)
         return out
 
+    def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
+        """(n_seg, steps + 1, n_state) replayed states of one parameter set, at the log's
+        samples."""
+        X = simulate_rows([params], np.zeros(self.n_seg, dtype=int), self.x0(params, free),
+                          self.U_sim, self.dt / self.substeps)
+        return X[:, ::self.substeps] if self.substeps > 1 else X
+
     def _observe(self, params: VehicleParams, X: np.ndarray, names) -> np.ndarray:
         obs = Observer.from_params(params, self.depth_at)
         nu_dot = self._nu_dot(X[..., 7:13]) if any(c in ACCEL for c in names) else None
