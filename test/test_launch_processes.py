@@ -137,8 +137,11 @@ def test_stack_as_processes_flies_its_mission_and_the_can_counts_agree(tmp_path)
         assert names == ['can_server', 'recorder', *launch.NODES]
         # sim time from the plant, the dive and the step to the next segment: the closed loop
         # across five processes and the CAN server
-        assert probe.spin_until(lambda: _segment(probe) == 'hold', 50.0, stack.poll), \
-            f'mission did not reach its hold segment: {_segment(probe)}'
+        if not probe.spin_until(lambda: _segment(probe) == 'hold', 50.0, stack.poll):
+            sim = probe.last('plant_node: simulation')
+            pytest.fail(f'mission did not reach its hold segment: {_segment(probe)}; the plant: '
+                        f'{sim[3] if sim else "no diagnostics"}; logs: '
+                        f'{ {r.name: launch.tail(r.log_path, 3) for r in stack.running} }')
         # two more diagnostics ticks with the frames flowing
         t_hold = probe.last('main_control_node: status')[0]
         probe.spin_until(lambda: probe.last('plant_node: motor board')[0] >= t_hold + 2.0,
@@ -214,6 +217,32 @@ def test_sigterm_stops_every_process_cleanly(tmp_path):
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
     assert 'Traceback' not in (tmp_path / 'logs' / 'sensor_board_node.log').read_text()
+
+
+def test_no_process_outlives_a_killed_launch(tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'lancelet_ros.cli.main', 'launch', '--nodes',
+         'motor_driver_node', '--can', 'remote', '--log-dir', str(tmp_path / 'logs')],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = [proc.stdout.readline() for _ in range(3)]     # the header, server, driver
+    pids = [int(m) for m in re.findall(r' pid (\d+)', ''.join(lines))]
+    assert len(pids) == 2, lines
+    proc.kill()                          # SIGKILL: no chance to stop its children itself
+    proc.communicate()
+    deadline = time.monotonic() + 20
+    alive = pids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = [p for p in pids if _running(p)]
+    assert not alive, f'processes {alive} outlived their launch'
+
+
+def _running(pid):
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
 
 
 def test_standalone_node_on_sim_time_says_why_it_is_silent(tmp_path):

@@ -15,6 +15,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from typing import IO, Self
 
 HOST = '127.0.0.1'
@@ -24,6 +25,19 @@ STOP_TIMEOUT = 3.0       # s after SIGINT before it is killed
 
 class CanServerError(RuntimeError):
     """The CAN server did not start (its exit status and log say why)."""
+
+
+def parent_death_signal() -> Callable[[], None] | None:
+    """A `preexec_fn` for a child process: SIGTERM when the process that started it dies, even
+    by SIGKILL (Linux prctl PR_SET_PDEATHSIG), so no server or node outlives its launcher.
+    Resolved here, in the parent: the child only calls into libc (no import, no lock). None
+    where there is no prctl."""
+    try:
+        import ctypes
+        prctl = ctypes.CDLL('libc.so.6', use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    return lambda: prctl(1, signal.SIGTERM)          # 1: PR_SET_PDEATHSIG
 
 
 def free_port(host: str = HOST) -> int:
@@ -106,7 +120,8 @@ class CanServer:
             out = self._log if self._log is not None else subprocess.DEVNULL
             self.process = subprocess.Popen(
                 server_command(port), stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT, env=self._env, start_new_session=True)
+                stderr=subprocess.STDOUT, env=self._env, start_new_session=True,
+                preexec_fn=parent_death_signal())  # noqa: PLW1509 (libc only, see there)
             try:
                 wait_until_listening(port, self.process, self._start_timeout)
             except CanServerError:

@@ -223,10 +223,11 @@ class Launch:
         return path, open(path, 'w')  # closed in stop()
 
     def start(self) -> Self:
-        from lancelet_ros.canbus.server import CanServer
+        from lancelet_ros.canbus.server import CanServer, parent_death_signal
 
         os.makedirs(self.log_dir, exist_ok=True)
         env = child_env(self.settings)
+        die_with_parent = parent_death_signal()
         try:
             if self.settings.needs_server:
                 path, log = self._open_log(SERVER)
@@ -245,7 +246,8 @@ class Launch:
                 # which then stops the processes in order (not all at once, twice)
                 popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log,
                                          stderr=subprocess.STDOUT, env=env,
-                                         start_new_session=True)
+                                         start_new_session=True,
+                                         preexec_fn=die_with_parent)  # noqa: PLW1509
                 self.running.append(Running(proc.name, popen, path, log))
                 self._on_start(self.running[-1])
                 if proc.ready is not None and proc is not self.settings.processes()[-1]:
@@ -277,9 +279,6 @@ class Launch:
             if code is not None and r.name not in self.stopped:
                 return r.name, code
         return None
-
-    def pid(self, name: str) -> int:
-        return next(r.popen.pid for r in self.running if r.name == name)
 
     def stop(self, timeout: float = STOP_TIMEOUT) -> dict[str, int]:
         """Stop everything still running; every process's exit status by name (negative: the
