@@ -494,15 +494,28 @@ def test_realtime_lateness_starts_when_the_driver_turns_slow():
     with Graph(sim_time=False) as g:
         driver = g.add(Slowable, slow_after=40)
         g.set_driver(driver, driver.step, period=PERIOD)
-        g.run(0.4)
-        early = driver.diag.collect().status
+        at_switch = []
+
+        def on_tick(t_ns):
+            # the driver's late ticks when its steps turn slow (a loaded machine may have
+            # made some of the fast ones late too: counted apart)
+            if len(driver.steps_ns) == 40 and not at_switch:
+                (tl,) = [tl for tl in g.timing.values()
+                         if tl.node == 'slow_driver' and tl.period_ns == PERIOD * 1e9]
+                at_switch.append(tl.late_ticks)
+
+        # 0.8 s: on a loaded machine the 40 fast steps may take twice their 0.2 s
+        g.run(0.8, on_tick=on_tick)
+        status = driver.diag.collect().status
         (timing,) = [tl for tl in g.timing_summary()['nodes']['slow_driver']
                      if tl['period_s'] == PERIOD]
-        # on time for the first 40 steps (0.2 s), late ever since
-        assert len(driver.steps_ns) > 45
-        assert timing['late_ticks'] >= 0.5 * (len(driver.steps_ns) - 40)
-        assert timing['late_ticks'] <= len(driver.steps_ns) - 40 + 2
-        assert {st.name: st.level for st in early}['slow_driver: timing'] == WARN
+        # late ever since the 40th step: each slow step (8 ms against 5) makes the next late
+        slow = len(driver.steps_ns) - 40
+        assert slow > 5 and at_switch
+        late_after = timing['late_ticks'] - at_switch[0]
+        assert 0.5 * slow <= late_after <= slow + 2
+        # WARN at any time after that (not only within the last diagnostics window)
+        assert {st.name: st.level for st in status}['slow_driver: timing'] == WARN
 
 
 def test_realtime_run_on_time_reports_ok():

@@ -4,10 +4,19 @@ the progress line and summary.json.
 A timer due at t that fires at t + L is late by L. rcl reschedules a late timer to its next
 period in the future when it is called (no burst of catch-up calls), so a lateness of L skips
 floor(L / period) ticks: those are the overruns. Lateness up to one period is jitter.
+
+The /diagnostics status turns WARN on sustained lateness only: at least LATE_FRACTION of a
+node's ticks late by a period or more over the last one to two seconds of wall time (the
+current window of SUSTAIN_S and the one before it), whenever the status is collected. A fast
+timer on a loaded machine (the sensor board's 1 kHz) that now and then fires a period late
+stays OK; one that keeps falling behind is WARN however the collection falls against it.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+SUSTAIN_S = 1.0          # s of wall time: the lateness window (with the one before it)
+LATE_FRACTION = 0.05     # late ticks over ticks in those windows that make the status WARN
 
 
 @dataclass
@@ -21,19 +30,29 @@ class TimerLateness:
     worst_ns: int = 0
     first_wall_ns: int | None = None
     last_wall_ns: int | None = None
-    _window: list[int] = field(default_factory=lambda: [0, 0, 0])   # ticks, late, missed
+    # ticks, late, missed of the current window (from _window_ns on) and of the one before
+    _window: list[int] = field(default_factory=lambda: [0, 0, 0])
+    _previous: tuple[int, int, int] = (0, 0, 0)
+    _window_ns: int | None = None
 
     def reset(self) -> None:
         """Forget every tick so far (a measurement that starts after a warm-up)."""
         self.ticks = self.late_ticks = self.missed_ticks = self.worst_ns = 0
         self.first_wall_ns = self.last_wall_ns = None
         self._window[:] = [0, 0, 0]
+        self._previous, self._window_ns = (0, 0, 0), None
 
     def record(self, lateness_ns: int, wall_ns: int) -> None:
         """A tick that fired `lateness_ns` after its due time, at `wall_ns` (monotonic)."""
         lateness_ns = max(0, int(lateness_ns))
         missed = lateness_ns // self.period_ns
         self.ticks += 1
+        if self._window_ns is None:
+            self._window_ns = wall_ns
+        elif wall_ns - self._window_ns >= SUSTAIN_S * 1e9:
+            self._previous = tuple(self._window)
+            self._window[:] = [0, 0, 0]
+            self._window_ns = wall_ns
         self._window[0] += 1
         if missed:
             self.late_ticks += 1
@@ -56,11 +75,10 @@ class TimerLateness:
             return float('nan')
         return (self.ticks - 1) * 1e9 / (self.last_wall_ns - self.first_wall_ns)
 
-    def take_window(self) -> tuple[int, int, int]:
-        """(ticks, late ticks, missed ticks) since the previous call."""
-        window = tuple(self._window)
-        self._window[:] = [0, 0, 0]
-        return window
+    def recent(self) -> tuple[int, int, int]:
+        """(ticks, late ticks, missed ticks) of the current window and the one before it: the
+        last SUSTAIN_S to 2 SUSTAIN_S of wall time that had ticks."""
+        return tuple(a + b for a, b in zip(self._window, self._previous))
 
     def as_dict(self) -> dict:
         return {'period_s': self.period_ns * 1e-9, 'expected_hz': self.expected_hz,
@@ -70,11 +88,14 @@ class TimerLateness:
 
 
 def node_report(timers: list[TimerLateness]) -> tuple[bool, str, dict[str, object]]:
-    """(late in this window?, message, values) over one node's timers, for its /diagnostics."""
+    """(late in a sustained way?, message, values) over one node's timers, for its
+    /diagnostics: late when at least LATE_FRACTION of their recent ticks (TimerLateness.recent)
+    were late by a period or more."""
     values: dict[str, object] = {}
-    late_now = missed_now = 0
+    ticks_now = late_now = missed_now = 0
     for tl in timers:
-        _, late, missed = tl.take_window()
+        ticks, late, missed = tl.recent()
+        ticks_now += ticks
         late_now += late
         missed_now += missed
         key = f'timer {tl.period_ns * 1e-9:g} s'
@@ -82,9 +103,13 @@ def node_report(timers: list[TimerLateness]) -> tuple[bool, str, dict[str, objec
         values[f'{key} late ticks'] = tl.late_ticks
         values[f'{key} missed ticks'] = tl.missed_ticks
         values[f'{key} worst lateness (ms)'] = tl.worst_ns * 1e-6
+    if ticks_now and late_now >= LATE_FRACTION * ticks_now:
+        return True, (f'{late_now} of {ticks_now} timer ticks late by a period or more, '
+                      f'{missed_now} skipped, in the last {SUSTAIN_S:g} to {2 * SUSTAIN_S:g} s: '
+                      'the machine is slower than the wall clock'), values
     if late_now:
-        return True, (f'{late_now} timer ticks late by a period or more, {missed_now} skipped, '
-                      'in the last window: the machine is slower than the wall clock'), values
+        return False, (f'timers on time but for {late_now} of {ticks_now} ticks late by a '
+                       f'period or more in the last {SUSTAIN_S:g} to {2 * SUSTAIN_S:g} s'), values
     return False, 'timers on time', values
 
 
