@@ -79,7 +79,9 @@ def test_installed_node_runs_as_its_own_process_and_publishes(install):
 
     _, env = install
     exe = ros2_run_lookup('lancelet_ros', 'motor_driver_node', env)
-    proc = subprocess.Popen([exe, '--ros-args', '-p', 'interface:=virtual'], env=env,
+    # on the wall clock: config/nodes puts the onboard nodes on sim time, and no /clock here
+    proc = subprocess.Popen([exe, '--ros-args', '-p', 'interface:=virtual', '-p',
+                             'use_sim_time:=false'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     c = Context()
     rclpy.init(context=c)
