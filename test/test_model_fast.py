@@ -70,6 +70,20 @@ def test_same_state_derivative_on_random_states(name):
     assert np.allclose(nu_dot, ref[7:13], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize('name', sorted(VARIANTS))
+def test_many_accelerations_at_once_equal_the_reference_per_sample(name):
+    v = Vehicle(VARIANTS[name])
+    rng = np.random.default_rng(13)
+    pairs = [random_state(v, rng) for _ in range(50)]
+    X, U = np.array([x for x, _ in pairs]), np.array([u for _, u in pairs])
+    X[:10, 2] = rng.uniform(-0.1, 0.1, 10)              # some at the free surface
+    many = v.accelerations_many(X, U)
+    ref = np.array([v.derivatives(0.0, x, u)[7:13] for x, u in zip(X, U)])
+    assert np.max(np.abs(many - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+    with pytest.raises(ValueError, match='finite'):
+        v.accelerations_many(np.where(np.arange(v.n_state) == 7, np.nan, X), U)
+
+
 def manoeuvre(v: Vehicle, dt: float, t_end: float) -> np.ndarray:
     """A rich input: differential duty steps, reversals and fin sweeps."""
     t = np.arange(round(t_end / dt)) * dt

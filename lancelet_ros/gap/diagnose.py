@@ -122,7 +122,7 @@ def _dof_residual(rp: Replay, nominal: VehicleParams, S: np.ndarray) -> np.ndarr
         if 'u' in y:
             Xs[:, 7] = y['u'][k]
         U = tr.U[k]
-        nd_model = np.array([vehicle.accelerations(x, u)[0] for x, u in zip(Xs, U)])
+        nd_model = vehicle.accelerations_many(Xs, U)
         nd_meas = np.full_like(nd_model, np.nan)
         dt = tr.dt
         for j, c in enumerate(('p', 'q', 'r')):

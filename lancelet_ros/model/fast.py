@@ -238,6 +238,18 @@ def _derivatives(x, u, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
 
 
 @nb.njit(cache=True, error_model='numpy')
+def nu_dot_rows_nb(X, U, Minv, M_A, rb, thr, fin_max, curves, n_curve, packed, out):
+    """out[i] = nu_dot (6,) at state X[i] under input U[i], for every row."""
+    xdot = np.empty(X.shape[1])
+    thrust, nu_r, nu_dot = np.empty(thr.shape[0]), np.empty(6), np.empty(6)
+    delta, ws = np.empty(fin_max.shape[0]), np.empty(6 + packed[0].shape[0])
+    for i in range(X.shape[0]):
+        derivatives_nb(X[i], U[i], Minv, M_A, rb, thr, fin_max, curves, n_curve, packed,
+                       xdot, thrust, nu_r, nu_dot, delta, ws)
+        out[i] = nu_dot
+
+
+@nb.njit(cache=True, error_model='numpy')
 def workspace(n_state, n_thr, n_fin, n_strip):
     """Scratch arrays for rk4_step_nb: (K (5, n_state), thrust, nu_r, nu_dot, delta, ws)."""
     return (np.empty((5, n_state)), np.empty(n_thr), np.empty(6), np.empty(6),

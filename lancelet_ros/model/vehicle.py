@@ -150,6 +150,20 @@ class Vehicle:
                             np.empty(6 + self.n_strips))
         return nu_dot, T
 
+    def accelerations_many(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """nu_dot (N, 6) at states X (N, n_state) under inputs U (N, n_u): `accelerations`
+        for many samples in one compiled loop."""
+        X = np.ascontiguousarray(X, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_state or U.shape != (len(X), self.n_u):
+            raise ValueError(f'X must be (N, {self.n_state}) and U (N, {self.n_u}), got '
+                             f'{X.shape} and {U.shape}')
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            raise ValueError('X and U must be finite')
+        out = np.empty((len(X), 6))
+        fast.nu_dot_rows_nb(X, U, *self.arrays, out)
+        return out
+
     def step(self, x: np.ndarray, u: np.ndarray, dt: float, t: float = 0.0) -> np.ndarray:
         """One fixed RK4 step of dt (s) with u held; q renormalised. Returns a new state."""
         x, u = self._check(t, x, u)
