@@ -94,20 +94,12 @@ def check_sections(names: list[str], lib: Library) -> list[Section]:
     hull = [s for s in secs if s.is_hull]
     noses = [s.name for s in hull if s.kind == 'nose']
     tails = [s.name for s in hull if s.kind == 'tail']
-    known = {k: [] for k in ('nose', 'tail')}
-    for n in sorted(lib_names(lib)):
-        try:
-            k = lib.get(n).kind
-        except SectionError:
-            continue
-        if k in known:
-            known[k].append(n)
     if not noses:
         raise SectionError(f'missing nose: {",".join(names)} has none (noses: '
-                           f'{", ".join(known["nose"])})')
+                           f'{", ".join(_of_kind(lib, "nose"))})')
     if not tails:
         raise SectionError(f'missing tail: {",".join(names)} has none (tails: '
-                           f'{", ".join(known["tail"])})')
+                           f'{", ".join(_of_kind(lib, "tail"))})')
     if len(noses) > 1:
         raise SectionError(f'more than one nose: {", ".join(noses)}')
     if len(tails) > 1:
@@ -135,9 +127,17 @@ def check_sections(names: list[str], lib: Library) -> list[Section]:
     return secs
 
 
-def lib_names(lib: Library) -> list[str]:
+def _of_kind(lib: Library, kind: str) -> list[str]:
+    """The library's sections of one kind, for a message (a broken file is skipped)."""
     from lancelet_ros.modular.sections import section_names
-    return section_names(lib.folder)
+    out = []
+    for n in section_names(lib.folder):
+        try:
+            if lib.get(n).kind == kind:
+                out.append(n)
+        except SectionError:
+            continue
+    return out
 
 
 def _host(app: Section, hull: list[Section]) -> Section | None:
