@@ -91,3 +91,20 @@ def test_surge_acceleration_follows_the_plant(params):
 def test_bad_duty_raises_naming_it(params, duty):
     with pytest.raises(ValueError, match='duty'):
         SurgeModel(params).set_duty(duty)
+
+
+def test_compiled_force_is_the_float_path(params):
+    # SurgeModel's compiled thrust sum and its float loop over _thrust: the same speeds and
+    # accelerations over random duties (both signs, the deadbands, saturation), two dt
+    rng = np.random.default_rng(3)
+    fast, ref = SurgeModel(params), SurgeModel(params, jit=False)
+    for k in range(3000):
+        if k % 7 == 0:
+            d = rng.uniform(-1.2, 1.2, 4)
+            d[rng.random(4) < 0.2] = 0.02          # inside a deadband
+            fast.set_duty(d), ref.set_duty(d)
+        dt = 0.01 if k < 2000 else 0.02
+        pitot = math.nan if k % 50 < 10 else abs(ref.u) + 0.01 * rng.standard_normal()
+        a, b = fast.update(pitot, dt, 0.1), ref.update(pitot, dt, 0.1)
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-12)
+        assert fast.level == pytest.approx(ref.level, rel=1e-12, abs=1e-12)

@@ -22,6 +22,13 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 
+try:
+    import numba
+except ImportError:          # pragma: no cover - numba is pinned in requirements.txt
+    numba = None
+
+import numpy as np
+
 from lancelet_ros.model.hydrodynamics import surge_mass_and_drag
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.restoring import weight_and_buoyancy
@@ -104,7 +111,8 @@ class SurgeModel:
     `floor` (m/s) and `tau` (s) are SurgeObserver's pitot noise floor and correction time.
     """
 
-    def __init__(self, params: VehicleParams, floor: float = 0.15, tau: float = 0.3):
+    def __init__(self, params: VehicleParams, floor: float = 0.15, tau: float = 0.3,
+                 jit: bool = True):
         self.mass, self.drag = surge_mass_and_drag(params)
         self.observer = SurgeObserver(self.mass, self.drag, floor, tau)
         W, B = weight_and_buoyancy(params)
@@ -128,6 +136,21 @@ class SurgeModel:
         self.force = 0.0
         self._lag_dt = math.nan
         self._lag: list = []
+        # the same thrusters as arrays for the compiled sum (_surge_force_nb): state rows
+        # level, duty, lag factor (-1: no lag); parameter rows deadband, scale, rho A,
+        # direction x; curves (n, forward/reverse, duty/thrust, points) and their lengths
+        self._jit = jit and numba is not None
+        n = self.n
+        k = max(len(c[0]) for *_a, curves, _s, _r, _d in self._thr for c in curves)
+        self._st = np.zeros((3, n))
+        self._par = np.array([[t[1], t[3], t[4], t[5]] for t in self._thr]).T.copy()
+        self._cv = np.zeros((n, 2, 2, k))
+        self._cn = np.zeros((n, 2), dtype=np.int64)
+        for i, (*_a, curves, _s, _r, _d) in enumerate(self._thr):
+            for j, (xs, ys) in enumerate(curves):
+                self._cn[i, j] = len(xs)
+                self._cv[i, j, 0, :len(xs)] = xs
+                self._cv[i, j, 1, :len(ys)] = ys
 
     def set_duty(self, duty) -> None:
         """The latest commanded duties (one per thruster, fractions; clipped to [-1, 1])."""
@@ -138,6 +161,7 @@ class SurgeModel:
         if len(d) != self.n or not all(math.isfinite(x) for x in d):
             raise ValueError(f'duty must be {self.n} finite values, got {duty!r}')
         self.duty = [min(max(x, -1.0), 1.0) for x in d]
+        self._st[1] = self.duty
 
     def _thrust(self, i: int, s: float, u: float) -> float:
         """Thrust (N) of thruster i at lagged level s and surge speed u (m/s)."""
@@ -154,14 +178,20 @@ class SurgeModel:
             self._lag = [None if tc <= 0.0 else 1.0 - math.exp(-dt / tc)
                          for tc, *_rest in self._thr]
             self._lag_dt = dt
+            self._st[2] = [-1.0 if k is None else k for k in self._lag]
         u = self.observer.u_model
-        X = 0.0
-        level, duty = self.level, self.duty
-        for i, (_tc, db, curves, scale, rA, dx) in enumerate(self._thr):
-            d, k = duty[i], self._lag[i]
-            s = d if k is None else level[i] + k * (d - level[i])
-            level[i] = s
-            X += _thrust(s, u, db, curves, scale, rA, dx) * dx
+        if self._jit:
+            st = self._st
+            X = _surge_force_nb(st, self._par, self._cv, self._cn, u)
+            self.level = st[0].tolist()
+        else:
+            X = 0.0
+            level, duty = self.level, self.duty
+            for i, (_tc, db, curves, scale, rA, dx) in enumerate(self._thr):
+                d, k = duty[i], self._lag[i]
+                s = d if k is None else level[i] + k * (d - level[i])
+                level[i] = s
+                X += _thrust(s, u, db, curves, scale, rA, dx) * dx
         if math.isfinite(up_x):
             X += self.net_buoyancy * up_x
         self.force = X
@@ -169,6 +199,38 @@ class SurgeModel:
         um = self.observer.u_model
         self.u_dot = (X - self.drag * um * abs(um)) / self.mass
         return self.u, self.u_dot
+
+
+def _surge_force_nb(st, par, cv, cn, u):
+    """Sum of thrust along body x (N) after one lag step, in place on st (level row); the
+    compiled form of SurgeModel.update's loop over `_thrust` (they agree to 1e-12)."""
+    X = 0.0
+    for i in range(st.shape[1]):
+        d, k = st[1, i], st[2, i]
+        s = d if k < 0.0 else st[0, i] + k * (d - st[0, i])
+        st[0, i] = s
+        db, scale, rA, dx = par[0, i], par[1, i], par[2, i], par[3, i]
+        if abs(s) <= db:
+            continue
+        j = 0 if s > 0.0 else 1
+        m = cn[i, j]
+        xs, ys = cv[i, j, 0], cv[i, j, 1]
+        c = xs[0] + (abs(s) - db) * (1.0 - xs[0]) / (1.0 - db)      # thrusters.curve_duty
+        kk = 1
+        while kk < m - 1 and xs[kk] <= c:                            # bisect_right, clamped
+            kk += 1
+        x0, x1 = xs[kk - 1], xs[kk]
+        F0 = ys[kk - 1] + (ys[kk] - ys[kk - 1]) * min(max((c - x0) / (x1 - x0), 0.0), 1.0)
+        F0 *= scale
+        Vj = math.sqrt(F0 / rA)
+        u_in = max((u if s > 0.0 else -u) * dx, 0.0)
+        T = rA * Vj * max(Vj - u_in, 0.0)
+        X += (T if s > 0.0 else -T) * dx
+    return X
+
+
+if numba is not None:
+    _surge_force_nb = numba.njit(cache=True)(_surge_force_nb)
 
 
 def _thrust(s: float, u: float, db: float, curves: tuple, scale: float, rA: float,
