@@ -192,7 +192,8 @@ class PlantNode(Node):
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(self.dt / p['real_time_factor'], self.sim_callback, clock=wall)
         elif p['drive'] == 'clock':
-            self.create_timer(self.dt, self.clock_callback)
+            self._clock_timer = self.create_timer(self.dt, self.clock_callback)
+            self._anchor_ns: int | None = None
 
         self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='plant')
         self._truth_rate = self.diag.add_frequency(ODOM_TOPIC, p['truth_rate'])
@@ -318,8 +319,15 @@ class PlantNode(Node):
         self.clock.publish(t)
 
     def clock_callback(self) -> None:
-        """drive clock: catch up with the node clock."""
-        self.step(self.get_clock().now().nanoseconds)
+        """drive clock: catch up with the node clock, to the latest time on the timer's
+        schedule (as graph.py's driver): stepping to the moment the tick got the CPU would
+        keep the phase of the first, late tick, and the truth of time t would go out up to a
+        step after t (5.2 ms median measured with the stack as processes)."""
+        now = self.get_clock().now().nanoseconds
+        if self._anchor_ns is None or now < self._anchor_ns:
+            until = self._clock_timer.time_until_next_call()
+            self._anchor_ns = now if until is None else min(now, now + until - self.dt_ns)
+        self.step(self._anchor_ns + (now - self._anchor_ns) // self.dt_ns * self.dt_ns)
 
     # -- truth ------------------------------------------------------------------------------
     def _accelerations(self) -> tuple[np.ndarray, np.ndarray]:
