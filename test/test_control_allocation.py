@@ -228,3 +228,29 @@ def test_thrust_bounds_are_inflow_thrust_of_each_jet_bit_for_bit(name):
             for got, F0 in ((hi[i], F_hi), (lo[i], F_lo)):
                 want = np.float64(thr.inflow_thrust(F0, u[i], rho, area))
                 assert got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet', 'remus100'])
+def test_float_path_is_the_array_path(name):
+    # JetAllocator.allocate (floats: inflow, bounds, Allocator.allocate_floats) against the
+    # same steps on arrays, inside the box and saturated, to 1e-12
+    ja = JetAllocator(load_vehicle(name))
+    ref = Allocator(ja.B, ja.allocator.weights, eps=1e-9)
+    rng = np.random.default_rng(5)
+    n_free = 0
+    for k in range(1500):
+        scale = 0.02 if k % 2 else 2.0
+        tau = rng.normal(0.0, scale, 6)
+        nu_r = rng.normal(0.0, 0.5, 6) if k % 3 else None
+        duty, a = ja.allocate(tau, nu_r)
+        u_in = ja.inflow(nu_r)
+        lo, hi = ja.thrust_bounds(u_in)
+        b = ref.allocate(tau, lo, hi)
+        np.testing.assert_allclose(a.thrust, b.thrust, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.wrench, b.wrench, rtol=1e-12, atol=1e-12)
+        assert a.saturated.tolist() == b.saturated.tolist()
+        T = np.where(np.abs(b.thrust) < ja.thrust_floor, 0.0, b.thrust)
+        want = np.clip(ja.thrusters.duty_for_thrust(T, u_in), -1.0, 1.0)
+        np.testing.assert_allclose(duty, want, rtol=1e-12, atol=1e-12)
+        n_free += a.iterations == 0
+    assert 100 < n_free < 1400          # both paths were taken

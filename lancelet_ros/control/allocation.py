@@ -120,6 +120,10 @@ class Allocator:
         A = np.vstack([WB, np.sqrt(self.eps) * np.eye(self.n)])
         self._P = np.linalg.pinv(A)[:, :len(self.dofs)] * w[self.dofs]   # T = P tau_c
         self._x: np.ndarray | None = None
+        # the same matrices as float lists for `allocate_floats`
+        self._dofs_l = self.dofs.tolist()
+        self._P_l = self._P.tolist()
+        self._B_l = B.tolist()
 
     @property
     def dof_names(self) -> list[str]:
@@ -155,6 +159,27 @@ class Allocator:
         x = np.clip(x, lo, hi)              # exact bounds whatever the rounding
         self._x = x
         return Allocation(thrust=x, wrench=self.B @ x, saturated=state != 0, iterations=it)
+
+    def allocate_floats(self, tau: list[float], lower: list[float], upper: list[float]
+                        ) -> Allocation:
+        """`allocate` for float lists (the control loop's per-step path): inside the box the
+        unconstrained optimum and its wrench in plain floats, the same sums as the matrix
+        products to rounding (tested to 1e-12); a saturated request goes to `allocate`."""
+        isfinite = math.isfinite
+        if len(tau) != 6 or len(lower) != self.n or len(upper) != self.n or not (
+                all(map(isfinite, tau)) and all(map(isfinite, lower))
+                and all(map(isfinite, upper))) or any(a > b for a, b in zip(lower, upper)):
+            return self.allocate(np.asarray(tau, dtype=float), np.asarray(lower, dtype=float),
+                                 np.asarray(upper, dtype=float))      # raises, naming it
+        t = [tau[d] for d in self._dofs_l]
+        x = [sum(p * v for p, v in zip(row, t)) for row in self._P_l]
+        if all(lo <= xi <= hi for lo, xi, hi in zip(lower, x, upper)):
+            self._x = None
+            return Allocation(thrust=np.array(x),
+                              wrench=np.array([sum(b * xi for b, xi in zip(row, x))
+                                               for row in self._B_l]),
+                              saturated=np.zeros(self.n, bool), iterations=0)
+        return self.allocate(np.array(tau), np.array(lower), np.array(upper))
 
     def reset(self) -> None:
         """Forget the warm start (after a stop)."""
@@ -198,6 +223,7 @@ class JetAllocator:
         self._F0_rev = np.array([thr.static_thrust(t, -1.0, V) for t in ts])
         self._G = np.array([np.concatenate([t.direction, np.cross(t.position, t.direction)])
                             for t in ts]).reshape(self.n, 6)
+        self._G_l = self._G.tolist()
         # thrust_bounds' constants per jet: the jet speed V_j of the static thrust at full
         # forward and reverse duty and the factor sign rho A V_j of T = sign rho A V_j (V_j - u)
         self._bounds = []
@@ -248,22 +274,32 @@ class JetAllocator:
         """(lower, upper) reachable thrust (n,), N: full reverse and full forward duty at the
         axial inflow u_in (m/s), by the thruster law's momentum correction."""
         u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,)).tolist()
+        lo, hi = self._bounds_floats(u_in)
+        return np.array(lo), np.array(hi)
+
+    def _bounds_floats(self, u_in: list[float]) -> tuple[list[float], list[float]]:
         lo, hi = [], []
         # thrusters.inflow_thrust of the full-duty static thrusts, its constants precomputed
         # (the thruster's own inflow law, jet momentum or propeller K_T(J), as an area)
         for u_i, bounds in zip(u_in, self._bounds):
             for out, (sign, k, Vj) in zip((hi, lo), bounds):
                 out.append(0.0 if sign == 0.0 else k * max(Vj - max(sign * u_i, 0.0), 0.0))
-        return np.array(lo), np.array(hi)
+        return lo, hi
 
     def allocate(self, tau: np.ndarray, nu_r: np.ndarray | None = None
                  ) -> tuple[np.ndarray, Allocation]:
         """(duty (n,) in [-1, 1], the allocation) for the desired wrench tau (6,)."""
-        u_in = self.inflow(nu_r)
-        lo, hi = self.thrust_bounds(u_in)
-        a = self.allocator.allocate(tau, lo, hi)
+        # in floats (a control step's path): the inflow G nu_r, the bounds, the allocation
+        if nu_r is None:
+            u_in = [0.0] * self.n
+        else:
+            nu = [float(v) for v in nu_r]
+            u_in = [sum(g * v for g, v in zip(row, nu)) for row in self._G_l]
+        lo, hi = self._bounds_floats(u_in)
+        a = self.allocator.allocate_floats([float(v) for v in tau], lo, hi)
         # a rounding residue (1e-14 N) is no request: it must not lift the duty to the deadband
-        T = np.where(np.abs(a.thrust) < self.thrust_floor, 0.0, a.thrust)
+        floor = self.thrust_floor
+        T = [0.0 if abs(v) < floor else v for v in a.thrust.tolist()]
         duty = self.thrusters.duty_for_thrust(T, u_in)
         return np.clip(duty, -1.0, 1.0), a
 

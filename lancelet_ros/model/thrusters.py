@@ -133,8 +133,10 @@ class ThrusterSet:
         Saturates at +-1 when T is beyond reach; T = 0 gives duty 0. Within a flat part of the
         curve the smallest duty is returned.
         """
-        T = np.broadcast_to(np.asarray(T, dtype=float), (self.n,)).tolist()
-        u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,)).tolist()
+        if not (type(T) is list and len(T) == self.n):
+            T = np.broadcast_to(np.asarray(T, dtype=float), (self.n,)).tolist()
+        if not (type(u_in) is list and len(u_in) == self.n):
+            u_in = np.broadcast_to(np.asarray(u_in, dtype=float), (self.n,)).tolist()
         if not all(map(math.isfinite, T)) or not all(map(math.isfinite, u_in)):
             raise ValueError(f'thrust and inflow must be finite, got {T}, {u_in}')
         out = [0.0] * self.n
