@@ -55,7 +55,8 @@ Figures that mean the same on any machine are ratios measured in the same run:
   a step with the previous step's duties is ambiguous and left out). Both include one
   delivery to the probe more than one_process's in-process hooks (~0.1 ms each on an idle
   machine). `stack_cpus`: the CPU the stack's processes used; `other_processes_cpus` here
-  excludes them. `--no-processes` skips it.
+  excludes them. `without_recorder`: the same without the recorder's process.
+  `--no-processes` skips it.
 - load: wall-clock figures depend on what else the machine runs. Each phase carries
   `load_average` (os.getloadavg at its end: 1, 5, 15 min) and `other_processes_cpus`: the CPUs'
   worth of time the rest of the machine used during it (/proc/stat busy time minus this
@@ -537,7 +538,7 @@ def _shutdown_bus(bus) -> None:
 
 
 def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = None,
-                  warmup: float = 5.0) -> dict:
+                  warmup: float = 5.0, record: bool = True) -> dict:
     """The stack as `lancelet launch --realtime --record` starts it (one process per node,
     CAN over python-can-remote's server on 127.0.0.1), watched from this process: a probe
     node takes motor/duty and control/wrench (stamped with the estimate's IMU stamp), a CAN
@@ -567,7 +568,8 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
     from lancelet_ros.nodes.stack import truth_rate_for
 
     settings = Settings(vehicle=vehicle, mission='default', realtime=True,
-                        can=CanChoice('remote', serve=True), record=os.path.join(tmp, 'pp.mcap'),
+                        can=CanChoice('remote', serve=True),
+                        record=os.path.join(tmp, 'pp.mcap') if record else None,
                         truth_rate=truth_rate_for(vehicle), domain_id=domain)
     protocol = Protocol()
     duties: list[tuple[int, tuple[float, ...]]] = []
@@ -650,9 +652,9 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
             'unmatched_steps': len(steps) - ambiguous - int(lat.size),
             'realtime_wall_s': round(wall, 2), 'processes': len(pids),
             'stack_cpus': round(stack_cpus, 2), **machine,
-            'method': 'lancelet launch --realtime --record (CAN: python-can-remote server); '
-                      'arrivals at a probe process: motor/duty for jitter, MOTOR_COMMAND '
-                      'frames on the CAN server for latency'}
+            'method': f'lancelet launch --realtime{" --record" if record else ""} (CAN: '
+                      'python-can-remote server); arrivals at a probe process: motor/duty for '
+                      'jitter, MOTOR_COMMAND frames on the CAN server for latency'}
 
 
 def postprocess_run(vehicle: str, tmp: str, domain: int | None = None) -> dict:
@@ -749,8 +751,13 @@ def run(args) -> dict:
             'jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms', 'overruns',
             'load_average', 'other_processes_cpus')}
         if not args.no_processes:
-            out['per_node_processes'] = processes_run(args.vehicle, args.realtime_seconds,
-                                                      tmp, domain=domain)
+            per = processes_run(args.vehicle, args.realtime_seconds, tmp, domain=domain)
+            bare = processes_run(args.vehicle, args.realtime_seconds, tmp, domain=domain,
+                                 record=False)
+            per['without_recorder'] = {k: bare[k] for k in (
+                'jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms',
+                'stack_cpus', 'load_average', 'other_processes_cpus')}
+            out['per_node_processes'] = per
     out['cpu_count'] = os.cpu_count()
     out['load_average'] = [round(x, 2) for x in os.getloadavg()]
     out['load_average_1min'] = out['load_average'][0]
