@@ -6,9 +6,10 @@
    process (its imports excluded, the section files read); `compose_seconds`: the best of
    `--repeats` more (the library read again each time), geometry only; the same with the
    report's reference file (`compose_reference_seconds`, cold included in the first).
-   `cli_seconds`: `lancelet model compose --sections ... --out` as a user runs it, wall time
-   of the whole command (Python start and the `lancelet` parser's imports included). Target:
-   under 1 s.
+   `cli_seconds`: `lancelet model compose --sections ... --out` as a user runs it, in a
+   subprocess: wall time of the whole command (Python start and the `lancelet` parser's imports
+   included), the best of `--repeats` runs (each in `cli_runs_seconds`); `cli_cpu_seconds`: its
+   user + sys CPU time, which other work on the machine does not inflate. Target: under 1 s.
 2. `report_seconds`: `lancelet model compose --report` in this process: four configurations,
    their synthetic trials (plant, sensors, attitude filter), five identifications, the open-
    loop replays and the figures. Target: under 300 s on two cores. Its summary: the largest
@@ -19,6 +20,7 @@ Wall-clock figures: other work on the machine slows them (`load_average_1min`).
 from __future__ import annotations
 
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -46,6 +48,16 @@ def _fresh_compose(sections: str, reference: str | None) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def _command(argv: list[str]) -> tuple[float, float]:
+    """Wall and CPU (user + sys) seconds of one run of a command in a subprocess."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def run(args) -> dict:
     from lancelet_ros.cli.compose_report import relative_errors, run_report
     from lancelet_ros.modular.compose import compose
@@ -62,10 +74,11 @@ def run(args) -> dict:
     out['compose_seconds'] = best
     lancelet = os.path.join(os.path.dirname(sys.executable), 'lancelet')
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        subprocess.run([lancelet, 'model', 'compose', '--sections', args.sections, '--out',
-                        os.path.join(tmp, 'v.yaml')], check=True, capture_output=True)
-        out['cli_seconds'] = time.perf_counter() - t0
+        argv = [lancelet, 'model', 'compose', '--sections', args.sections, '--out',
+                os.path.join(tmp, 'v.yaml')]
+        runs = [_command(argv) for _ in range(max(1, args.repeats))]
+        out['cli_runs_seconds'] = [wall for wall, _cpu in runs]
+        out['cli_seconds'], out['cli_cpu_seconds'] = min(runs)
         if not args.no_report:
             t0 = time.perf_counter()
             rep = run_report(os.path.join(tmp, 'report'))

@@ -18,7 +18,9 @@ import os
 import sys
 import time
 
-from lancelet_ros.ident.replay import DEFAULT_SEGMENT
+# s: ident.replay.DEFAULT_SEGMENT, repeated here because importing that module compiles the
+# numba kernels, and building the `lancelet` parser must not (test_cli_imports checks the two)
+DEFAULT_SEGMENT = 2.0
 
 
 def add_arguments(parser):

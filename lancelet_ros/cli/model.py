@@ -12,15 +12,9 @@ import json
 import os
 
 from lancelet_ros.errors import CommandError
-from lancelet_ros.model.added_mass import added_mass
-from lancelet_ros.model.derivatives import (
-    KEYS,
-    PRESTERO_REMUS100,
-    UNITS,
-    derivative_table,
-)
-from lancelet_ros.model.hydrodynamics import water_model
-from lancelet_ros.model.params import load_vehicle
+
+# the model code (numba kernels, scipy) is imported by the functions that use it, so that
+# building the `lancelet` parser stays cheap
 
 # sub-subcommand -> (function adding its arguments, function running it); `compose` joins here
 ACTIONS: dict = {}
@@ -41,6 +35,10 @@ def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
     the model would have without that entry, the other overrides applied); for a lumped vehicle
     'added_mass_correction' and 'empirical' are None and 'lumped' holds its section.
     """
+    from lancelet_ros.model.added_mass import added_mass
+    from lancelet_ros.model.derivatives import derivative_table
+    from lancelet_ros.model.hydrodynamics import water_model
+    from lancelet_ros.model.params import load_vehicle
     params = load_vehicle(vehicle)
     if speed is not None and not speed > 0:
         raise CommandError(f'--speed must be > 0 m/s, got {speed}')
@@ -80,6 +78,7 @@ def coefficients_table(vehicle: str, speed: float | None = None) -> dict:
 
 
 def _print_table(doc: dict) -> None:
+    from lancelet_ros.model.derivatives import KEYS, PRESTERO_REMUS100, UNITS
     remus = doc['vehicle'].startswith('remus')
     over = doc['overridden']
     source = 'hull geometry' if doc['kind'] == 'hull' else 'lumped section'
