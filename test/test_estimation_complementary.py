@@ -416,3 +416,22 @@ def test_no_bias_is_learnt_from_a_fast_spin(vehicle):
         drift.append(np.max(np.abs(f.bias_history[-1] - f.bias_history[rest - 1])))
     assert drift[0] < 1e-4, drift
     assert drift[1] > 2e-3, drift               # learning on through the spin stores the scale
+
+
+def test_float_update_is_update_bit_for_bit():
+    # update_floats (the node's path: tuples in, floats out) and update (arrays) on the same
+    # samples, aided and not, with and without a magnetometer sample: the same state
+    rng = np.random.default_rng(11)
+    a, b = ComplementaryFilter(), ComplementaryFilter()
+    for k in range(600):
+        g = rng.normal(0.0, 0.05, 3)
+        acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.05, 3)
+        mag = None if k % 3 else np.array([0.0, 2e-5, -4e-5]) + rng.normal(0.0, 1e-7, 3)
+        aid = (0.4, 0.01, 0.05) if k % 2 else (None, None, None)
+        dt = 0.0 if k == 0 else 0.01
+        qa = a.update(g, acc, mag, dt, *aid)
+        qb = b.update_floats(tuple(g.tolist()), tuple(acc.tolist()),
+                             None if mag is None else tuple(mag.tolist()), dt, *aid)
+        assert qa.tolist() == list(qb) and a.bias.tolist() == list(b.bias_floats)
+    with pytest.raises(ValueError, match='3 values'):
+        b.update_floats((0.0, 0.0), (0.0, 0.0, 9.81), None, 0.01)

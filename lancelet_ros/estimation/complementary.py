@@ -531,13 +531,32 @@ class ComplementaryFilter:
         for name, v in (('gyro', g), ('accel', a), ('mag', m)):
             if v.shape != (3,):
                 raise ValueError(f'{name} must have shape (3,), got {v.shape}')
+        self.update_floats(g.tolist(), a.tolist(), m.tolist(), dt, speed, depth_rate,
+                           surge_accel)
+        return self.q
+
+    def update_floats(self, gyro: tuple, accel: tuple, mag: tuple | None, dt: float,
+                      speed: float | None = None, depth_rate: float | None = None,
+                      surge_accel: float | None = None) -> tuple[float, float, float, float]:
+        """`update` for three floats each (a node's per-sample path: no arrays) -> q (w, x, y,
+        z) as floats; `bias_floats` is the bias after it."""
+        if len(gyro) != 3 or len(accel) != 3 or (mag is not None and len(mag) != 3):
+            raise ValueError(f'gyro, accel and mag must have 3 values each, got {gyro!r}, '
+                             f'{accel!r}, {mag!r}')
+        mx, my, mz = (math.nan,) * 3 if mag is None else mag
         u = self._aid(speed, MAX_AIDING_SPEED)
         w = self._aid(depth_rate, MAX_AIDING_SPEED)
         ud = self._aid(surge_accel, MAX_AIDING_ACCEL)
         step = _step_jit if self._use_jit else _step
-        self._s = step(self._s, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2],
-                       float(dt), u, w, ud, tuple(self._p))
-        return self.q
+        s = self._s = step(self._s, float(gyro[0]), float(gyro[1]), float(gyro[2]),
+                           float(accel[0]), float(accel[1]), float(accel[2]), float(mx),
+                           float(my), float(mz), float(dt), u, w, ud, tuple(self._p))
+        return s[0], s[1], s[2], s[3]
+
+    @property
+    def bias_floats(self) -> tuple[float, float, float]:
+        """The gyro bias estimate (rad/s) as floats."""
+        return self._s[4], self._s[5], self._s[6]
 
     def update_batch(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None,
                      dt: float | np.ndarray, speed: np.ndarray | None = None,

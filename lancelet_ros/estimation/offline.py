@@ -101,12 +101,12 @@ def aided_attitude(params: VehicleParams, t: np.ndarray, gyro: np.ndarray, accel
                 u, ud = u_s, ud_s
             surge_s += time.perf_counter() - t0
         if not f.initialised:
-            q_out[i] = f.update(g[i], a[i], mag_i, 0.0)
+            q_out[i] = f.update_floats(g[i], a[i], mag_i, 0.0)
         else:
             aid['speed'][i], aid['depth_rate'][i], aid['surge_accel'][i] = u, w, ud
             # None, not NaN, for what is not known (a NaN counts as a rejected value)
-            q_out[i] = f.update(g[i], a[i], mag_i, dts[i], None if isnan(u) else u,
-                                None if isnan(w) else w, None if isnan(ud) else ud)
+            q_out[i] = f.update_floats(g[i], a[i], mag_i, dts[i], None if isnan(u) else u,
+                                       None if isnan(w) else w, None if isnan(ud) else ud)
     aid['surge_us'] = surge_s / max(n, 1) * 1e6
     return q_out, aid
 

@@ -72,10 +72,7 @@ from lancelet_ros.estimation.depth import DepthFilter, PitotSpeed
 from lancelet_ros.estimation.surge import SurgeModel
 from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
-from lancelet_ros.nodes.conversions import (
-    ns_from_stamp,
-    vector3_from_msg,
-)
+from lancelet_ros.nodes.conversions import ns_from_stamp
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
@@ -289,7 +286,7 @@ class EstimatorNode(Node):
 
         self.last_ns = {t: None for t in _INPUTS}      # stamp of the last usable sample
         self._imu_first_ns: int | None = None
-        self._mag: np.ndarray | None = None
+        self._mag: tuple | None = None                # the latest magnetometer sample
         self._static: dict[int, float] = {}
         self._pitot: dict[int, float] = {}
         self._depth_ns = self._speed_ns = None           # stamps of the current depth, speed
@@ -350,7 +347,7 @@ class EstimatorNode(Node):
             if mag is None and self.has_mag and \
                     (t_ns - self._imu_first_ns) * 1e-9 < self.p['mag_timeout']:
                 return
-            q = f.update(gyro, accel, mag, 0.0)
+            q = f.update_floats(gyro, accel, mag, 0.0)
         else:
             if t_ns <= last:
                 self.diag.count('imu_out_of_order')
@@ -359,15 +356,15 @@ class EstimatorNode(Node):
             if dt > self.p['imu_timeout']:
                 self.diag.count('imu_gaps')
             if self.surge is None:
-                q = f.update(gyro, accel, mag, dt)
+                q = f.update_floats(gyro, accel, mag, dt)
             else:
-                q = f.update(gyro, accel, mag, dt, *self._aiding(t_ns, dt))
+                q = f.update_floats(gyro, accel, mag, dt, *self._aiding(t_ns, dt))
             if f.accel_rejected:
                 self.accel_rejected_samples += 1
         self.last_ns['imu/data_raw'] = t_ns
         self.rates['imu/data_raw'].tick()
-        bx, by, bz = f.bias.tolist()
-        self._publish(msg, t_ns, q.tolist(), (gyro[0] - bx, gyro[1] - by, gyro[2] - bz))
+        bx, by, bz = f.bias_floats
+        self._publish(msg, t_ns, q, (gyro[0] - bx, gyro[1] - by, gyro[2] - bz))
 
     def _aiding(self, t_ns: int, dt: float) -> tuple:
         """(speed, depth_rate, surge_accel) for the IMU sample at t_ns, dt after the last one
@@ -401,15 +398,17 @@ class EstimatorNode(Node):
         last = self.last_ns['imu/data_raw']
         self._duty_ns = _DUTY_FROM_NEXT_IMU if last is None else last
 
-    def _mag_for(self, t_ns: int) -> np.ndarray | None:
+    def _mag_for(self, t_ns: int) -> tuple | None:
         m_ns = self.last_ns['imu/mag']
         if m_ns is None or abs(t_ns - m_ns) * 1e-9 > self.p['mag_timeout']:
             return None
         return self._mag
 
     def mag_callback(self, msg: MagneticField) -> None:
-        m = vector3_from_msg(msg.magnetic_field)
-        if not (np.all(np.isfinite(m)) and np.any(m)):
+        v = msg.magnetic_field
+        m = (v.x, v.y, v.z)
+        isfinite = math.isfinite
+        if not (isfinite(m[0]) and isfinite(m[1]) and isfinite(m[2]) and any(m)):
             self.diag.count('mag_nonfinite')
             return
         self._mag = m
@@ -495,7 +494,7 @@ class EstimatorNode(Node):
         oc[8] = pc[35] = yaw
         self._cov_stddevs = (tilt_std, yaw_std)
 
-    def _publish(self, raw: Imu, t_ns: int, q: list[float], omega: tuple) -> None:
+    def _publish(self, raw: Imu, t_ns: int, q: tuple, omega: tuple) -> None:
         """imu/data and estimate/odom for the IMU sample `raw`: q [w, x, y, z] and the
         bias-corrected rates omega (rad/s), floats."""
         p = self.p
