@@ -325,3 +325,30 @@ def test_frame_checksum_through_the_id_table_is_the_crc_of_id_and_payload():
         payload = rng.randbytes(rng.randrange(8))
         assert frame_checksum(aid, payload) == crc8_sae_j1850(
             bytes(((aid >> 8) & 0x07, aid & 0xFF)) + payload)
+
+
+def test_frames_copy_like_messages():
+    # the protocol's frames (CanFrame) deep-copy as python-can's Message does (its virtual bus
+    # copies each frame for every receiver): equal fields, data of its own
+    import copy
+
+    import can
+
+    from lancelet_ros.canbus.protocol import CanFrame
+    f = CanFrame(arbitration_id=0x101, is_extended_id=False, data=bytearray(b'\x01\x02\x03'),
+                 dlc=3, channel='vc', timestamp=1.5)
+    c, ref = copy.deepcopy(f), copy.deepcopy(can.Message(
+        arbitration_id=0x101, is_extended_id=False, data=bytearray(b'\x01\x02\x03'), dlc=3,
+        channel='vc', timestamp=1.5))
+    assert type(c) is CanFrame and c.equals(ref) and c.channel == 'vc'
+    c.data[0] = 9
+    assert f.data[0] == 1
+    a = can.Bus(interface='virtual', channel='copy-test')
+    b = can.Bus(interface='virtual', channel='copy-test')
+    try:
+        a.send(f)
+        got = b.recv(1.0)
+        assert got.arbitration_id == 0x101 and bytes(got.data) == b'\x01\x02\x03'
+    finally:
+        a.shutdown()
+        b.shutdown()

@@ -7,6 +7,7 @@ offending value. Stateless apart from the `RollingCounter` / `CounterCheck` help
 """
 from __future__ import annotations
 
+import copy
 import enum
 import math
 from collections.abc import Sequence
@@ -171,6 +172,27 @@ def _crc8_of_id(arbitration_id: int) -> int:
 
 
 _CRC8_OF_ID = tuple(_crc8_of_id(i) for i in range(0x800))
+
+
+
+class CanFrame(can.Message):
+    """A can.Message whose deep copy is a plain field copy. python-can's virtual bus
+    deep-copies every frame for each receiver, and Message.__deepcopy__ goes through
+    copy.deepcopy for the channel and the data; this one copies the same fields and bytes."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict | None) -> CanFrame:
+        channel = self.channel
+        if channel is not None and not isinstance(channel, (str, int)):
+            channel = copy.deepcopy(channel, memo)
+        return CanFrame(timestamp=self.timestamp, arbitration_id=self.arbitration_id,
+                        is_extended_id=self.is_extended_id,
+                        is_remote_frame=self.is_remote_frame,
+                        is_error_frame=self.is_error_frame, channel=channel, dlc=self.dlc,
+                        data=bytearray(self.data), is_fd=self.is_fd, is_rx=self.is_rx,
+                        bitrate_switch=self.bitrate_switch,
+                        error_state_indicator=self.error_state_indicator)
 
 
 def frame_checksum(arbitration_id: int, payload: bytes) -> int:
@@ -501,8 +523,8 @@ class Protocol:
         signals['Checksum'] = 0
         data = self._codecs[m.frame_id].encode(signals)
         data[-1] = frame_checksum(m.frame_id, bytes(data[:-1]))
-        return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data,
-                           dlc=len(data))
+        return CanFrame(arbitration_id=m.frame_id, is_extended_id=False, data=data,
+                        dlc=len(data))
 
     def check_duties(self, duties: Sequence[float]) -> tuple[float, ...]:
         """Validated duties, 1..4 jets, each finite in [-1, 1]; ValueError names the jet."""
