@@ -31,9 +31,11 @@ def test_clean_trials_set_a_none_gap_and_ranges_that_hold_the_neutral_values(tmp
     _, info = calibrate(vehicle_path('lancelet_4jet'), paths, None, 1, progress=lambda _: None)
     assert info['checked_on'] == 3 and info['none_gap'] > 0
     ranges = info['effect_ranges']
-    # a correct model on clean trials: the buoyancy fits stay within a few hundredths of a
-    # newton of zero (the hull's net buoyancy is 0.16 N), so a 0.2 N offset is outside
-    lo, hi = ranges['buoyancy_offset']['force']
+    # a correct model on clean trials: a range comes only from a candidate significant on a
+    # normal trial, and then holds values next to neutral (a buoyancy within a few
+    # hundredths of a newton of zero: the hull's net buoyancy is 0.16 N), so a 0.2 N offset
+    # stays outside; an effect no clean trial finds significant has no range at all
+    lo, hi = ranges.get('buoyancy_offset', {}).get('force', (0.0, 0.0))
     assert -0.05 < lo <= hi < 0.05
     assert not lo <= -0.2 <= hi
     opt = options_from(info)

@@ -5,7 +5,7 @@ import os
 import pytest
 
 from lancelet_ros.gap.effects import KINDS
-from lancelet_ros.gap.withheld import OUTSIDE, Case, draw_cases, score, write_case
+from lancelet_ros.gap.withheld import OUTSIDE, Case, draw_cases, score, shown, write_case
 
 
 def test_the_same_seed_draws_the_same_cases_of_every_kind():
@@ -29,6 +29,16 @@ def test_a_case_file_holds_the_trial_and_nothing_of_its_label(tmp_path):
     with open(path) as f:
         text = f.read()
     assert 'buoyancy' not in text and '-0.2' not in text.splitlines()[0]
+
+
+def test_a_thrust_loss_on_a_thruster_the_manoeuvre_never_runs_is_scored_as_none(tmp_path):
+    # a turn in place drives the side jets (jet2, jet4) only: a lost top jet cannot show
+    idle = Case(0, 'turn_in_place', 'thrust_loss', 'jet1', {'fraction': 0.5}, seed=1)
+    running = Case(1, 'turn_in_place', 'thrust_loss', 'jet2', {'fraction': 0.5}, seed=1)
+    a = shown(idle, write_case(idle, str(tmp_path / 'a')))
+    b = shown(running, write_case(running, str(tmp_path / 'b')))
+    assert (a.expected, a.target, a.params) == ('none', None, {})
+    assert b == running
 
 
 def test_scores_count_right_verdicts_confusions_and_false_alarms():

@@ -12,8 +12,9 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
    latency of a channel; the highest but one of n) its `sensor_limits` entry, the size a
    fault must exceed, and the range each plant effect's fitted numbers span (widened by half
-   of it on each side, `effect_range`) its `effect_ranges` entry: a fault is an effect fitted
-   outside the range normal trials give it. So the reference trials' own spread (noise, trial-to-trial changes
+   of it on each side, `effect_range`) its `effect_ranges` entry, over the trials where the
+   effect was significant: a fault is an effect fitted outside the range normal trials give
+   it (an effect no normal trial finds significant has no range). So the reference trials' own spread (noise, trial-to-trial changes
    the model does not have) sets what counts as a gap.
 3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
    each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
@@ -114,10 +115,17 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         except ValueError:
             continue
         gaps.append(entry['verdict']['gap_before'])
-        scores = [c['score'] for c in entry['candidates'] if c['check'] == 'replay']
+        # the margin a candidate that could be a verdict (it closes min_shrink of the gap)
+        # reaches on a normal trial; a significant candidate that closes next to nothing
+        # (a real but negligible discrepancy) is no false alarm and sets no threshold
+        scores = [c['score'] for c in entry['candidates'] if c['check'] == 'replay'
+                  and c['shrink'] >= opt.min_shrink]
         margins.append(max(0.0, -min(scores)) if scores else 0.0)
         for c in entry['candidates']:
-            if c['check'] == 'replay' and 'also' not in c:
+            # a plant candidate's numbers count only where it was significant on a normal
+            # trial (where it could be a false alarm); an unidentified one's wander freely
+            if c['check'] == 'replay' and 'also' not in c \
+                    and c['score'] < -DiagnoseOptions.significance:
                 key = f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
                 for f, v in c['params'].items():
                     plants.setdefault(key, {}).setdefault(f, []).append(float(v))

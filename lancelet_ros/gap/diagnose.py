@@ -77,8 +77,10 @@ class DiagnoseOptions:
     block: float = 4.0
     held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
     segment_length: float | None = None  # s, replay segment; None: the block
-    held_segment: float | None = None    # s, held-out replay segment; None: segment_length
-    prior_noise: float | None = 1.0      # held-out initial states within this many noises
+    # s, the held-out replay segment: its initial states are all that is fitted there, and
+    # over a shorter segment than the fit's the unstable hull's state fit converges for
+    # every model (over 4 s it lands in local optima that differ between models)
+    held_segment: float = 2.0
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
     pairs: int = 2                       # best single candidates combined in pairs
@@ -200,37 +202,44 @@ def _scales(trials: Sequence[Trial], keep: Sequence[str] | None
 
 
 def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> tuple:
-    """(overall gap, {channel: NRMS}) of the residual e (flat, rep's layout) over the gap's
-    channels: a channel's NRMS is the RMS of its model error, the residual with the
-    channel's white noise taken out in quadrature (a perfect model scores 0, not the
-    noise), over its scale. The overall gap weights each channel by `weights` (default: its
-    own share of the squared NRMS, so the channels where the gap is count, not those that
-    stay within their noise either way); pass the nominal model's weights to compare a
-    candidate with it."""
-    per = {}
+    """(overall gap, {channel: NRMS}, overall raw NRMS) of the residual e (flat, rep's
+    layout) over the gap's channels: a channel's NRMS is the RMS of its model error, the
+    residual with the channel's white noise taken out in quadrature (a perfect model scores
+    0, not the noise), over its scale; the raw one keeps the noise in (the likelihood the
+    score compares). The overall figures weight each channel by `weights` (default: its own
+    share of the squared NRMS, so the channels where the gap is count, not those that stay
+    within their noise either way); pass the nominal model's weights to compare a candidate
+    with it."""
+    per, raw = {}, {}
     for c in ctx['channels']:
         if c in rep.slices:
             v = e[rep.slices[c]]
-            ms = float(np.mean(v * v)) - ctx['noise'][c] ** 2
-            per[c] = math.sqrt(max(ms, 0.0)) / ctx['scale'][c]
+            ms = float(np.mean(v * v))
+            raw[c] = ms / ctx['scale'][c] ** 2
+            per[c] = math.sqrt(max(ms - ctx['noise'][c] ** 2, 0.0)) / ctx['scale'][c]
     if not per:
-        return 0.0, per
+        return 0.0, per, 0.0
     w = weights if weights is not None else gap_weights(per)
-    return math.sqrt(sum(w.get(c, 0.0) * v * v for c, v in per.items())), per
+    return (math.sqrt(sum(w.get(c, 0.0) * v * v for c, v in per.items())), per,
+            math.sqrt(sum(w.get(c, 0.0) * v for c, v in raw.items())))
 
 
-def _state_prior(rep: Replay, noise: dict, opt: DiagnoseOptions) -> np.ndarray | None:
-    """Prior standard deviations of the held-out segments' free initial states about their
-    measured values: a measured state within `prior_noise` times its channel's noise, an
-    unmeasured one (v, w) free (None: every state free)."""
-    if opt.prior_noise is None:
-        return None
-    out = []
-    for k in rep.free_states:
-        n = noise.get(k)
-        out.append(screen.STATE_PRIOR_STD if n is None else
-                   max(opt.prior_noise * n, 1e-3 * SCALE_FLOOR.get(k, 1.0)))
-    return np.array(out)
+def _effective_samples(rep: Replay, e: np.ndarray, channels: Sequence[str]) -> float:
+    """Independent samples in the held-out residual: per channel N (1 - rho) / (1 + rho),
+    rho its lag-one autocorrelation within segments (an AR(1) residual's effective sample
+    size: white noise counts every sample, a smooth model error few)."""
+    n = 0.0
+    for c in channels:
+        if c not in rep.slices:
+            continue
+        v = e[rep.slices[c]]
+        g = rep.index[c][0]
+        same = g[1:] == g[:-1]
+        a, b = v[:-1][same], v[1:][same]
+        den = math.sqrt(float(np.sum(a * a) * np.sum(b * b)))
+        rho = min(max(float(np.sum(a * b)) / den if den > 0 else 0.0, 0.0), 0.999)
+        n += len(v) * (1.0 - rho) / (1.0 + rho)
+    return max(2.0, n)
 
 
 def gap_weights(per: dict[str, float]) -> dict[str, float]:
@@ -241,7 +250,9 @@ def gap_weights(per: dict[str, float]) -> dict[str, float]:
 
 
 def _score(n_eff: float, gap_after: float, gap_before: float, k: int) -> float:
-    """Information criterion of a candidate on the held-out part (0 for the nominal model)."""
+    """Information criterion of a candidate on the held-out part (0 for the nominal model),
+    from the raw (noise kept) gaps: the Gaussian likelihood ratio, which a candidate that
+    only trims the residual to its noise cannot drive to minus infinity."""
     if gap_before <= 0:
         return 0.0
     return n_eff * math.log(max(gap_after, 1e-12) ** 2 / gap_before ** 2) + k * math.log(n_eff)
@@ -355,7 +366,7 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     for i, (_, fit) in enumerate(kept):
         if fit.identified:
             own = screen.LeastSquares(rep, fit.doc, ctx['source'], [], ctx['channels'],
-                                      ctx['scale'], 1.0 / np.sqrt(sf.prior))
+                                      ctx['scale'])
             s = own.start(S=ctx['held_S'], strict=False)
             if s['e'] is not None:
                 own.fit_states(s)
@@ -367,15 +378,13 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     w = ctx['weights']
     out = []
     for i, (fitted, fit) in enumerate(kept):
-        gap_before = min(ctx['gap_before'], _gap(rep, e_nc[i], ctx, w)[0])
-        gap_after, per = math.inf, {}
-        for e in (e_c[i], e_cn[i]):
-            g, p = _gap(rep, e, ctx, w)
-            if g < gap_after:
-                gap_after, per = g, p
+        g_nc, _, raw_nc = _gap(rep, e_nc[i], ctx, w)
+        gap_before, raw_before = min(ctx['gap_before'], g_nc), min(ctx['raw_before'], raw_nc)
+        (gap_after, per, raw_after) = min((_gap(rep, e, ctx, w) for e in (e_c[i], e_cn[i])),
+                                          key=lambda g: g[2])
         out.append({'effects': fitted, 'gap_before': gap_before, 'gap_after': gap_after,
                     'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
-                    'score': _score(ctx['n_eff'], gap_after, gap_before, len(fit.paths)),
+                    'score': _score(ctx['n_eff'], raw_after, raw_before, len(fit.paths)),
                     'k': len(fit.paths), 'check': 'replay', 'per_channel_after': per,
                     'doc': fit.doc, 'train_e': fit.e, 'held_e': e_c[i]})
     return out
@@ -409,20 +418,21 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    vrep = Replay(held, opt.held_segment or segment, FREE_STATES, fit_channels=channels)
-    held_fit = screen.LeastSquares(vrep, base.doc, source, [], channels, scale,
-                                   _state_prior(vrep, noise, opt))
+    vrep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
+    held_fit = screen.LeastSquares(vrep, base.doc, source, [], channels, scale)
     s_held = held_fit.start()
     held_fit.fit_states(s_held)
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
            'held_S': S_held, 'source': source,
-           'nominal': base.vehicle, 'n_eff': max(2.0, vrep.n_seg * len(channels)),
+           'nominal': base.vehicle,
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
-    gap_before, per_before = _gap(vrep, e_held, ctx)
+    gap_before, per_before, _ = _gap(vrep, e_held, ctx)
     ctx['weights'] = gap_weights(per_before)
     ctx['gap_before'] = gap_before
+    ctx['raw_before'] = _gap(vrep, e_held, ctx, ctx['weights'])[2]
+    ctx['n_eff'] = _effective_samples(vrep, e_held, channels)
 
     # 3. which: the plant effects fitted on the training parts from one linearisation
     # (gap.screen), the sensor effects by consistency

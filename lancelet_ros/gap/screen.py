@@ -49,7 +49,7 @@ from lancelet_ros.ident.replay import Replay, Trial, deep_below
 from lancelet_ros.model.params import VehicleFileError, VehicleParams, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError
 
-STATE_ITERATIONS = 6            # Gauss-Newton iterations of the nominal model's states
+STATE_ITERATIONS = 20           # at most, Gauss-Newton iterations of a model's states
 CHORD_ITERATIONS = 8            # chord steps of every candidate (one replay each)
 REFINE = 3                      # best candidates identified (ident.identify) from there
 REFINE_ITERATIONS = 10
@@ -418,6 +418,10 @@ class Screen(LeastSquares):
             J = self.nuisance_sensitivities()
             self.iterate([s], {id(s): J})
             s['done'] = False
+        # the biases stay at this fit for every candidate: a candidate then differs from the
+        # nominal model by its effect alone (refitting them with it would credit the
+        # effect with whatever a better bias fit gains)
+        self.theta0[:n_b] = s['theta']
         self.nominal = s
         cols = list(range(n_b, len(self.names)))
         J, moves = self.parameter_sensitivities(cols, s)
@@ -443,24 +447,29 @@ class Screen(LeastSquares):
             1, sum(s.k1 - s.k0 for s in self.replay.segs))
 
     def candidate(self, paths: Sequence[str]) -> dict | str:
-        """A state dict of a candidate (its effect paths with the biases), starting at the
-        nominal fit; or why it cannot be fitted."""
+        """A state dict of a candidate (its effect paths), starting at the nominal fit; or
+        why it cannot be fitted."""
         cols = [self.names.index(p) for p in paths]
         idle = [self.names[c] for c in cols if not self.moves[c]]
         if idle:
             return f'{", ".join(idle)}: changes none of the fitted channels'
         nom = self.nominal
-        return {'cols': list(range(self.n_b)) + cols,
-                'theta': np.concatenate([nom['theta'], self.theta0[cols]]), 'S': nom['S'],
+        return {'cols': cols, 'theta': self.theta0[cols].copy(), 'S': nom['S'],
                 'e': nom['e'], 'cost': nom['cost'], 'lam': _LAMBDA0, 'done': False}
 
+    def fitted_doc(self, s: dict) -> dict:
+        """The vehicle document at a state dict's parameters (the biases at the nominal
+        fit's)."""
+        theta = self.full(s['cols'], s['theta'])
+        return set_values(self.doc, dict(zip(self.names, (float(v) for v in theta))),
+                          self.source)
+
     def refine(self, s: dict) -> str | None:
-        """Identify a candidate's parameters (with the biases) on the training trials by
-        the step-3 output-error method (ident.identify), from its chord fit; then its
-        states at the estimate. Returns why not, if it cannot be identified."""
+        """Identify a candidate's parameters on the training trials by the step-3
+        output-error method (ident.identify), from its chord fit; then its states at the
+        estimate. Returns why not, if it cannot be identified."""
         names = [self.names[c] for c in s['cols']]
-        start = set_values(self.doc, dict(zip(names, (float(v) for v in s['theta']))),
-                           self.source)
+        start = self.fitted_doc(s)
         try:
             res = identify(start, self.train, names, source=self.source,
                            segment_length=self.segment, channels=self.channels,
@@ -476,16 +485,16 @@ class Screen(LeastSquares):
 
     def result(self, paths: Sequence[str], s: dict) -> Fit:
         """The Fit of a candidate's state dict (ValueError if its vehicle does not load)."""
-        d = set_values(self.doc, {self.names[c]: float(v) for c, v in
-                                  zip(s['cols'], s['theta'])}, self.source)
-        cols = s['cols'][self.n_b:]
-        return Fit(list(paths), self.theta0[cols].copy(), np.asarray(s['theta'][self.n_b:]),
-                   d, vehicle_from_dict(d, self.source), s['cost'], s['S'], s['e'],
+        d = self.fitted_doc(s)
+        k = [i for i, c in enumerate(s['cols']) if c >= self.n_b]
+        cols = [s['cols'][i] for i in k]
+        return Fit(list(paths), self.theta0[cols].copy(), np.asarray(s['theta'])[k], d,
+                   vehicle_from_dict(d, self.source), s['cost'], s['S'], s['e'],
                    s.get('identified', False))
 
     def nominal_fit(self) -> Fit:
         """The nominal model with the trial's sensor biases fitted."""
-        return self.result([], self.nominal)
+        return self.result([], {**self.nominal, 'cols': [], 'theta': np.zeros(0)})
 
 
 def fit_candidates(sc: Screen, candidates: Sequence[list[str]],

@@ -185,6 +185,20 @@ def _write_sim_case(case: Case, folder: str, vehicle: str) -> str:
     return os.path.join(folder, 'trial.mcap')
 
 
+def shown(case: Case, path: str) -> Case:
+    """The case as its log can show it: a thrust loss on a thruster the manoeuvre never
+    runs changes nothing in the log (a turn in place drives the side jets only), so the
+    right verdict on it is `none`; every other case as drawn."""
+    if case.effect != 'thrust_loss' or not path.endswith('.csv'):
+        return case
+    from lancelet_ros.trials.reader import read_trial
+    from lancelet_ros.trials.trial_csv import CMD_PREFIX
+    if np.any(np.asarray(read_trial(path)[CMD_PREFIX + case.target]) != 0.0):
+        return case
+    import dataclasses
+    return dataclasses.replace(case, effect='none', target=None, params={})
+
+
 # ---- scoring ---------------------------------------------------------------------------------
 
 def _label(effect: str, target: str | None) -> str:
@@ -252,9 +266,10 @@ def run_bench(cases: int | Sequence[Case], seed: int = 0, jobs: int = 1,
     try:
         t0 = time.perf_counter()
         paths = []
-        for case in drawn:
+        for i, case in enumerate(drawn):
             paths.append(write_case(case, os.path.join(folder, f'case_{case.index:03d}'),
                                     vehicle))
+            drawn[i] = shown(case, paths[-1])
             if progress:
                 progress(f'made case {case.index + 1} of {len(drawn)} ({case.source})')
         # the normal condition, as a user would bring it: clean trials of each manoeuvre
