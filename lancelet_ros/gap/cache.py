@@ -4,8 +4,9 @@
 
 The key is a SHA-256 of what the calibration depends on: the vehicle file's bytes, the column
 map file's bytes, each reference file's bytes (as a set: order and names do not matter), the
-package version and the source of the calibration function's module (an edited calibration is
-not served stale). The entry is a YAML file `<cache dir>/calibration/<key>.yaml` holding the
+package version, the source of the calibration function's module and that of the diagnosis
+and identification it runs (every module of lancelet_ros.gap and lancelet_ros.ident: an
+edited calibration or diagnosis is not served stale). The entry is a YAML file `<cache dir>/calibration/<key>.yaml` holding the
 calibrated vehicle document and the calibration's info. The cache folder is
 `$LANCELET_CACHE_DIR`, else `$XDG_CACHE_HOME/lancelet_ros`, else `~/.cache/lancelet_ros`.
 """
@@ -64,12 +65,26 @@ def _code_digest(fn: CalibrateFn) -> str:
     return _file_digest(source) if source and os.path.isfile(source) else 'unknown'
 
 
+def _diagnosis_digest() -> str:
+    """Digest of the sources of lancelet_ros.gap and lancelet_ros.ident (what a reference
+    trial's check runs through)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    h = hashlib.sha256()
+    for pkg in ('gap', 'ident'):
+        folder = os.path.join(root, pkg)
+        for name in sorted(os.listdir(folder)):
+            if name.endswith('.py'):
+                h.update(name.encode() + _file_digest(os.path.join(folder, name)).encode())
+    return h.hexdigest()
+
+
 def cache_key(vehicle: str, references: Sequence[str], column_map: str | None,
               fn: CalibrateFn | None = None) -> str:
     """The hex SHA-256 naming a calibration (see the module docstring)."""
     h = hashlib.sha256()
     parts = [f'lancelet_ros {__version__}', f'cache {CACHE_VERSION}',
-             'code ' + _code_digest(_resolve(fn)), 'vehicle ' + _file_digest(vehicle),
+             'code ' + _code_digest(_resolve(fn)), 'diagnosis ' + _diagnosis_digest(),
+             'vehicle ' + _file_digest(vehicle),
              'map ' + (_file_digest(column_map) if column_map else 'none')]
     parts += sorted('reference ' + _file_digest(p) for p in references)
     for part in parts:

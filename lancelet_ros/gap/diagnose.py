@@ -77,10 +77,12 @@ class DiagnoseOptions:
     block: float = 4.0
     held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
     segment_length: float | None = None  # s, replay segment; None: the block
-    # s, the held-out replay segment: its initial states are all that is fitted there, and
-    # over a shorter segment than the fit's the unstable hull's state fit converges for
-    # every model (over 4 s it lands in local optima that differ between models)
-    held_segment: float = 2.0
+    # s, the held-out replay segment: its initial states are all that is fitted there; a
+    # short one absorbs an effect into its starts, so it is the block, its state fit
+    # started from that over `held_start` s (from the measured guess over 4 s the unstable
+    # hull's state fit can land in a local optimum)
+    held_segment: float = 4.0
+    held_start: float = 2.0
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
     pairs: int = 2                       # best single candidates combined in pairs
@@ -222,6 +224,34 @@ def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> 
     w = weights if weights is not None else gap_weights(per)
     return (math.sqrt(sum(w.get(c, 0.0) * v * v for c, v in per.items())), per,
             math.sqrt(sum(w.get(c, 0.0) * v for c, v in raw.items())))
+
+
+def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str,
+                 channels: Sequence[str], scale: dict):
+    """(LeastSquares of the held-out replay, the nominal model's fitted state dict). Over
+    segments longer than `held_start` s the unstable hull's state fit from the measured
+    guess can land in a local optimum: the states are first fitted over `held_start` s
+    segments from the same starts, and those are the longer segments' starting guess."""
+    guess = None
+    if opt.held_segment > opt.held_start:
+        short = screen.LeastSquares(Replay(held, opt.held_start, FREE_STATES,
+                                           fit_channels=channels), doc, source, [], channels,
+                                    scale)
+        s = short.start()
+        short.fit_states(s)
+        starts = {(g.trial, g.k0): i for i, g in enumerate(short.replay.segs)}
+        rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
+        guess = rep.free_guess()
+        for i, g in enumerate(rep.segs):
+            j = starts.get((g.trial, g.k0))
+            if j is not None:
+                guess[i] = s['S'][j]
+    else:
+        rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
+    fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
+    s = fit.start(S=guess)
+    fit.fit_states(s)
+    return fit, s
 
 
 def _effective_samples(rep: Replay, e: np.ndarray, channels: Sequence[str]) -> float:
@@ -418,10 +448,8 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    vrep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
-    held_fit = screen.LeastSquares(vrep, base.doc, source, [], channels, scale)
-    s_held = held_fit.start()
-    held_fit.fit_states(s_held)
+    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale)
+    vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,

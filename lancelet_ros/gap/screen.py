@@ -51,7 +51,7 @@ from lancelet_ros.model.vehicle import SimulationError
 
 STATE_ITERATIONS = 20           # at most, Gauss-Newton iterations of a model's states
 CHORD_ITERATIONS = 8            # chord steps of every candidate (one replay each)
-REFINE = 3                      # best candidates identified (ident.identify) from there
+REFINE = 2                      # best candidates identified (ident.identify) from there
 REFINE_ITERATIONS = 10
 TOL = 1e-4                      # relative cost drop below which an iteration has converged
 _LAMBDA0 = 1e-3
