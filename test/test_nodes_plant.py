@@ -187,6 +187,39 @@ def test_standalone_sim_drive_publishes_clock_and_truth_at_their_rates(channel):
         rclpy.try_shutdown(context=ctx)
 
 
+def test_sim_drive_holds_sim_time_until_its_clock_subscribers_follow(channel):
+    """clock_subscribers: sim time stays at 0 until that many nodes subscribe to /clock, so a
+    node that joins late (DDS discovery takes a second or more between processes) still sees
+    the run from its start."""
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    plant = probe = None
+    try:
+        plant = PlantNode(context=ctx, parameter_overrides=can_params(channel) + [
+            P('drive', 'sim'), P('real_time_factor', 5.0), P('clock_subscribers', 1)])
+        ex.add_node(plant)
+        wall0 = time.monotonic()
+        while time.monotonic() < wall0 + 0.5:
+            ex.spin_once(timeout_sec=0.05)
+        assert plant.steps == 0 and plant.clock.now_ns == 0     # nobody follows yet
+        probe = TruthProbe(context=ctx, parameter_overrides=[P('use_sim_time', True)])
+        ex.add_node(probe)
+        deadline = time.monotonic() + 20.0
+        while not probe.clock and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert probe.clock, 'sim time did not start with its follower there'
+        # the follower's first /clock is from the first steps: it missed nothing
+        assert ns_from_stamp(probe.clock[0].clock) <= 10 * STEP_NS
+    finally:
+        for n in (plant, probe):
+            if n is not None:
+                ex.remove_node(n)
+                n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_board_watchdog_zeroes_the_jets_when_the_main_board_falls_silent(channel):
     with Graph() as g:
         plant = add_to_graph(g, parameter_overrides=can_params(channel))

@@ -138,6 +138,7 @@ class Settings:
 def parameters(proc: Process, s: Settings, can_channel: str) -> list[tuple[str, str]]:
     """(name, value) of `-p name:=value` for `proc` under `s` (values as rcl reads them)."""
     sim = 'false' if s.realtime else 'true'
+    followers = sum('clock' in p.takes for p in s.processes())
     shared = {
         'vehicle': [('vehicle', s.vehicle)],
         'mission': [('mission', s.mission if s.mission else "''")],
@@ -147,8 +148,9 @@ def parameters(proc: Process, s: Settings, can_channel: str) -> list[tuple[str, 
         'truth_rate': [('truth_rate', repr(float(s.truth_rate)))] if s.truth_rate else [],
         'clock': [('use_sim_time', sim)],
         # the plant owns sim time (and publishes /clock), or follows the wall clock
+        # owning it, it holds sim time at 0 until every process on sim time follows /clock
         'plant_clock': [('drive', 'clock'), ('use_sim_time', 'false')] if s.realtime
-        else [('drive', 'sim')],
+        else [('drive', 'sim'), ('clock_subscribers', str(followers))],
     }
     out = [kv for key in proc.takes for kv in shared[key]]
     out += list(s.params.get(proc.name, {}).items())

@@ -28,7 +28,11 @@ Topics (truth, sensor QoS, stamped with the plant time t of the state they descr
 `drive` says who advances the plant:
   sim       this node owns sim time: a wall-clock timer advances it `step` at a time, at
             `real_time_factor` sim seconds per wall second, and publishes /clock (separate
-            processes; the other nodes run with use_sim_time).
+            processes; the other nodes run with use_sim_time). With `clock_subscribers` N
+            sim time stays at 0 until N nodes subscribe to /clock (at most
+            CLOCK_WAIT_TIMEOUT of wall time): a node whose clock starts late would otherwise
+            find a second or more of the run gone by at its first tick (`lancelet launch`
+            sets N to the processes on sim time).
   clock     a timer on the node's clock (wall time, or someone else's /clock) steps the plant
             up to the clock's time.
   external  nothing here: the owner calls `step(t_ns)`; `add_to_graph` does this for the
@@ -73,6 +77,7 @@ ACCEL_TOPIC = 'truth/accel'
 WATER_TOPIC = 'truth/water_velocity'
 JETS_TOPIC = 'truth/jets'
 DRIVES = ('sim', 'clock', 'external')
+CLOCK_WAIT_TIMEOUT = 30.0     # s of wall time drive sim waits for its clock_subscribers
 # Driven by a clock (drive clock or external), a plant further behind it than this jumps
 # ahead instead of integrating the whole gap in one callback (a stalled process must not
 # freeze the graph).
@@ -99,6 +104,10 @@ PARAMS = [
               choices=DRIVES, read_only=True),
     ParamSpec('real_time_factor', 1.0, 'drive sim: sim seconds per wall second',
               range=(0.01, 1000.0), read_only=True),
+    ParamSpec('clock_subscribers', 0, 'drive sim: hold sim time at 0 until this many nodes '
+              'subscribe to /clock (the nodes that follow it; at most '
+              f'{CLOCK_WAIT_TIMEOUT:g} s of wall time); 0 = start at once',
+              range=(0, 10000), read_only=True),
     ParamSpec('board_watchdog_timeout', 0.2, "emulated board's own watchdog: zero duty when "
               'no valid MOTOR_COMMAND arrived for this long (s)', range=(0.01, 60.0)),
     ParamSpec('pump_max_speed', 10000.0, 'pump speed at full duty and nominal voltage (rpm)',
@@ -189,6 +198,8 @@ class PlantNode(Node):
         self.clock: ClockPublisher | None = None
         if p['drive'] == 'sim':
             self.clock = ClockPublisher(self, start_ns=self._t_ns)
+            self._clock_wait_until: float | None = \
+                time.monotonic() + CLOCK_WAIT_TIMEOUT if p['clock_subscribers'] else None
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(self.dt / p['real_time_factor'], self.sim_callback, clock=wall)
         elif p['drive'] == 'clock':
@@ -314,9 +325,25 @@ class PlantNode(Node):
 
     def sim_callback(self) -> None:
         """drive sim: one step of sim time per wall timer tick, then /clock."""
+        if self._clock_wait_until is not None and not self._clock_followers_ready():
+            return
         t = self.clock.now_ns + self.dt_ns
         self.step(t)
         self.clock.publish(t)
+
+    def _clock_followers_ready(self) -> bool:
+        """Whether sim time may start: clock_subscribers matched, or the wait timed out."""
+        n, want = self.clock.follower_count(), self.p['clock_subscribers']
+        if n >= want:
+            self.get_logger().info(f'sim time starts: {n} nodes follow /clock')
+        elif time.monotonic() > self._clock_wait_until:
+            self.get_logger().warning(
+                f'sim time starts with {n} of clock_subscribers {want} nodes following /clock '
+                f'after {CLOCK_WAIT_TIMEOUT:g} s: the others will miss its beginning')
+        else:
+            return False
+        self._clock_wait_until = None
+        return True
 
     def clock_callback(self) -> None:
         """drive clock: catch up with the node clock, to the latest time on the timer's

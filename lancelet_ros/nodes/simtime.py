@@ -68,6 +68,17 @@ class ClockPublisher:
     def now_ns(self) -> int:
         return self._t_ns
 
+    def follower_count(self) -> int:
+        """How many other nodes follow this clock: the distinct nodes with a /clock
+        subscription (a recorder has two, its clock's and its recording's; the publishing
+        node's own TimeSource is left out), at most the matched count."""
+        node = self._node
+        me = (node.get_namespace(), node.get_name())
+        infos = node.get_subscriptions_info_by_topic(self._pub.topic_name)
+        nodes = {(i.node_namespace, i.node_name) for i in infos} - {me}
+        own = len(infos) - sum((i.node_namespace, i.node_name) != me for i in infos)
+        return min(len(nodes), self._pub.get_subscription_count() - own)
+
     def stamp(self) -> TimeMsg:
         return stamp_from_ns(self._t_ns)
 
