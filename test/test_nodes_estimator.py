@@ -1,6 +1,7 @@
 """estimator_node: attitude within the benchmark bound on the sensor board's output for the
 thesis manoeuvres, depth and speed tracking a known truth, stamps kept, NaN and spike samples
-ignored and counted, stale inputs reported, bad parameters refused by name."""
+ignored and counted, stale inputs reported and their outputs withheld (no NaN on the wire),
+odometry in REP-105's sense with its /tf, bad parameters refused by name."""
 import itertools
 import math
 import signal
@@ -8,12 +9,12 @@ import signal
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from lancelet_ros.bench.estimator import SETTLE, attitude_errors, synthetic_trajectory
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
-from std_msgs.msg import Float64MultiArray
 from test_nodes_sensor_board import TruthProbe, run_console_node_until_signal
 
 from lancelet_ros.model import quaternion as Q
@@ -25,7 +26,8 @@ from lancelet_ros.nodes.conversions import (
     stamp_from_ns,
     vector3_to_msg,
 )
-from lancelet_ros.nodes.diagnostics import ERROR
+from lancelet_ros.nodes.description import TFMessage
+from lancelet_ros.nodes.diagnostics import ERROR, OK
 from lancelet_ros.nodes.estimator_node import (
     EstimatorNode,
     body_velocity,
@@ -38,7 +40,8 @@ from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
 
 VEHICLE = load_vehicle('lancelet_4jet')
 RHO, G, P_ATM = VEHICLE.fluid.density, VEHICLE.fluid.gravity, 101325.0
-OUT_TOPICS = {'imu/data': Imu, 'estimate/odom': Odometry, 'imu/data_raw': Imu}
+OUT_TOPICS = {'imu/data': Imu, 'estimate/odom': Odometry, 'imu/data_raw': Imu,
+              'estimate/water_velocity': TwistWithCovarianceStamped}
 
 
 def run_stack(truth, duration, period=0.01, seed=0):
@@ -100,11 +103,29 @@ def test_depth_depth_rate_and_speed_track_a_known_dive():
     # 1 cm: five times the depth noise of one static sample (21 Pa = 2 mm)
     assert np.max(np.abs(depth_err)) < 0.01
     assert np.mean([e['depth_rate'] for e in late]) == pytest.approx(0.1, abs=0.01)
-    assert np.mean([e['speed'] for e in late]) == pytest.approx(0.5, abs=0.03)
+    # the speed through the water on a topic of its own, in base_link, stamped as the odometry
+    water = [m for _, m in got['estimate/water_velocity']
+             if ns_from_stamp(m.header.stamp) >= 3e9]
+    assert np.mean([m.twist.twist.linear.x for m in water]) == pytest.approx(0.5, abs=0.03)
+    assert water[-1].header.frame_id == 'base_link'
+    assert water[-1].header.stamp == got['estimate/odom'][-1][1].header.stamp
+    assert 0.0 < water[-1].twist.covariance[0] < 0.1 ** 2         # the pitot's, (m/s)^2
+    # level: its vertical is the depth rate's, as in the odometry
+    assert np.mean([m.twist.twist.linear.z for m in water]) == pytest.approx(-0.1, abs=0.01)
     odom = got['estimate/odom'][-1][1]
     assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
     assert 0.0 < odom.pose.covariance[14] < 1e-4       # depth variance, m^2
     assert odom.pose.covariance[0] >= 1e6              # x is not estimated
+    # REP-105: the twist is over ground, where only the vertical (the depth rate) is known:
+    # no surge through the water in it, and every horizontal direction unknown
+    q = quaternion_from_msg(odom.pose.pose.orientation)
+    lin = odom.twist.twist.linear
+    v_enu = Q.rotate(q, [lin.x, lin.y, lin.z])
+    np.testing.assert_allclose(v_enu, [0.0, 0.0, -0.1], atol=0.01)
+    R = Q.to_rotation_matrix(q)
+    P_enu = R @ np.reshape(odom.twist.covariance, (6, 6))[:3, :3] @ R.T
+    assert P_enu[0, 0] == pytest.approx(1e6) and P_enu[1, 1] == pytest.approx(1e6)
+    assert 0.0 < P_enu[2, 2] < 1e-3                    # the depth rate's variance
 
 
 def test_body_velocity_matches_depth_rate_level_and_vertical():
@@ -201,9 +222,10 @@ def test_nan_samples_are_ignored_and_counted_spikes_rejected():
         q = quaternion_from_msg(m.orientation)
         assert np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 1e-9
     est = [decode_estimate(m) for m in probe.got['estimate/odom']]
-    # NaN only until the first static sample after the attitude started (no depth yet)
-    depths = np.array([e['depth'] for e in est if e['stamp'] >= 0.05])
-    assert np.all(np.isfinite(depths))
+    # no odometry until the first static sample after the attitude started (no depth yet),
+    # and no NaN in any
+    depths = np.array([e['depth'] for e in est])
+    assert np.all(np.isfinite(depths)) and len(depths) >= n_imu - len(bad_imu) - 3
     # the NaN samples are skipped and the 20 cm spike is rejected: the depth never leaves the
     # true 0.8 m by more than 5 mm
     assert np.max(np.abs(depths - 0.8)) < 0.005
@@ -215,15 +237,28 @@ def test_nan_samples_are_ignored_and_counted_spikes_rejected():
     assert 'gyro bias x (rad/s)' in v
 
 
-def test_stale_pressure_is_reported_and_depth_published_as_nan():
-    probe, _ = run_raw(3.0, static_until=1.0)
+def test_stale_pressure_is_reported_and_the_estimate_withheld():
+    probe, est = run_raw(3.0, static_until=1.0)
     last = probe.got['/diagnostics'][-1]
     status, _ = diag_values(last, 'estimator_node: inputs')
     assert status.level == ERROR and 'pressure/static stale' in status.message
     assert 'pressure/pitot stale' in status.message
+    # the odometry stops once the depth is older than pressure_timeout (0.5 s): nothing NaN
     ends = [decode_estimate(m) for m in probe.got['estimate/odom']]
-    assert math.isfinite(ends[50]['depth'])                     # t = 0.5 s: current
-    assert all(math.isnan(e['depth']) for e in ends if e['stamp'] > 1.6)
+    assert all(math.isfinite(e['depth']) for e in ends)
+    assert 0.9 < ends[-1]['stamp'] <= 1.5 + 1e-9
+    # and /diagnostics says what is withheld and why
+    status, values = diag_values(last, 'estimator_node: outputs')
+    assert status.level == ERROR
+    assert 'estimate/odom withheld: depth stale' in status.message, status.message
+    assert 'pressure_timeout 0.5 s' in status.message
+    assert 'estimate/water_velocity withheld: pitot speed stale' in status.message
+    assert int(values['estimate/odom withheld']) == est.diag.counters['odom_withheld'] > 100
+    # while both were current the outputs were OK
+    early = [a for a in probe.got['/diagnostics']
+             if 0.5 <= a.header.stamp.sec + a.header.stamp.nanosec * 1e-9 <= 1.0]
+    assert early and all(diag_values(a, 'estimator_node: outputs')[0].level == OK
+                         for a in early)
 
 
 def test_missing_inputs_are_named():
@@ -300,10 +335,14 @@ class DirectDriver(Node):
     def __init__(self, est, **kwargs):
         super().__init__('direct_driver', **kwargs)
         self.est, self.k, self.expected = est, 0, {}
-        self.got = {'imu/data': [], 'estimate/odom': []}
-        for t, m in (('imu/data', Imu), ('estimate/odom', Odometry)):
+        self.got = {'imu/data': [], 'estimate/odom': [], 'estimate/water_velocity': [],
+                    '/tf': []}
+        for t, m in (('imu/data', Imu), ('estimate/odom', Odometry),
+                     ('estimate/water_velocity', TwistWithCovarianceStamped)):
             self.create_subscription(m, t, lambda msg, t=t: self.got[t].append(msg),
                                      qos.SENSOR_SUBSCRIPTION)
+        if TFMessage is not None:
+            self.create_subscription(TFMessage, '/tf', self.got['/tf'].append, qos.TF)
         self.q0 = Q.from_euler(0.2, 0.3, 0.7)
         self.last_p_ns = None
 
@@ -347,20 +386,26 @@ class DirectDriver(Node):
         pose_cov[0, 0] = pose_cov[1, 1] = 1e6
         pose_cov[3:, 3:] = np.diag([tilt, tilt, yaw])
         twist_cov[3:, 3:] = np.diag(np.asarray(raw.angular_velocity_covariance)[[0, 4, 8]])
+        water_cov = np.zeros((6, 6))
+        water_cov[3:, 3:] = 1e6 * np.eye(3)
         ok = self.last_p_ns is not None and (t_ns - self.last_p_ns) * 1e-9 <= 0.5
+        z = v = u = None
         if ok:
             d, s = est.depth, est.speed
             z, pose_cov[2, 2] = -d.depth, d.P[0, 0]
+            # over ground: a zero prior, unknown (1e3 m/s) in every direction, moved onto
+            # the depth rate
+            v, twist_cov[:3, :3] = body_velocity(0.0, d.depth_rate, q, d.P[1, 1], 1e3, 1e3)
+            # through the water: the signed pitot surge moved onto the depth rate
             u_std = math.hypot(p['speed_stddev'], s.stddev(est.sigma_dp))
-            v, twist_cov[:3, :3] = body_velocity(s.u, d.depth_rate, q, d.P[1, 1], u_std,
+            u, water_cov[:3, :3] = body_velocity(math.copysign(s.u, est.surge.u),
+                                                 d.depth_rate, q, d.P[1, 1], u_std,
                                                  p['lateral_speed_stddev'])
-        else:
-            z, pose_cov[2, 2] = math.nan, 1e6
-            v, twist_cov[:3, :3] = np.full(3, math.nan), 1e6 * np.eye(3)
         return {'q_xyzw': [q[1], q[2], q[3], q[0]], 'omega': gyro - b,
                 'orientation_cov': [tilt, 0, 0, 0, tilt, 0, 0, 0, yaw],
-                'raw': raw, 'z': z, 'v': v, 'ok': ok,
-                'pose_cov': pose_cov.ravel(), 'twist_cov': twist_cov.ravel()}
+                'raw': raw, 'z': z, 'v': v, 'u': u, 'ok': ok,
+                'pose_cov': pose_cov.ravel(), 'twist_cov': twist_cov.ravel(),
+                'water_cov': water_cov.ravel()}
 
 
 def test_published_estimates_are_the_filter_state_and_each_message_its_own():
@@ -370,18 +415,20 @@ def test_published_estimates_are_the_filter_state_and_each_message_its_own():
         g.set_driver(drv, drv.step, period=0.01)
         g.run(2.0)
         got, expected = drv.got, drv.expected
-    imus, odoms = got['imu/data'], got['estimate/odom']
-    assert len(imus) == len(odoms) >= 190
+    imus = got['imu/data']
+    odoms = {ns_from_stamp(m.header.stamp): m for m in got['estimate/odom']}
+    waters = {ns_from_stamp(m.header.stamp): m for m in got['estimate/water_velocity']}
+    assert len(imus) >= 190
+    assert len(odoms) == len(got['estimate/odom']) and len(waters) == len(odoms)
     # every message held by the subscriber keeps its own sample's values after later ones
     # were published from the same objects: consecutive ones differ
     for a, b in itertools.pairwise(imus):
         assert a is not b and a.header.stamp != b.header.stamp
         assert a.orientation != b.orientation
         assert a.angular_velocity_covariance[0] != b.angular_velocity_covariance[0]
-    n_ok = n_nan = 0
-    for imu, odom in zip(imus, odoms):
+    n_ok = n_withheld = 0
+    for imu in imus:
         t_ns = ns_from_stamp(imu.header.stamp)
-        assert ns_from_stamp(odom.header.stamp) == t_ns
         if 1.45 < t_ns * 1e-9 < 1.55:
             continue                  # the pressure timeout falls here: either is right
         e = expected[t_ns]
@@ -398,143 +445,41 @@ def test_published_estimates_are_the_filter_state_and_each_message_its_own():
         assert imu.linear_acceleration == raw.linear_acceleration
         assert imu.linear_acceleration_covariance.tolist() == \
             raw.linear_acceleration_covariance.tolist()
+        if not e['ok']:
+            # stale pressures: no odometry and no water velocity for this sample
+            n_withheld += 1
+            assert t_ns not in odoms and t_ns not in waters
+            continue
+        n_ok += 1
+        odom, water = odoms[t_ns], waters[t_ns]
         assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
         assert odom.pose.pose.orientation == imu.orientation
         assert odom.twist.twist.angular == imu.angular_velocity
         pos = odom.pose.pose.position
-        assert pos.x == 0.0 and pos.y == 0.0
+        assert pos.x == 0.0 and pos.y == 0.0 and pos.z == e['z']
         lin = odom.twist.twist.linear
-        if e['ok']:
-            n_ok += 1
-            assert pos.z == e['z']
-            np.testing.assert_allclose([lin.x, lin.y, lin.z], e['v'], rtol=1e-12, atol=1e-14)
-        else:
-            n_nan += 1
-            assert math.isnan(pos.z) and all(math.isnan(c) for c in (lin.x, lin.y, lin.z))
+        np.testing.assert_allclose([lin.x, lin.y, lin.z], e['v'], rtol=1e-9, atol=1e-14)
         np.testing.assert_allclose(odom.pose.covariance, e['pose_cov'], rtol=1e-12, atol=0)
-        np.testing.assert_allclose(odom.twist.covariance, e['twist_cov'], rtol=1e-12,
+        # the along-the-vertical part of 1e6 (I - r r^T) cancels to ~1e-10
+        np.testing.assert_allclose(odom.twist.covariance, e['twist_cov'], rtol=1e-9,
+                                   atol=1e-9)
+        assert water.header.frame_id == 'base_link'
+        wl = water.twist.twist.linear
+        np.testing.assert_allclose([wl.x, wl.y, wl.z], e['u'], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(water.twist.covariance, e['water_cov'], rtol=1e-12,
                                    atol=1e-18)
     # both regimes were seen: current depth and speed (tilted: coupled twist covariance),
-    # then stale, after which the covariance entries set before are cleared again
-    assert n_ok > 80 and n_nan > 30
-    assert np.count_nonzero(np.asarray(odoms[60].twist.covariance)[:15]) > 3
-
-
-class AidingDriver(Node):
-    """Feeds the estimator's callbacks directly as the sensor board and main control would: a
-    tilted vehicle surging on commanded duties, IMU at 100 Hz, magnetometer and pressures at
-    50 Hz before the IMU sample of their stamp, a duty after every second IMU sample (none
-    after `duty_until`); keeps the same inputs as arrays for estimation.offline."""
-
-    def __init__(self, est, duty_until=math.inf, **kwargs):
-        super().__init__('aiding_driver', **kwargs)
-        self.est, self.k, self.duty_until = est, 0, duty_until
-        self.got = {}                # IMU stamp -> the filter's attitude after the sample
-        self.q0 = Q.from_euler(0.05, -0.1, 0.7)
-        self.rec = {'t_ns': [], 'gyro': [], 'accel': [], 'mag': [], 't_p': [], 'p_static': [],
-                    'p_total': [], 'cmd': []}
-        self.duty, self.duty_ns = None, None      # the last duty sent, and its IMU stamp
-
-    def step(self, t_ns):
-        est, k, rec = self.est, self.k, self.rec
-        self.k += 1
-        t = t_ns * 1e-9
-        stamp = stamp_from_ns(t_ns)
-        mag_v = [math.nan] * 3
-        if k % 2 == 0:
-            mag_v = Q.rotate_inverse(self.q0, VEHICLE.environment.magnetic_field).tolist()
-            mag = MagneticField(magnetic_field=vector3_to_msg(mag_v))
-            mag.header.stamp = stamp
-            est.mag_callback(mag)
-            u = 0.6 * min(1.0, t / 4.0)
-            p_static = P_ATM + RHO * G * (1.0 + 0.02 * t)
-            p_total = p_static + 0.5 * RHO * u * u
-            for cb, p in ((est.static_callback, p_static), (est.pitot_callback, p_total)):
-                m = FluidPressure(fluid_pressure=p, variance=450.0)
-                m.header.stamp = stamp
-                cb(m)
-            rec['t_p'].append(t), rec['p_static'].append(p_static)
-            rec['p_total'].append(p_total)
-        # a surge of 0.15 m/s^2 while turning slowly, and the noise-free gravity
-        gyro = [0.002, -0.001, 0.05]
-        accel = (Q.rotate_inverse(self.q0, [0.0, 0.0, G]) + np.array(
-            [0.15 if t < 4.0 else 0.0, 0.03, 0.0])).tolist()
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.angular_velocity = vector3_to_msg(gyro)
-        imu.linear_acceleration = vector3_to_msg(accel)
-        est.imu_callback(imu)
-        if est.attitude.initialised:
-            self.got[t_ns] = est.attitude.q
-        # the sample was estimated with the duty in force since the last one
-        rec['t_ns'].append(t_ns), rec['gyro'].append(gyro), rec['accel'].append(accel)
-        # (older than duty_timeout, counted in IMU stamps: none in force)
-        stale = self.duty_ns is None or (t_ns - self.duty_ns) * 1e-9 > 0.5
-        rec['mag'].append(mag_v), rec['cmd'].append([math.nan] * 4 if stale else self.duty)
-        if k % 2 == 1 and t < self.duty_until:
-            self.duty = [0.6, 0.6, 0.3 + 0.01 * (k % 7), 0.3]
-            self.duty_ns = t_ns
-            est.duty_callback(Float64MultiArray(data=self.duty))
-
-
-def test_aided_node_is_the_offline_aided_path():
-    # the node's aiding (surge model on motor/duty, pitot speed, depth rate; duties that stop
-    # at 3 s) and estimation.offline.aided_attitude on the same inputs: the same attitude
-    from lancelet_ros.estimation.offline import aided_attitude
-    with Graph(fast_clock=True) as g:
-        est = g.add(EstimatorNode)
-        drv = g.add(AidingDriver, est, duty_until=3.0)
-        g.set_driver(drv, drv.step, period=0.01)
-        g.run(6.0)
-        got, rec = drv.got, drv.rec
-    assert est.p['attitude_aiding'] and est.attitude.aiding_rejected == 0
-    t_ns = np.array(rec['t_ns'])
-    dt = np.diff(t_ns, prepend=t_ns[0]) * 1e-9
-    q, aid = aided_attitude(VEHICLE, t_ns * 1e-9, np.array(rec['gyro']), np.array(rec['accel']),
-                            _held(np.array(rec['mag'])), dt, np.array(rec['t_p']),
-                            np.array(rec['p_static']), np.array(rec['p_total']),
-                            np.array(rec['cmd']), **_filter_settings(est))
-    assert len(got) >= len(t_ns) - 1
-    i = np.searchsorted(t_ns, sorted(got))
-    q_node = np.array([got[k] for k in sorted(got)])
-    np.testing.assert_allclose(q_node, q[i], rtol=0, atol=1e-12)
-    # the aiding was in use: a signed speed and a surge acceleration were taken out while
-    # the duties were current (to 3 s, and duty_timeout after), the pitot speed alone after
-    t = t_ns * 1e-9
-    assert np.all(np.isfinite(aid['surge_accel'][(t > 0.1) & (t < 3.4)]))
-    assert np.all(np.isnan(aid['surge_accel'][t > 3.6])) and np.nanmax(aid['speed']) > 0.3
-    assert est.diag.counters['duty_timeouts'] == 1
-
-
-def _held(mag):
-    """Each IMU sample with the latest magnetometer sample (the node holds it)."""
-    out = mag.copy()
-    for i in range(1, len(out)):
-        if np.isnan(out[i, 0]):
-            out[i] = out[i - 1]
-    return out
-
-
-def _filter_settings(est):
-    p = est.p
-    return {k: p[k] for k in ('kp_acc', 'kp_mag', 'ki', 'recovery_time', 'startup_time',
-                              'startup_gain', 'rest_rate', 'bias_limit')} | {
-        'acc_gate': (p['acc_gate_low'], p['acc_gate_high'])}
-
-
-def test_stale_duties_stop_the_surge_acceleration_aiding():
-    # duties stop at 1 s: after duty_timeout (0.5 s) the surge model's pumps stop with the
-    # watchdog's, and the filter gets the pitot speed and no surge acceleration
-    with Graph(fast_clock=True) as g:
-        est = g.add(EstimatorNode)
-        drv = g.add(AidingDriver, est, duty_until=1.0)
-        g.set_driver(drv, drv.step, period=0.01)
-        g.run(1.3)
-        assert est.diag.counters.get('duty_timeouts', 0) == 0
-        assert est._aiding(est.last_ns['imu/data_raw'] + 10_000_000, 0.01)[2] == \
-            pytest.approx(est.surge.u_dot)
-        g.run(0.5)
-        assert est.diag.counters['duty_timeouts'] == 1
-        assert est.surge.duty == [0.0] * 4
-        u, _, u_dot = est._aiding(est.last_ns['imu/data_raw'] + 10_000_000, 0.01)
-        assert u_dot is None and u == est.speed.u
+    # then stale
+    assert n_ok > 80 and n_withheld > 30
+    assert np.count_nonzero(np.asarray(got['estimate/odom'][60].twist.covariance)[:15]) > 3
+    if TFMessage is not None:
+        # /tf odom -> base_link: the odometry's pose, one transform for each odometry
+        tfs = {ns_from_stamp(m.transforms[0].header.stamp): m.transforms[0]
+               for m in got['/tf']}
+        assert set(tfs) == set(odoms)
+        for t_ns, tf in tfs.items():
+            pose = odoms[t_ns].pose.pose
+            assert tf.header.frame_id == 'odom' and tf.child_frame_id == 'base_link'
+            assert tf.transform.rotation == pose.orientation
+            tr = tf.transform.translation
+            assert (tr.x, tr.y, tr.z) == (0.0, 0.0, pose.position.z)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -28,15 +29,19 @@ def P(name, value):
 
 
 class Probe(Node):
-    """Publishes a level estimate at 100 Hz while `estimating` (the graph's driver), setpoints
-    on request; records motor/duty and /diagnostics."""
+    """Publishes a level estimate at 100 Hz while `estimating` (the graph's driver): the water
+    velocity first (0.3 m/s, while `water`), then the odometry of the same stamp, as
+    estimator_node does; setpoints on request; records motor/duty and /diagnostics."""
 
     def __init__(self, depth=1.0, **kwargs):
         super().__init__('probe', **kwargs)
         self.depth = depth
         self.estimating = True
+        self.water = True
         self.duty, self.diags = [], []
         self.est_pub = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR_PUBLISHER)
+        self.water_pub = self.create_publisher(TwistWithCovarianceStamped,
+                                               'estimate/water_velocity', qos.SENSOR_PUBLISHER)
         self.sp_pub = {f: self.create_publisher(Float64, f'setpoint/{f}', qos.RELIABLE)
                        for f in ('depth', 'pitch', 'heading', 'speed')}
         self.faults_pub = self.create_publisher(UInt8MultiArray, 'motor/faults', qos.RELIABLE)
@@ -52,11 +57,15 @@ class Probe(Node):
     def step(self, t_ns):
         if not self.estimating or t_ns % 10_000_000:
             return
+        if self.water:
+            w = TwistWithCovarianceStamped()
+            w.header.stamp = stamp_from_ns(t_ns)
+            w.twist.twist.linear.x = 0.3
+            self.water_pub.publish(w)
         m = Odometry()
         m.header.stamp = stamp_from_ns(t_ns)
         m.pose.pose.position.z = -self.depth
         m.pose.pose.orientation.w = 1.0
-        m.twist.twist.linear.x = 0.3
         self.est_pub.publish(m)
 
     def setpoint(self, field, value):
@@ -175,6 +184,32 @@ def test_stale_estimate_stops_the_motors_and_says_why():
         assert 'estimate stale' in message and 'all stop' in message
         assert values['failsafe'] == 'stale_estimate'
         assert 'timeout 0.500 s' in values['failsafe_reason']
+
+
+def test_speed_comes_from_the_water_velocity_and_its_loss_trips_the_failsafe():
+    g, probe, control = _graph_with_probe()
+    with g:
+        g.run(0.3)
+        probe.setpoint('depth', 1.0)
+        probe.setpoint('speed', 0.3)
+        g.run(0.5)
+        # the odometry carries no speed: the loop's is the water velocity's 0.3 m/s
+        assert control.estimate.speed == 0.3
+        assert not control.control_status.failsafe.tripped
+        probe.water = False                    # the pitot goes stale at t = 0.8 s
+        t_lost = probe.now()
+        for _ in range(4):
+            probe.setpoint('depth', 1.0)
+            probe.setpoint('speed', 0.3)
+            g.run(0.25)
+        # the speed of an odometry more than estimate_timeout (0.5 s) after the last water
+        # velocity is unknown: the NaN failsafe names it
+        st = control.control_status
+        assert st.failsafe.code == 'nan_estimate' and 'speed' in st.failsafe.reason, \
+            st.failsafe.reason
+        assert t_lost + 0.5 - 0.02 <= st.failsafe.since <= t_lost + 0.5 + 0.05
+        after = [d for t, d in probe.duty if t >= st.failsafe.since + 0.02]
+        assert after and all(all(x == 0.0 for x in d) for d in after)
 
 
 def test_motor_fault_trips_the_failsafe_and_reset_clears_it():

@@ -78,6 +78,19 @@ def test_mcap_opens_with_mcap_ros2_and_rosbags_and_holds_every_topic(short_run):
     assert len(msgs) > 100
     z = msgs[-1].ros_msg.pose.pose.position.z
     assert math.isfinite(z) and -1.0 < z <= 0.2
+    # nothing NaN on the wire; the water velocity and /tf go with the odometry, stamp by stamp
+    odom = {_stamp_ns(m.ros_msg): m.ros_msg for m in msgs}
+    assert all(math.isfinite(o.pose.pose.position.z) and math.isfinite(o.twist.twist.linear.z)
+               for o in odom.values())
+    water = {_stamp_ns(m.ros_msg): m.ros_msg
+             for m in read_ros2_messages(str(path), topics=['/estimate/water_velocity'])}
+    assert set(water) <= set(odom) and len(water) >= len(odom) - 2
+    assert all(w.header.frame_id == 'base_link' and math.isfinite(w.twist.twist.linear.x)
+               for w in water.values())
+    if counts.get('/tf'):
+        tf = [m.ros_msg.transforms[0] for m in read_ros2_messages(str(path), topics=['/tf'])]
+        assert {(t.header.frame_id, t.child_frame_id) for t in tf} == {('odom', 'base_link')}
+        assert len(tf) == len(odom)
     with AnyReader([path]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         assert types['/motor/duty'] == 'std_msgs/msg/Float64MultiArray'

@@ -25,6 +25,7 @@ from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.simtime import now_stamp
 
 TF_STATIC_TOPIC = '/tf_static'
+TF_TOPIC = '/tf'              # odom -> base_link: estimator_node's
 MARKER_TOPIC = 'vehicle/marker'
 
 try:

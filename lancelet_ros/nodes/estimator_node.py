@@ -11,7 +11,13 @@ Out (sensor QoS), each stamped with the IMU sample it comes from:
     imu/data          sensor_msgs/Imu   orientation body FLU -> ENU (x, y, z, w) from the
                                         ComplementaryFilter; angular velocity with the
                                         estimated gyro bias removed; acceleration as measured
-    estimate/odom     nav_msgs/Odometry one estimate for the control loop (below)
+    estimate/water_velocity  geometry_msgs/TwistWithCovarianceStamped, `base_link`: the
+                                        surge speed through the water (below)
+    estimate/odom     nav_msgs/Odometry the pose and the motion over ground (below)
+    /tf               tf2_msgs/TFMessage `odom -> base_link`, the pose of estimate/odom
+                                        (where tf2_msgs imports: nodes.description)
+Each output goes out only when what it carries is current: nothing on the wire is NaN. A
+withheld output, and why, is on /diagnostics (`outputs`).
 
 The attitude filter runs once per IMU sample with the latest magnetometer sample (held between
 its samples, dropped when older than `mag_timeout`); it starts (TRIAD) at the first IMU sample
@@ -31,27 +37,37 @@ down) the speed is the pitot's and no surge acceleration is taken out.
 estimation.offline.aided_attitude is the same path over arrays (`lancelet trial`, `lancelet
 bench estimator`).
 
-`estimate/odom` (frame `odom` ENU, child `base_link` FLU, prefixed per vehicle: nodes.frames):
+`estimate/odom` (frame `odom` ENU, child `base_link` FLU, prefixed per vehicle: nodes.frames),
+REP-105: the pose in odom, the twist in base_link as motion relative to odom (over ground):
 - pose.position.z = -depth (x, y not estimated: variance 1e6); orientation = the filter's;
 - twist.angular = bias-corrected gyro rates;
-- twist.linear = the body velocity [u, v, w] that matches the depth rate exactly (its earth
-  vertical component is -depth_rate) and is otherwise closest to [u_pitot, 0, 0], closeness
-  weighted by `speed_stddev` (u) and `lateral_speed_stddev` (v, w). Level it is
-  [u_pitot, 0, -depth_rate]; nose up it is [-depth_rate, 0, 0]: the vertical surfacing
-  is seen by the pressure filter, not by a pitot port that reads only forward flow.
-  Hence `depth_rate = -(R twist.linear)_z` and `speed = twist.linear.x`: `decode_estimate`
-  (lancelet_ros.trials.recording, re-exported here).
-- The pitot speed is UNSIGNED (sqrt of a pressure difference: going astern reads ~0), and its
-  variance in twist.covariance[0] is not fixed: speed_stddev (model error) combined with
+- twist.linear: over ground only the vertical is known (the depth rate: a current moves the
+  hull sideways, not up), so it is the earth-vertical velocity in body axes, -depth_rate r
+  (r: the body components of the earth's up axis), with covariance
+  1e6 (I - r r^T) + var(depth_rate) r r^T: unknown in every direction but the vertical.
+  Hence `depth_rate = -(R twist.linear)_z`: `decode_estimate` (lancelet_ros.trials.recording,
+  re-exported here).
+- withheld while the depth is not current (none yet, or older than `pressure_timeout`).
+
+`estimate/water_velocity` (frame `base_link`): twist.linear is the body velocity through the
+water [u, v, w] that matches the depth rate exactly (its earth vertical component is
+-depth_rate: a current is taken to be horizontal) and is otherwise closest to
+[u_pitot, 0, 0], closeness weighted by `speed_stddev` (u) and `lateral_speed_stddev` (v, w).
+Level it is [u_pitot, 0, -depth_rate]; nose up it is [-depth_rate, 0, 0]: the vertical
+surfacing is seen by the pressure filter, not by a pitot port that reads only forward flow.
+The speed the control loop takes is twist.linear.x (`water_speed`).
+- u_pitot is the pitot's reading (sqrt of a pressure difference: unsigned, going astern it
+  reads ~0) with the sign of the surge model's speed where the node runs it
+  (`attitude_aiding`). Its variance is not fixed: speed_stddev (model error) combined with
   `PitotSpeed.stddev` of the differential-pressure error, which is the two ports' smoothed
   noise and the hydrostatic error of their height difference under the tilt uncertainty
   (rho g |dx| tilt_stddev: 26 Pa, the dynamic pressure of 0.23 m/s on lancelet_4jet). It
-  grows as the speed falls (~0.1 m/s at rest, ~0.09 m/s at 0.3 m/s).
-- A stale input (older than its timeout relative to the IMU stamp) gives NaN in what it feeds
-  (depth: position.z and twist.linear; pitot: twist.linear), so a consumer cannot mistake an
-  old value for a current one.
-/diagnostics: input and output rates, input ages (stale or missing named), the gyro bias,
-accelerometer-gate rejections, depth spike rejections, non-finite samples skipped.
+  grows as the speed falls (~0.1 m/s at rest, ~0.09 m/s at 0.3 m/s). twist.covariance holds
+  the 3 x 3 of [u, v, w]; the rotation is not given (variance 1e6).
+- withheld while the pitot speed or the depth is not current.
+/diagnostics: input and output rates, input ages (stale or missing named), the outputs withheld
+and why, the gyro bias, accelerometer-gate rejections, depth spike rejections, non-finite
+samples skipped.
 """
 from __future__ import annotations
 
@@ -60,6 +76,7 @@ import math
 import sys
 
 import numpy as np
+from geometry_msgs.msg import TransformStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -73,6 +90,7 @@ from lancelet_ros.estimation.surge import SurgeModel
 from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp
+from lancelet_ros.nodes.description import TF_TOPIC, TFMessage
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
 from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
@@ -80,12 +98,16 @@ from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.trials.recording import (  # ROS-free: recordings are read without rclpy
     decode_estimate,  # noqa: F401 - estimate/odom's decoder, re-exported for main_control_node
     up_in_body,
+    water_speed,  # noqa: F401 - estimate/water_velocity's, the same
 )
 
 NODE_NAME = 'estimator_node'
 DUTY_TOPIC = 'motor/duty'
+ODOM_TOPIC = 'estimate/odom'
+WATER_TOPIC = 'estimate/water_velocity'
 _DUTY_FROM_NEXT_IMU = -1    # a duty that came before any IMU sample: its age counts from the next
 UNKNOWN_VARIANCE = 1e6     # m^2, (m/s)^2: a component that is not estimated
+_UNKNOWN_STD = math.sqrt(UNKNOWN_VARIANCE)
 
 
 def _default(cls, name):
@@ -148,13 +170,14 @@ PARAMS = [
               'pressure-noise and tilt part that grows near zero speed',
               range=(1e-4, 10.0)),
     ParamSpec('lateral_speed_stddev', 0.3, 'prior standard deviation of the body sway and heave '
-              'speed (m/s)', range=(1e-4, 10.0)),
+              'speed through the water (m/s; estimate/water_velocity)', range=(1e-4, 10.0)),
     ParamSpec('imu_timeout', 0.1, 'IMU samples further apart than this count as a gap; '
               'no IMU for this long is stale (s)',
               range=(1e-3, 60.0)),
     ParamSpec('mag_timeout', 0.5, 'magnetometer sample older than this is not used (s)',
               range=(1e-3, 60.0)),
-    ParamSpec('pressure_timeout', 0.5, 'depth / speed older than this is published as NaN (s)',
+    ParamSpec('pressure_timeout', 0.5, 'depth / speed older than this is not used: '
+              'estimate/odom / estimate/water_velocity are withheld (s)',
               range=(1e-3, 60.0)),
 ]
 
@@ -270,7 +293,12 @@ class EstimatorNode(Node):
         self.rate_out = self.diag.add_frequency('imu/data', float(spec['gyro']['rate']))
         self._make_messages()
         self.pub_imu = self.create_publisher(Imu, 'imu/data', qos.SENSOR_PUBLISHER)
-        self.pub_odom = self.create_publisher(Odometry, 'estimate/odom', qos.SENSOR_PUBLISHER)
+        self.pub_water = self.create_publisher(TwistWithCovarianceStamped, WATER_TOPIC,
+                                               qos.SENSOR_PUBLISHER)
+        self.pub_odom = self.create_publisher(Odometry, ODOM_TOPIC, qos.SENSOR_PUBLISHER)
+        self.pub_tf = None
+        if TFMessage is not None:
+            self.pub_tf = self.create_publisher(TFMessage, TF_TOPIC, qos.TF)
         self.create_subscription(Imu, 'imu/data_raw', self.imu_callback, qos.SENSOR_SUBSCRIPTION)
         self.create_subscription(MagneticField, 'imu/mag', self.mag_callback,
                                  qos.SENSOR_SUBSCRIPTION)
@@ -293,7 +321,10 @@ class EstimatorNode(Node):
         self._speed_prev_ns: int | None = None
         self._duty_ns: int | None = None              # IMU stamp when the current duty came
         self.accel_rejected_samples = 0
+        # why each output is withheld now (None: published with the last IMU sample)
+        self.withheld: dict[str, tuple[int, str] | None] = {ODOM_TOPIC: None, WATER_TOPIC: None}
         self.diag.add_task('inputs', self._inputs_status)
+        self.diag.add_task('outputs', self._outputs_status)
         self.diag.add_task('attitude', self._attitude_status)
         self.diag.add_task('depth and speed', self._depth_status)
 
@@ -472,10 +503,10 @@ class EstimatorNode(Node):
         return s_ns is not None and abs(t_ns - s_ns) * 1e-9 <= self.p['pressure_timeout']
 
     def _make_messages(self) -> None:
-        # One Imu and one Odometry, refilled for each sample (publish serialises at once, so
+        # One message of each output, refilled for each sample (publish serialises at once, so
         # a subscriber never holds these objects): constant frame ids and covariance entries
         # are set here. The Odometry shares the Imu's orientation and angular velocity
-        # objects, filled once a sample for both.
+        # objects, filled once a sample for both, and the transform the Odometry's pose.
         self._imu_out = out = Imu()
         self._odom = o = Odometry()
         frames = Frames.of(self)
@@ -484,6 +515,16 @@ class EstimatorNode(Node):
         o.twist.twist.angular = out.angular_velocity
         pc = o.pose.covariance
         pc[0] = pc[7] = UNKNOWN_VARIANCE               # x, y: not estimated
+        self._water = wv = TwistWithCovarianceStamped()
+        wv.header.frame_id = frames.base_link
+        wc = wv.twist.covariance
+        wc[21] = wc[28] = wc[35] = UNKNOWN_VARIANCE    # rotation: not this message's
+        self._tf = None
+        if TFMessage is not None:
+            tf = TransformStamped()
+            tf.header.frame_id, tf.child_frame_id = frames.odom, frames.base_link
+            tf.transform.rotation = out.orientation
+            self._tf = TFMessage(transforms=[tf])
         self._cov_stddevs = None                      # (tilt, yaw) of the covariances set
 
     def _set_attitude_covariance(self, tilt_std: float, yaw_std: float) -> None:
@@ -495,13 +536,15 @@ class EstimatorNode(Node):
         self._cov_stddevs = (tilt_std, yaw_std)
 
     def _publish(self, raw: Imu, t_ns: int, q: tuple, omega: tuple) -> None:
-        """imu/data and estimate/odom for the IMU sample `raw`: q [w, x, y, z] and the
-        bias-corrected rates omega (rad/s), floats."""
+        """imu/data, estimate/water_velocity, estimate/odom and /tf for the IMU sample `raw`
+        (each where what it carries is current): q [w, x, y, z] and the bias-corrected rates
+        omega (rad/s), floats. The water velocity goes first, so a reader of both has the
+        speed of a stamp when its odometry arrives."""
         p = self.p
         stds = (p['tilt_stddev'], p['yaw_stddev'])
         if stds != self._cov_stddevs:
             self._set_attitude_covariance(*stds)
-        out, o = self._imu_out, self._odom
+        out = self._imu_out
         # raw's header, acceleration and covariances are referenced, never written here
         out.header = raw.header
         w, x, y, z = q
@@ -516,32 +559,83 @@ class EstimatorNode(Node):
         self.pub_imu.publish(out)
         self.rate_out.tick()
 
+        self._publish_water(raw, t_ns, w, x, y, z)
+        self._publish_odom(raw, t_ns, w, x, y, z, av_cov)
+
+    def _publish_water(self, raw: Imu, t_ns: int, w: float, x: float, y: float,
+                       z: float) -> None:
+        """estimate/water_velocity for the sample `raw`, if the pitot speed and the depth
+        are current: the body velocity through the water from both (module doc)."""
+        sp, d, p = self.speed, self.depth, self.p
+        if sp is None:
+            self.withheld[WATER_TOPIC] = WARN, 'no pitot and static port on this vehicle'
+            return
+        if not (self._fresh(t_ns, self._speed_ns) and math.isfinite(sp.u)):
+            self.withheld[WATER_TOPIC] = WARN, self._why_not_current(
+                t_ns, self._speed_ns, 'pitot speed')
+            self.diag.count('water_velocity_withheld')
+            return
+        if not (d.initialised and self._fresh(t_ns, self._depth_ns)):
+            self.withheld[WATER_TOPIC] = WARN, self._why_not_current(
+                t_ns, self._depth_ns, 'depth rate')
+            self.diag.count('water_velocity_withheld')
+            return
+        self.withheld[WATER_TOPIC] = None
+        wv = self._water
+        wv.header.stamp = raw.header.stamp
+        u = sp.u
+        if self.surge is not None:
+            u = math.copysign(u, self.surge.u)          # the model's sign, the pitot's size
+        u_std = math.hypot(p['speed_stddev'], sp.stddev(self.sigma_dp))
+        v, Pv = _body_velocity_floats(u, d.depth_rate, w, x, y, z, d.depth_rate_variance,
+                                      u_std, p['lateral_speed_stddev'])
+        lin = wv.twist.twist.linear
+        lin.x, lin.y, lin.z = v
+        wc = wv.twist.covariance
+        wc[0], wc[1], wc[2], wc[6], wc[7], wc[8], wc[12], wc[13], wc[14] = Pv
+        self.pub_water.publish(wv)
+
+    def _publish_odom(self, raw: Imu, t_ns: int, w: float, x: float, y: float, z: float,
+                      av_cov) -> None:
+        """estimate/odom and /tf for the sample `raw`, if the depth is current."""
+        d = self.depth
+        if d is None:
+            self.withheld[ODOM_TOPIC] = WARN, 'no static port on this vehicle: no depth'
+            return
+        if not (d.initialised and self._fresh(t_ns, self._depth_ns)):
+            # waiting for the first depth is start-up; a depth gone stale leaves the control
+            # loop without an estimate
+            level = WARN if self._depth_ns is None else ERROR
+            self.withheld[ODOM_TOPIC] = level, self._why_not_current(
+                t_ns, self._depth_ns, 'depth')
+            self.diag.count('odom_withheld')
+            return
+        self.withheld[ODOM_TOPIC] = None
+        o = self._odom
         o.header.stamp = raw.header.stamp
         pc, tc = o.pose.covariance, o.twist.covariance
-        d, sp = self.depth, self.speed
-        depth_ok = d is not None and d.initialised and self._fresh(t_ns, self._depth_ns)
-        speed_ok = sp is not None and self._fresh(t_ns, self._speed_ns) and \
-            math.isfinite(sp.u)
-        if depth_ok:
-            o.pose.pose.position.z = -d.depth
-            pc[14] = d.depth_variance
-        else:
-            o.pose.pose.position.z = math.nan
-            pc[14] = UNKNOWN_VARIANCE
+        o.pose.pose.position.z = -d.depth
+        pc[14] = d.depth_variance
+        # over ground only the vertical is known: the depth rate along the earth's up axis,
+        # the rest unknown (body_velocity with a zero prior of UNKNOWN_VARIANCE everywhere)
+        v, Pv = _body_velocity_floats(0.0, d.depth_rate, w, x, y, z, d.depth_rate_variance,
+                                      _UNKNOWN_STD, _UNKNOWN_STD)
         lin = o.twist.twist.linear
-        if depth_ok and speed_ok:
-            u_std = math.hypot(p['speed_stddev'], sp.stddev(self.sigma_dp))
-            v, Pv = _body_velocity_floats(sp.u, d.depth_rate, w, x, y, z,
-                                          d.depth_rate_variance, u_std,
-                                          p['lateral_speed_stddev'])
-            lin.x, lin.y, lin.z = v
-            tc[0], tc[1], tc[2], tc[6], tc[7], tc[8], tc[12], tc[13], tc[14] = Pv
-        else:
-            lin.x = lin.y = lin.z = math.nan
-            tc[0:3] = tc[6:9] = tc[12:15] = 0.0
-            tc[0] = tc[7] = tc[14] = UNKNOWN_VARIANCE
+        lin.x, lin.y, lin.z = v
+        tc[0], tc[1], tc[2], tc[6], tc[7], tc[8], tc[12], tc[13], tc[14] = Pv
         tc[21], tc[28], tc[35] = av_cov[0], av_cov[4], av_cov[8]
         self.pub_odom.publish(o)
+        if self._tf is not None:
+            tf = self._tf.transforms[0]
+            tf.header.stamp = raw.header.stamp
+            tf.transform.translation.z = o.pose.pose.position.z
+            self.pub_tf.publish(self._tf)
+
+    def _why_not_current(self, t_ns: int, s_ns: int | None, what: str) -> str:
+        if s_ns is None:
+            return f'no {what} yet'
+        return (f'{what} stale ({abs(t_ns - s_ns) * 1e-9:.3g} s old, pressure_timeout '
+                f'{self.p["pressure_timeout"]:g} s)')
 
     # -- diagnostics -----------------------------------------------------------------------
     def _inputs_status(self):
@@ -567,6 +661,21 @@ class EstimatorNode(Node):
                     lv = ERROR if topic in ('imu/data_raw', 'pressure/static') else WARN
             level = worst(level, lv)
         return level, '; '.join(problems) or 'all inputs current', values
+
+    def _outputs_status(self):
+        """ERROR while estimate/odom is withheld after it had gone out (its depth went stale:
+        the control loop is without an estimate), WARN while it waits for its first depth or
+        estimate/water_velocity is withheld."""
+        values = {f'{t} withheld': self.diag.counters.get(k, 0) for t, k in
+                  ((ODOM_TOPIC, 'odom_withheld'), (WATER_TOPIC, 'water_velocity_withheld'))}
+        if not self.attitude.initialised:
+            return WARN, 'no output yet: waiting for the attitude', values
+        level, problems = OK, []
+        for topic, withheld in self.withheld.items():
+            if withheld is not None:
+                level = worst(level, withheld[0])
+                problems.append(f'{topic} withheld: {withheld[1]}')
+        return level, '; '.join(problems) or 'all outputs published', values
 
     def _attitude_status(self):
         f = self.attitude

@@ -8,9 +8,15 @@ setpoint, depth limit, motor fault, NaN): all stop, then surface, and the reason
 
 Topics (relative names):
   in   estimate/odom      nav_msgs/Odometry, sensor QoS, from estimator_node (decode_estimate):
-                          depth, depth rate, attitude, body rates, speed through the water.
+                          depth, depth rate, attitude, body rates.
+  in   estimate/water_velocity  geometry_msgs/TwistWithCovarianceStamped, sensor QoS, from
+                          estimator_node (water_speed): the speed through the water, taken
+                          into the estimate of the same stamp (the estimator publishes it
+                          first), else the latest one not older than `estimate_timeout`
+                          against the odometry's stamp; none such is a NaN speed.
                           Until the first fully finite estimate the loop waits (zero duty);
-                          after it a NaN field trips the nan_estimate failsafe.
+                          after it a NaN field trips the nan_estimate failsafe, and no
+                          estimate for `estimate_timeout` the stale-estimate one.
   in   setpoint/depth     std_msgs/Float64, reliable: depth (m, positive down)
   in   setpoint/pitch     std_msgs/Float64, reliable: pitch (rad, positive nose DOWN, REP-103:
                           -pi/2 is nose up vertical); depth and pitch exclude each other, the
@@ -56,7 +62,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -71,7 +77,7 @@ from lancelet_ros.model.params import VehicleParams, load_vehicle
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
 from lancelet_ros.nodes.diagnostics import ERROR, OK, WARN, Diagnostics, worst
-from lancelet_ros.nodes.estimator_node import decode_estimate
+from lancelet_ros.nodes.estimator_node import WATER_TOPIC, decode_estimate, water_speed
 from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
@@ -174,6 +180,9 @@ class MainControlNode(Node):
 
         self._estimate: Estimate | None = None
         self._estimate_msg: Odometry | None = None      # newer than _estimate, not decoded
+        self._estimate_speed = math.nan                  # the speed that goes with it
+        self._water: tuple[int, float] | None = None     # (stamp ns, speed) of the latest
+        self._water_rx_ns: int | None = None
         self._estimate_rx_ns: int | None = None
         self._period_index: int | None = None
         self._last_step_ns: int | None = None
@@ -196,6 +205,8 @@ class MainControlNode(Node):
         self.duty_pub = self.create_publisher(Float64MultiArray, DUTY_TOPIC, qos.RELIABLE)
         self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, qos.RELIABLE)
         self.create_subscription(Odometry, ESTIMATE_TOPIC, self.estimate_callback,
+                                 qos.SENSOR_SUBSCRIPTION)
+        self.create_subscription(TwistWithCovarianceStamped, WATER_TOPIC, self.water_callback,
                                  qos.SENSOR_SUBSCRIPTION)
         for field, topic in SETPOINT_TOPICS.items():
             self.create_subscription(Float64, topic,
@@ -242,22 +253,37 @@ class MainControlNode(Node):
     def estimate(self) -> Estimate | None:
         """The latest usable estimate (None before the first fully finite one)."""
         if self._estimate_msg is not None:
-            self._estimate = Estimate(**decode_estimate(self._estimate_msg))
+            self._estimate = Estimate(**decode_estimate(self._estimate_msg,
+                                                        self._estimate_speed))
             self._estimate_msg = None
         return self._estimate
 
     # -- inputs -----------------------------------------------------------------------------
+    def water_callback(self, msg: TwistWithCovarianceStamped) -> None:
+        self._water = (ns_from_stamp(msg.header.stamp), water_speed(msg))
+        self._water_rx_ns = self._now_ns()
+
+    def _speed_at(self, stamp_ns: int) -> float:
+        """The speed through the water for an estimate stamped stamp_ns (ns): the latest
+        water velocity's, NaN when there is none within estimate_timeout of the stamp."""
+        w = self._water
+        if w is None or abs(stamp_ns - w[0]) * 1e-9 > self.p['estimate_timeout']:
+            return math.nan
+        return w[1]
+
     def estimate_callback(self, msg: Odometry) -> None:
+        speed = self._speed_at(ns_from_stamp(msg.header.stamp))
         if self._estimate is None:
-            est = Estimate(**decode_estimate(msg))
+            est = Estimate(**decode_estimate(msg, speed))
             if est.bad_fields():
-                # the estimator publishes NaN depth/speed until its pressure filters have data
+                # no speed through the water yet (the pitot pairs with the static port)
                 self.diag.count('estimates_not_ready')
                 return
             self._estimate = est
         else:
             # decoded when a step uses it: the estimate comes at twice the loop rate
             self._estimate_msg = msg
+            self._estimate_speed = speed
         self._estimate_rx_ns = self._now_ns()
         if self.p['sync_to_estimate']:
             k = ns_from_stamp(msg.header.stamp) // self.period_ns
@@ -397,6 +423,8 @@ class MainControlNode(Node):
         values: dict[str, object] = {}
         if self._estimate_rx_ns is not None:
             values['estimate age (s)'] = (now - self._estimate_rx_ns) * 1e-9
+        if self._water_rx_ns is not None:
+            values[f'{WATER_TOPIC} age (s)'] = (now - self._water_rx_ns) * 1e-9
         if self._motor_state_ns is not None:
             values['motor/state age (s)'] = (now - self._motor_state_ns) * 1e-9
         values['duty'] = ' '.join(f'{d:.4f}' for d in self.duty)

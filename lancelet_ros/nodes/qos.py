@@ -11,6 +11,8 @@
   lost command is a missed control action, so they are retransmitted.
 - `LATCHED`: reliable + transient local, depth 1, for what a late subscriber must still get
   (`/tf_static`, the hull marker `vehicle/marker`).
+- `TF`: `/tf`, reliable, keep last 100, volatile: tf2's own broadcaster and listener profile
+  (`tf2_ros.DynamicBroadcasterQoS`/`DynamicListenerQoS`).
 - `CLOCK_PUBLISHER`: `/clock`, reliable; rclpy's TimeSource subscribes best effort, depth 1
   (`CLOCK_SUBSCRIPTION`), and a reliable recorder matches it too.
 - `DIAGNOSTICS`: `/diagnostics`, reliable on both ends.
@@ -36,6 +38,9 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 CLOCK_SUBSCRIPTION = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 CLOCK_PUBLISHER = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -45,7 +45,8 @@ _channels = itertools.count()
 # the topics every run of the stack has (the recorder must have found them all)
 STACK_TOPICS = ('/clock', '/diagnostics', 'truth/odom', 'truth/accel', 'truth/water_velocity',
                 'truth/jets', 'imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot',
-                'imu/data', 'estimate/odom', 'motor/duty', 'control/wrench', 'motor/state',
+                'imu/data', 'estimate/odom', 'estimate/water_velocity', 'motor/duty',
+                'control/wrench', 'motor/state',
                 'motor/faults')
 
 

@@ -2,8 +2,9 @@
 
 No rclpy: the messages are decoded by `mcap_ros2` from the ros2msg schemas stored in the file,
 so a recording reads on a machine without ROS. The decoded objects have the fields of the ROS
-messages (`msg.header.stamp.sec`, `msg.pose.pose.position.z`, ...), and `decode_estimate` works
-on them and on rclpy messages alike (main_control_node uses it on the live topic).
+messages (`msg.header.stamp.sec`, `msg.pose.pose.position.z`, ...), and `decode_estimate` and
+`water_speed` work on them and on rclpy messages alike (main_control_node uses them on the live
+topics).
 
     a = recorded_arrays('run/trial.mcap', t0_ns, jets)     # topics as arrays, t in s from t0
     trial, truth, notes = trial_and_truth(a, params, seed, period)
@@ -25,8 +26,8 @@ from lancelet_ros.trials.trial_csv import TrialFileError
 
 # the topics the trial and truth columns, the metrics and the plot are built from
 TOPICS = ('truth/odom', 'truth/jets', 'truth/water_velocity', 'imu/data_raw', 'imu/mag',
-          'pressure/static', 'pressure/pitot', 'imu/data', 'estimate/odom', 'motor/duty',
-          '/diagnostics')
+          'pressure/static', 'pressure/pitot', 'imu/data', 'estimate/odom',
+          'estimate/water_velocity', 'motor/duty', '/diagnostics')
 METADATA_NAME = 'lancelet_sim'
 CSV_PERIOD = 1.0 / 50.0      # s: `lancelet sim` writes trial.csv on main control's 50 Hz grid
 _NS = 1_000_000_000
@@ -105,11 +106,13 @@ def up_in_body(q: np.ndarray) -> np.ndarray:
     return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
 
 
-def decode_estimate(msg) -> dict:
+def decode_estimate(msg, speed: float = math.nan) -> dict:
     """estimate/odom (nav_msgs/Odometry, rclpy or decoded from a recording) -> {stamp (s),
     depth (m, down), depth_rate (m/s, down), q [w, x, y, z], omega (rad/s), speed (m/s)}: the
     fields of lancelet_ros.control.setpoint.Estimate. The encoding is estimator_node's:
-    position.z = -depth, twist.linear = body velocity whose earth vertical is -depth_rate."""
+    position.z = -depth, twist.linear = the velocity over ground in body axes, whose earth
+    vertical is -depth_rate. The odometry has no speed through the water: `speed` is that of
+    estimate/water_velocity (`water_speed`), NaN where there is none."""
     o = msg.pose.pose.orientation
     q = np.array([o.w, o.x, o.y, o.z], dtype=float)
     lin = msg.twist.twist.linear
@@ -119,7 +122,25 @@ def decode_estimate(msg) -> dict:
             'depth': -msg.pose.pose.position.z,
             'depth_rate': -float(up_in_body(q) @ v),
             'q': q, 'omega': np.array([ang.x, ang.y, ang.z], dtype=float),
-            'speed': float(v[0])}
+            'speed': float(speed)}
+
+
+def water_speed(msg) -> float:
+    """estimate/water_velocity (geometry_msgs/TwistWithCovarianceStamped) -> the surge speed
+    through the water (m/s), twist.linear.x: what the control loop takes as Estimate.speed."""
+    return float(msg.twist.twist.linear.x)
+
+
+def _aligned(ns: np.ndarray, at_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """values (stamped ns) at the stamps at_ns, NaN where a stamp has none."""
+    out = np.full(at_ns.size, math.nan)
+    if ns.size:
+        order = np.argsort(ns, kind='stable')
+        ns, values = ns[order], values[order]
+        i = np.clip(np.searchsorted(ns, at_ns), 0, ns.size - 1)
+        hit = ns[i] == at_ns
+        out[hit] = values[i[hit]]
+    return out
 
 
 # ---- arrays ---------------------------------------------------------------------------------
@@ -181,12 +202,17 @@ def _arrays_from_columns(c, t0_ns: int, jets: list[str]) -> dict:
     a['att_q'] = quat('/imu/data', 'orientation')
     a['est_ns'] = c.stamps('/estimate/odom')
     a['est_t'] = (a['est_ns'] - t0_ns) * 1e-9
-    # decode_estimate's numbers: depth = -z, speed = u, depth_rate = -(up . v) per message
+    # decode_estimate's numbers: depth = -z, depth_rate = -(up . v) per message
     q = quat('/estimate/odom', 'pose.pose.orientation')
     v = vec('/estimate/odom', 'twist.twist.linear')
     a['est_depth'] = -c.field('/estimate/odom', 'pose.pose.position.z').astype(float)
     a['est_depth_rate'] = np.array([-float(up_in_body(q[i]) @ v[i]) for i in range(len(q))])
-    a['est_speed'] = v[:, 0].copy()
+    if c.count('/estimate/water_velocity'):
+        a['est_speed'] = _aligned(
+            c.stamps('/estimate/water_velocity'), a['est_ns'],
+            c.field('/estimate/water_velocity', 'twist.twist.linear.x').astype(float))
+    else:
+        a['est_speed'] = v[:, 0].copy()     # a recording from before the topic: odom's u
     a['duty_t'] = (c.log_times('/motor/duty') - t0_ns) * 1e-9
     a['duty'] = seq('/motor/duty', 'data', len(jets))
     ctrl, volt = [], []
@@ -285,8 +311,15 @@ def _arrays_from_messages(rec: dict, t0_ns: int, jets: list[str]) -> dict:
     est = [decode_estimate(m) for _, m in rec['/estimate/odom']]
     a['est_ns'] = np.array([_stamp(m) for _, m in rec['/estimate/odom']], dtype=np.int64)
     a['est_t'] = (a['est_ns'] - t0_ns) * 1e-9
-    for k in ('depth', 'depth_rate', 'speed'):
+    for k in ('depth', 'depth_rate'):
         a[f'est_{k}'] = np.array([e[k] for e in est])
+    water = rec['/estimate/water_velocity']
+    if water:
+        a['est_speed'] = _aligned(np.array([_stamp(m) for _, m in water], dtype=np.int64),
+                                  a['est_ns'],
+                                  np.array([m.twist.twist.linear.x for _, m in water]))
+    else:     # a recording from before the topic: odom's u
+        a['est_speed'] = np.array([m.twist.twist.linear.x for _, m in rec['/estimate/odom']])
     duty = rec['/motor/duty']
     a['duty_t'] = np.array([(lt - t0_ns) * 1e-9 for lt, _ in duty])
     a['duty'] = np.array([list(m.data) for _, m in duty]).reshape(-1, len(jets))
