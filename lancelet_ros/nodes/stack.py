@@ -1,7 +1,8 @@
 """The five onboard and plant nodes in one in-process `Graph`, for `lancelet sim` and benches.
 
     plant_node --truth/odom, truth/accel--> sensor_board_node --imu/*, pressure/*-->
-    estimator_node --estimate/odom--> main_control_node --motor/duty--> motor_driver_node
+    estimator_node --estimate/odom, estimate/water_velocity--> main_control_node
+    main_control_node --motor/duty--> motor_driver_node
     motor_driver_node ==CAN (python-can virtual bus, one private channel)==> plant_node
     plant_node --/clock (sim time)--> everyone;  recorder: every topic -> MCAP
 
