@@ -31,6 +31,7 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from lancelet_ros.nodes.description import tf_available
 from lancelet_ros.nodes.estimator_node import EstimatorNode
 from lancelet_ros.nodes.graph import Graph
 from lancelet_ros.nodes.main_control_node import MainControlNode
@@ -48,7 +49,7 @@ STACK_TOPICS = ('/clock', '/diagnostics', 'truth/odom', 'truth/accel', 'truth/wa
                 'truth/jets', 'imu/data_raw', 'imu/mag', 'pressure/static', 'pressure/pitot',
                 'imu/data', 'estimate/odom', 'estimate/water_velocity', 'motor/duty',
                 'control/wrench', 'motor/state',
-                'motor/faults')
+                'motor/faults') + (('/tf',) if tf_available() else ())   # odom -> base_link
 
 
 def _params(values: Mapping[str, Any]) -> list[Parameter]:
