@@ -129,7 +129,9 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
                 key = f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
                 for f, v in c['params'].items():
                     plants.setdefault(key, {}).setdefault(f, []).append(float(v))
-            if c['check'] == 'consistency':
+            # likewise a sensor fit: a latency that wanders to its bound on a trial where
+            # the channels agree anyway (its fit is flat) is no size a fault must exceed
+            if c['check'] == 'consistency' and c['score'] < -DiagnoseOptions.significance:
                 key = f'{c["effect"]}:{c["target"]}'
                 v = next(iter(c['params'].values()))
                 sensors.setdefault(key, []).append(abs(v - (1.0 if c['effect'] == 'sensor_gain'
