@@ -25,21 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lancelet_ros.checks import non_negative, time_step
 from lancelet_ros.control.setpoint import Estimate, Setpoint, heading_pitch, wrap_angle
 from lancelet_ros.estimation.surge import SurgeObserver
-
-
-def _check_gain(name: str, v: float) -> float:
-    v = float(v)
-    if not math.isfinite(v) or v < 0:
-        raise ValueError(f'{name} must be a finite non-negative number, got {v!r}')
-    return v
-
-
-def _check_dt(dt: float) -> float:
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f'dt must be a positive finite time step in s, got {dt!r}')
-    return float(dt)
 
 
 class PID:
@@ -54,9 +42,9 @@ class PID:
     def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0,
                  out_min: float = -math.inf, out_max: float = math.inf,
                  i_limit: float = math.inf):
-        self.kp = _check_gain('kp', kp)
-        self.ki = _check_gain('ki', ki)
-        self.kd = _check_gain('kd', kd)
+        self.kp = non_negative('kp', kp)
+        self.ki = non_negative('ki', ki)
+        self.kd = non_negative('kd', kd)
         if not out_min < out_max:
             raise ValueError(f'out_min must be below out_max, got {out_min!r}, {out_max!r}')
         self.out_min, self.out_max = float(out_min), float(out_max)
@@ -71,7 +59,7 @@ class PID:
 
     def update(self, error: float, dt: float, error_rate: float | None = None,
                feedforward: float = 0.0, integrate: bool = True) -> float:
-        dt = _check_dt(dt)
+        dt = time_step(dt)
         if error_rate is None:
             error_rate = 0.0 if self._last_error is None else (error - self._last_error) / dt
         self._last_error = error
@@ -192,7 +180,7 @@ class RateLimiter:
     """Moves a reference toward its target at most `rate` per second (angles: wrap=True)."""
 
     def __init__(self, rate: float, wrap: bool = False):
-        self.rate = _check_gain('rate', rate)
+        self.rate = non_negative('rate', rate)
         self.wrap = wrap
         self.value: float | None = None
 
@@ -309,7 +297,7 @@ class Autopilot:
     def update(self, setpoint: Setpoint, est: Estimate, dt: float) -> ControlOutput:
         """Wrench for one control step of dt seconds."""
         c = self.config
-        dt = _check_dt(dt)
+        dt = time_step(dt)
         u_hat = self.track_speed(est.speed, dt)
         R = est.R
         heading, pitch, horizontal = heading_pitch(R)

@@ -29,23 +29,11 @@ except ImportError:          # pragma: no cover - numba is pinned in requirement
 
 import numpy as np
 
+from lancelet_ros.checks import non_negative, time_step
 from lancelet_ros.model.hydrodynamics import surge_mass_and_drag
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.model.restoring import weight_and_buoyancy
 from lancelet_ros.model.thrusters import curve_duty, inflow_coefficient
-
-
-def _check_gain(name: str, v: float) -> float:
-    v = float(v)
-    if not math.isfinite(v) or v < 0:
-        raise ValueError(f'{name} must be a finite non-negative number, got {v!r}')
-    return v
-
-
-def _check_dt(dt: float) -> float:
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise ValueError(f'dt must be a positive finite time step in s, got {dt!r}')
-    return float(dt)
 
 
 class SurgeObserver:
@@ -68,8 +56,8 @@ class SurgeObserver:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be positive, got {v!r}')
         self.mass = float(mass)
-        self.drag = _check_gain('surge drag', drag)
-        self.floor = _check_gain('pitot floor', floor)
+        self.drag = non_negative('surge drag', drag)
+        self.floor = non_negative('pitot floor', floor)
         self.tau = float(tau)
         self.reset()
 
@@ -79,7 +67,7 @@ class SurgeObserver:
 
     def update(self, measured: float, X: float, dt: float) -> float:
         """Speed (m/s, signed) after dt (s) with force X (N) held, given the pitot speed."""
-        dt = _check_dt(dt)
+        dt = time_step(dt)
         u = self.u_model
         # semi-implicit drag: stable and sign-keeping for any dt
         u = (u + dt * X / self.mass) / (1.0 + dt * self.drag * abs(u) / self.mass)
