@@ -20,7 +20,7 @@ from typing import IO, Self
 
 HOST = '127.0.0.1'
 START_TIMEOUT = 10.0     # s for the server to accept connections
-STOP_TIMEOUT = 3.0       # s after SIGINT before it is killed
+STOP_TIMEOUT = 10.0      # s after SIGINT before it is killed (as lancelet launch gives a node)
 
 
 class CanServerError(RuntimeError):
