@@ -16,6 +16,8 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    effect was significant: a fault is an effect fitted outside the range normal trials give
    it (an effect no normal trial finds significant has no range). So the reference trials' own spread (noise, trial-to-trial changes
    the model does not have) sets what counts as a gap.
+   The largest disagreement of each channel with what else measures its quantity (the
+   consistency checks' gap before any sensor effect) is its `disagreement_limits` entry.
 3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
    each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
    depth fitted (gap.consistency.PressureRelation), so a depth sensor's fault shows as the
@@ -106,7 +108,7 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         info['pressure_relation'] = {'column': relation.column, 'a': relation.a,
                                      'b': relation.b}
     # what a normal trial looks like to the diagnosis of the calibrated model
-    gaps, margins, sensors, plants = [], [], {}, {}
+    gaps, margins, sensors, plants, disagreement = [], [], {}, {}, {}
     opt = DiagnoseOptions(pressure_relation=relation)
     for i, log in enumerate(check_logs):
         say(f'checking reference trial {i + 1} of {len(check_logs)}')
@@ -131,6 +133,10 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
                     plants.setdefault(key, {}).setdefault(f, []).append(float(v))
             # likewise a sensor fit: a latency that wanders to its bound on a trial where
             # the channels agree anyway (its fit is flat) is no size a fault must exceed
+            if c['check'] == 'consistency':
+                # how far a healthy channel disagrees with what else measures its quantity
+                agree = disagreement.setdefault(c['target'], {})
+                agree[i] = max(agree.get(i, 0.0), float(c['gap_before']))
             if c['check'] == 'consistency' and c['score'] < -DiagnoseOptions.significance:
                 key = f'{c["effect"]}:{c["target"]}'
                 v = next(iter(c['params'].values()))
@@ -143,6 +149,9 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         info['reference_gaps'] = {'median': float(np.median(gaps)),
                                   'p95': info['none_gap'], 'n': len(gaps)}
         # how far a healthy sensor's consistency fit strays from neutral on these trials
+        info['disagreement_limits'] = {
+            k: float(np.percentile(list(v.values()), 100.0 - 100.0 / (len(v) + 1)))
+            for k, v in disagreement.items()}
         info['sensor_limits'] = {k: float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))
                                  for k, v in sensors.items()}
         # the range each plant effect's fitted numbers span on normal trials
@@ -165,6 +174,9 @@ def options_from(info: dict, **kwargs):
                                                       float(rel['b']))
     if info.get('sensor_limits'):
         extra['sensor_limits'] = {k: float(v) for k, v in info['sensor_limits'].items()}
+    if info.get('disagreement_limits'):
+        extra['disagreement_limits'] = {k: float(v)
+                                        for k, v in info['disagreement_limits'].items()}
     if info.get('effect_ranges'):
         extra['effect_ranges'] = {k: {f: [float(a), float(b)] for f, (a, b) in v.items()}
                                   for k, v in info['effect_ranges'].items()}

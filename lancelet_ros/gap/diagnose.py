@@ -59,6 +59,13 @@ FREE_STATES = STATE_KEYS
 # not ranked by the model's small wiggles in it
 SCALE_FLOOR = {'depth': 0.02, 'roll': 0.0175, 'pitch': 0.0175, 'yaw': 0.0175, 'p': 0.0087,
                'q': 0.0087, 'r': 0.0087, 'u': 0.02, 'ax': 0.05, 'ay': 0.05, 'az': 0.05}
+# of a channel's scale: a disagreement smaller than this is no sensor fault whatever the
+# references show (a simulated depth and its pressure agree to rounding)
+DISAGREEMENT_FLOOR = 0.1
+# the channels whose disagreement rules plant verdicts out: depth against the static
+# pressure measures one quantity twice; an angle against its integrated rate drifts with
+# the gyro's bias, against the accelerometer's tilt with every acceleration
+DISAGREEING = ('depth',)
 UNITS = {'depth': 'm', 'roll': 'rad', 'pitch': 'rad', 'yaw': 'rad', 'p': 'rad/s',
          'q': 'rad/s', 'r': 'rad/s', 'u': 'm/s', 'ax': 'm/s^2', 'ay': 'm/s^2', 'az': 'm/s^2'}
 
@@ -90,6 +97,10 @@ class DiagnoseOptions:
     pressure_relation: consistency.PressureRelation | None = None   # from the references
     # {'sensor_bias:depth': size, ...}: a sensor fault must be larger (from the references)
     sensor_limits: dict = field(default_factory=dict)
+    # {'depth': gap, ...}: how far a healthy channel disagrees with what else measures its
+    # quantity (from the references); twice that, unexplained by a sensor effect, rules out
+    # every plant verdict (a plant effect moves consistent channels together)
+    disagreement_limits: dict = field(default_factory=dict)
     # {'buoyancy_offset': {'force': [lo, hi]}, 'thrust_loss:jet2': {...}}: the range normal
     # trials give each plant effect (from the references); a fault is fitted outside it
     effect_ranges: dict = field(default_factory=dict)
@@ -610,6 +621,24 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
         return {k: pub[k] for k in keys} | {
             'confidence': 1.0 - math.exp(min(0.0, sensor[0]['score']) / 2.0),
             'check': 'consistency'}
+    # channels that disagree far beyond what healthy ones do, and no sensor effect of the
+    # library explains it: no plant effect can either
+    apart = [r for r in results if r['check'] == 'consistency'
+             and r['effects'][0].target in DISAGREEING
+             and r['effects'][0].target in opt.disagreement_limits
+             and r['gap_before'] > max(2.0 * opt.disagreement_limits[r['effects'][0].target],
+                                       DISAGREEMENT_FLOOR)]
+    if apart:
+        worst = max(apart, key=lambda r: r['gap_before'])
+        best = min(apart, key=lambda r: r['gap_after'])
+        return {'effect': 'unexplained', 'target': None, 'params': {},
+                'gap_before': gap_before, 'gap_after': gap_before, 'shrink': 0.0,
+                'confidence': 1.0, 'none_gap': opt.none_gap,
+                'best_candidate': _public(best)['describe'],
+                'why': f'{worst["effects"][0].target} disagrees with what else measures it '
+                       f'({worst["gap_before"]:.3g} of its scale, healthy trials '
+                       f'{opt.disagreement_limits[worst["effects"][0].target]:.3g}) and no '
+                       'sensor effect of the library explains it'}
     if qualified:
         pub = _public(qualified[0])
         v = {k: pub[k] for k in keys}
