@@ -73,6 +73,24 @@ def test_a_depth_sensor_bias_is_a_sensor_fault_not_a_plant_effect():
     assert v['check'] == 'consistency'
 
 
+def test_a_drifting_depth_sensor_is_unexplained_not_a_plant_effect():
+    # a depth channel that drifts off its static pressure (no effect of the library does
+    # that): a sinking vehicle would move both, so no plant verdict may explain it; on a
+    # zigzag, which holds its depth, neither does a gain or a bias
+    r = run_trial(VEHICLE, 'zigzag', seed=3)
+    trial = dict(r.trial)
+    t = np.asarray(trial['t'])
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    healthy = {'depth': 1e-9}                  # a simulated depth agrees with its pressure
+    clean = diagnose([TrialLog(trial, source='clean.csv')], doc,
+                     DiagnoseOptions(disagreement_limits=healthy))['verdict']
+    trial['depth'] = np.asarray(trial['depth']) + 0.02 * t
+    v = diagnose([TrialLog(trial, source='drift.csv')], doc,
+                 DiagnoseOptions(disagreement_limits=healthy))['verdict']
+    assert v['effect'] == 'unexplained' and 'depth disagrees' in v['why']
+    assert 'depth disagrees' not in clean.get('why', '')
+
+
 def test_a_trial_too_short_to_hold_out_is_refused_by_name():
     r = run_trial(VEHICLE, 'turn_in_place', seed=1)
     short = TrialLog({k: np.asarray(v)[:12] for k, v in r.trial.items()}, source='short.csv')
