@@ -6,8 +6,9 @@ The key is a SHA-256 of what the calibration depends on: the vehicle file's byte
 map file's bytes, each reference file's bytes (as a set: order and names do not matter), the
 package version, the source of the calibration function's module and that of the diagnosis
 and identification it runs (every module of lancelet_ros.gap and lancelet_ros.ident: an
-edited calibration or diagnosis is not served stale). The entry is a YAML file `<cache dir>/calibration/<key>.yaml` holding the
-calibrated vehicle document and the calibration's info. The cache folder is
+edited calibration or diagnosis is not served stale). The entry is a YAML file
+`<cache dir>/calibration/<key>.yaml` holding the calibrated vehicle document and the
+calibration's info. The cache folder is
 `$LANCELET_CACHE_DIR`, else `$XDG_CACHE_HOME/lancelet_ros`, else `~/.cache/lancelet_ros`.
 """
 from __future__ import annotations

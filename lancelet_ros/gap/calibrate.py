@@ -12,12 +12,13 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
    latency of a channel; the highest but one of n) its `sensor_limits` entry, the size a
    fault must exceed, and the range each plant effect's fitted numbers span (widened by half
-   of it on each side, `effect_range`) its `effect_ranges` entry, over the trials where the
-   effect was significant: a fault is an effect fitted outside the range normal trials give
-   it (an effect no normal trial finds significant has no range). So the reference trials' own spread (noise, trial-to-trial changes
-   the model does not have) sets what counts as a gap.
+   of it on each side, `effect_range`) its `effect_ranges` entry; sizes and ranges only over
+   the trials where the candidate was significant, so a fault is an effect fitted outside the
+   range normal trials give it (an effect no normal trial finds significant has no range).
    The largest disagreement of each channel with what else measures its quantity (the
-   consistency checks' gap before any sensor effect) is its `disagreement_limits` entry.
+   consistency checks' gap before any sensor effect) is its `disagreement_limits` entry. So
+   the reference trials' own spread (noise, trial-to-trial changes the model does not have)
+   sets what counts as a gap. The check trials are diagnosed in `jobs` processes.
 3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
    each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
    depth fitted (gap.consistency.PressureRelation), so a depth sensor's fault shows as the
@@ -74,7 +75,8 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
     """(calibrated vehicle document, info); see the module docstring."""
     import sys
 
-    from lancelet_ros.gap.diagnose import DiagnoseOptions, diagnose
+    from lancelet_ros.gap import batch
+    from lancelet_ros.gap.diagnose import DiagnoseOptions
     from lancelet_ros.ident.output_error import identify
     from lancelet_ros.ident.parameters import default_parameters
     from lancelet_ros.paths import read_yaml, vehicle_path
@@ -91,8 +93,10 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
     params = default_parameters(doc, vpath)
     if params:
         fit_logs, check_logs = logs[0::2][:MAX_FIT], logs[1::2][:MAX_CHECK]
+        check_paths = list(references)[1::2][:MAX_CHECK]
     else:                      # nothing to identify: every reference shows the spread
         fit_logs, check_logs = [], logs[:MAX_CHECK]
+        check_paths = list(references)[:MAX_CHECK]
     info: dict = {'vehicle': vpath, 'references': len(logs), 'fitted_on': len(fit_logs),
                   'checked_on': len(check_logs), 'params': {}}
     if params:
@@ -107,14 +111,14 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
     if relation is not None:
         info['pressure_relation'] = {'column': relation.column, 'a': relation.a,
                                      'b': relation.b}
-    # what a normal trial looks like to the diagnosis of the calibrated model
+    # what a normal trial looks like to the diagnosis of the calibrated model (the check
+    # trials in `jobs` processes)
     gaps, margins, sensors, plants, disagreement = [], [], {}, {}, {}
-    opt = DiagnoseOptions(pressure_relation=relation)
-    for i, log in enumerate(check_logs):
-        say(f'checking reference trial {i + 1} of {len(check_logs)}')
-        try:
-            entry = diagnose([log], doc, opt, source=vpath)
-        except ValueError:
+    opt = DiagnoseOptions(column_map=column_map, calibration=doc, pressure_relation=relation)
+    entries = batch.run([[p] for p in check_paths], vpath, opt, jobs=jobs,
+                        progress=lambda line: say(f'checking reference trials: {line}'))
+    for i, entry in enumerate(entries):
+        if 'error' in entry:
             continue
         gaps.append(entry['verdict']['gap_before'])
         # the margin a candidate that could be a verdict (it closes min_shrink of the gap)
@@ -124,34 +128,33 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
                   and c['shrink'] >= opt.min_shrink]
         margins.append(max(0.0, -min(scores)) if scores else 0.0)
         for c in entry['candidates']:
-            # a plant candidate's numbers count only where it was significant on a normal
-            # trial (where it could be a false alarm); an unidentified one's wander freely
-            if c['check'] == 'replay' and 'also' not in c \
-                    and c['score'] < -DiagnoseOptions.significance:
+            significant = c['score'] < -DiagnoseOptions.significance
+            # a candidate's numbers count only where it was significant on a normal trial
+            # (where it could be a false alarm): an unidentified plant effect's wander
+            # freely, and a sensor latency whose fit is flat drifts to its bound
+            if c['check'] == 'replay' and 'also' not in c and significant:
                 key = f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
                 for f, v in c['params'].items():
                     plants.setdefault(key, {}).setdefault(f, []).append(float(v))
-            # likewise a sensor fit: a latency that wanders to its bound on a trial where
-            # the channels agree anyway (its fit is flat) is no size a fault must exceed
             if c['check'] == 'consistency':
                 # how far a healthy channel disagrees with what else measures its quantity
                 agree = disagreement.setdefault(c['target'], {})
                 agree[i] = max(agree.get(i, 0.0), float(c['gap_before']))
-            if c['check'] == 'consistency' and c['score'] < -DiagnoseOptions.significance:
-                key = f'{c["effect"]}:{c["target"]}'
-                v = next(iter(c['params'].values()))
-                sensors.setdefault(key, []).append(abs(v - (1.0 if c['effect'] == 'sensor_gain'
-                                                           else 0.0)))
+                if significant:
+                    key = f'{c["effect"]}:{c["target"]}'
+                    v = next(iter(c['params'].values()))
+                    neutral = 1.0 if c['effect'] == 'sensor_gain' else 0.0
+                    sensors.setdefault(key, []).append(abs(v - neutral))
     if gaps:
         info['none_gap'] = float(np.percentile(gaps, PERCENTILE))
         info['significance'] = max(DiagnoseOptions.significance,
                                    float(np.percentile(margins, PERCENTILE)))
         info['reference_gaps'] = {'median': float(np.median(gaps)),
                                   'p95': info['none_gap'], 'n': len(gaps)}
-        # how far a healthy sensor's consistency fit strays from neutral on these trials
         info['disagreement_limits'] = {
             k: float(np.percentile(list(v.values()), 100.0 - 100.0 / (len(v) + 1)))
             for k, v in disagreement.items()}
+        # how far a healthy sensor's consistency fit strays from neutral on these trials
         info['sensor_limits'] = {k: float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))
                                  for k, v in sensors.items()}
         # the range each plant effect's fitted numbers span on normal trials

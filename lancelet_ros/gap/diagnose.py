@@ -25,7 +25,8 @@ nominal model; each side of a comparison gets the better of the two state fits).
    channels that measure the same thing (gap.consistency: depth against the static pressure,
    attitude against the accelerometer's tilt and the integrated gyro), which a plant effect
    cannot break. A candidate's score is an information criterion on the held-out part,
-   n ln(gap_after^2 / gap_before^2) + k ln(n), n the held-out segments times the channels.
+   n ln(raw_after^2 / raw_before^2) + k ln(n), from the raw gaps (noise kept), n the
+   held-out residual's effective samples (AR(1): white noise counts every sample).
    The best two plant effects are also fitted together when neither closes most of the gap.
 4. How far: the held-out gap before and after, overall and per channel. Verdict: a visible
    sensor inconsistency first; else the best plant candidate whose score is below
@@ -243,6 +244,7 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
     segments longer than `held_start` s the unstable hull's state fit from the measured
     guess can land in a local optimum: the states are first fitted over `held_start` s
     segments from the same starts, and those are the longer segments' starting guess."""
+    rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
     guess = None
     if opt.held_segment > opt.held_start:
         short = screen.LeastSquares(Replay(held, opt.held_start, FREE_STATES,
@@ -251,14 +253,11 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
         s = short.start()
         short.fit_states(s)
         starts = {(g.trial, g.k0): i for i, g in enumerate(short.replay.segs)}
-        rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
         guess = rep.free_guess()
         for i, g in enumerate(rep.segs):
             j = starts.get((g.trial, g.k0))
             if j is not None:
                 guess[i] = s['S'][j]
-    else:
-        rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
     fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
     s = fit.start(S=guess)
     fit.fit_states(s)
@@ -452,7 +451,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
                              'to diagnose')
     segment = opt.segment_length or opt.block
 
-    # 1. replay: the nominal model (with the trial's sensor biases fitted on the training
+    # 1. replay: the nominal model (with the trial's gyro biases fitted on the training
     # parts, gap.screen) on the training and the held-out parts, initial states fitted
     effects = plant_candidates(nominal)
     paths = [effect_paths(e, nominal) for e in effects]

@@ -13,14 +13,15 @@ chord iterations on its columns of those sensitivities and the nominal fit's sta
 sensitivities: Levenberg-Marquardt steps through the Schur complement of the free states (a
 segment's states act on its own samples only), each followed by one replay of the training
 part at the new point, all candidates of an iteration in one batch call. The best few are
-refined: fresh parameter sensitivities at their chord optimum, then more chord steps.
+then identified by the step-3 method (ident.identify) from their chord estimates.
 
-The fit is least squares with fixed weights, the gap's own metric: each channel's residual
-over the channel's scale, on the channels the gap is over (gap.diagnose). The
-identification's concentrated likelihood (ident.output_error) weighs a channel by its own
-residual variance, which rewards fitting a quiet channel to its noise at another's expense:
-its state fits then land in optima that are not the best by the measure the gap uses, and a
-candidate can look better for a state fit that converged better rather than for its effect.
+Every fit here is least squares with fixed weights. On the training part they are the
+output-error method's (each channel over its residual variance at the nominal fit). On the
+held-out part they are the gap's own metric (each channel over its scale, gap.diagnose): the
+identification's concentrated likelihood weighs a channel by its own residual variance,
+which rewards fitting a quiet channel to its noise at another's expense, so its state fits
+land in optima that are not the best by the measure the gap uses, and a candidate could
+look better for a state fit that converged better rather than for its effect.
 """
 from __future__ import annotations
 
@@ -91,7 +92,7 @@ class LeastSquares:
     """
 
     def __init__(self, replay: Replay, doc: dict, source: str, names: Sequence[str],
-                 channels: Sequence[str], scale: dict, prior_std: np.ndarray | None = None):
+                 channels: Sequence[str], scale: dict):
         self.replay, self.source = replay, source
         self.names = list(names)
         self.theta0 = np.array([get_value(doc, n, source) for n in self.names])
@@ -103,9 +104,8 @@ class LeastSquares:
         # the segment of each residual sample (every channel, the replay's flat layout)
         self.seg_of = np.concatenate([replay.index[c][0] for c in replay.channels])
         self.guess = sv.guess
-        n_free = len(replay.free_states)
-        self.prior = 1.0 / (np.full(n_free, STATE_PRIOR_STD) if prior_std is None
-                            else np.asarray(prior_std, float)) ** 2
+        # the identification's weak prior on every free initial state
+        self.prior = np.full(len(replay.free_states), 1.0 / STATE_PRIOR_STD ** 2)
         self.Jx: np.ndarray | None = None
 
     def set_weights(self, weights: dict[str, float]) -> None:
@@ -153,20 +153,16 @@ class LeastSquares:
         return out
 
     def start(self, cols: Sequence[int] = (), theta: np.ndarray | None = None,
-              S: np.ndarray | None = None, e: np.ndarray | None = None,
-              strict: bool = True) -> dict:
+              S: np.ndarray | None = None, strict: bool = True) -> dict:
         """A state dict at theta (over cols; default their nominal values) and S; where the
         model diverges there, SimulationError (strict) or a dict of infinite cost."""
         cols = list(cols)
         theta = self.theta0[cols].copy() if theta is None else np.asarray(theta, float)
         S = self.guess if S is None else S
-        if e is None:
-            e, cost = self.evaluate([self.full(cols, theta)], [S])[0]
-            if e is None and strict:
-                raise SimulationError('the model cannot replay the trial at its starting '
-                                      'parameters')
-        else:
-            cost = self.cost(e, S)
+        e, cost = self.evaluate([self.full(cols, theta)], [S])[0]
+        if e is None and strict:
+            raise SimulationError('the model cannot replay the trial at its starting '
+                                  'parameters')
         return {'cols': cols, 'theta': theta, 'S': S, 'e': e, 'cost': cost, 'lam': _LAMBDA0,
                 'done': False}
 
@@ -440,12 +436,6 @@ class Screen(LeastSquares):
             J[:, j] = sv.ch_fit == r.channels.index(by_path[self.names[j]])
         return J
 
-    @property
-    def replays(self) -> float:
-        """Work so far, in replays of the training part."""
-        return self.replay.samples_simulated / max(
-            1, sum(s.k1 - s.k0 for s in self.replay.segs))
-
     def candidate(self, paths: Sequence[str]) -> dict | str:
         """A state dict of a candidate (its effect paths), starting at the nominal fit; or
         why it cannot be fitted."""
@@ -501,7 +491,7 @@ def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
                    refine: int = REFINE) -> tuple[list[Fit | None], list[str]]:
     """Fit every candidate (a list of effect parameter paths each, all among the Screen's)
     on its training trials: a Fit per candidate (None where it cannot be fitted) and notes
-    on those left out; the `refine` best get their sensitivities renewed."""
+    on those left out; the `refine` best by training cost are identified from there."""
     notes: list[str] = []
     states: list[dict | None] = []
     for paths in candidates:
