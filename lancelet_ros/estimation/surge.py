@@ -22,11 +22,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 
-try:
-    import numba
-except ImportError:          # pragma: no cover - numba is pinned in requirements.txt
-    numba = None
-
+import numba
 import numpy as np
 
 from lancelet_ros.checks import non_negative, time_step
@@ -127,7 +123,7 @@ class SurgeModel:
         # the same thrusters as arrays for the compiled sum (_surge_force_nb): state rows
         # level, duty, lag factor (-1: no lag); parameter rows deadband, scale, rho A,
         # direction x; curves (n, forward/reverse, duty/thrust, points) and their lengths
-        self._jit = jit and numba is not None
+        self._jit = jit
         n = self.n
         k = max(len(c[0]) for *_a, curves, _s, _r, _d in self._thr for c in curves)
         self._st = np.zeros((3, n))
@@ -217,8 +213,7 @@ def _surge_force_nb(st, par, cv, cn, u):
     return X
 
 
-if numba is not None:
-    _surge_force_nb = numba.njit(cache=True)(_surge_force_nb)
+_surge_force_nb = numba.njit(cache=True)(_surge_force_nb)
 
 
 def _thrust(s: float, u: float, db: float, curves: tuple, scale: float, rA: float,
