@@ -9,7 +9,10 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
+from types import FrameType, TracebackType
 from typing import Any
 
 import rclpy
@@ -43,14 +46,79 @@ def warn_without_clock(node: Node, after: float = NO_CLOCK_HINT_AFTER) -> None:
     timer = node.create_timer(after, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+class _SignalsWithoutRaising:
+    """SIGINT and SIGTERM at the Python level while a node spins: the first one does not raise.
+
+    rclpy's own handler (installed by rclpy.init over these, and chaining to them) shuts the
+    context down from its signal thread, which ends spin cleanly between callbacks. Python's
+    default SIGINT handler would in addition raise KeyboardInterrupt wherever the main thread
+    is; inside rclpy's take_message, which runs the message class's Python constructor to
+    convert a taken message, that exception is swallowed and replaced by pybind11's
+    "RuntimeError: Unable to convert call argument '0' to Python object": a node stopped by a
+    signal then died with a traceback and exit status 1 (once in `lancelet launch`, on its stop
+    after other benchmarks had loaded the machine). A second signal raises KeyboardInterrupt, for
+    a node that did not stop on the first.
+    """
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._previous: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        if self.count > 1:
+            raise KeyboardInterrupt
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handler)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+
+def taken_subscription(e: BaseException) -> tuple[str, str] | None:
+    """(topic, message type) of the subscription whose take raised `e`, where rclpy's executor
+    was taking a message (its `_take_subscription` frame in the traceback), else None."""
+    tb: TracebackType | None = e.__traceback__
+    while tb is not None:
+        frame = tb.tb_frame
+        sub = frame.f_locals.get('sub') if frame.f_code.co_name == '_take_subscription' else None
+        if sub is not None and hasattr(sub, 'topic_name'):
+            t = sub.msg_type
+            return sub.topic_name, f'{t.__module__.split(".")[0]}/msg/{t.__name__}'
+        tb = tb.tb_next
+    return None
+
+
+def _take_failure(node: Node, topic: str, msg_type: str, e: BaseException) -> str:
+    """One line naming the topic, its type here and every type published on it."""
+    try:
+        pubs = sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name} ({i.topic_type})'
+                       for i in node.get_publishers_info_by_topic(topic)})
+    except Exception:  # noqa: BLE001 - the context may be gone: the message without them
+        pubs = []
+    return (f'{node.get_name()}: a message on {topic} could not be taken as {msg_type} '
+            f'({type(e).__name__}: {e}); publishers of {topic}: {", ".join(pubs) or "none seen"}')
+
+
 def run_node(factory: type[Node], args: list[str] | None = None) -> int:
     """The Jazzy main(): init, construct, spin until SIGINT/SIGTERM, destroy, shut down.
 
-    Returns 0 after a signal (or an external shutdown), and 2 when the node refuses a
-    parameter at start-up (a ValueError from its constructor, printed as one line on stderr).
-    Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
+    Returns 0 after a signal (or an external shutdown), 2 when the node refuses a parameter at
+    start-up (a ValueError from its constructor, printed as one line on stderr), and 1 when a
+    message taken on a topic cannot be converted (one line naming the topic, its type and the
+    types its publishers give it; Fast DDS delivers no message of another type, so this is not
+    a foreign graph's same-named topic). A signal never surfaces as a traceback: see
+    _SignalsWithoutRaising. Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE
+    says otherwise.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    signals = _SignalsWithoutRaising()
+    signals.install()             # before rclpy.init, whose handler chains to these
     rclpy.init(args=args)
     node = None
     try:
@@ -68,8 +136,17 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
         # between its ok() check and building the wait set: the signal's clean exit
         if rclpy.ok():
             raise
+    except RuntimeError as e:
+        where = taken_subscription(e)
+        if where is None:
+            raise
+        if signals.count > 1:
+            return 0              # a second signal's KeyboardInterrupt, inside the take
+        print(_take_failure(node, *where, e), file=sys.stderr, flush=True)
+        return 1
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        signals.restore()
     return 0
