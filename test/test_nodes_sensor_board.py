@@ -284,7 +284,7 @@ def test_nonfinite_truth_is_skipped_and_counted():
 @pytest.mark.parametrize('name, value, words', [
     ('seed', -1, ['seed', '-1']),
     ('vehicle', 'no_such_vehicle', ['vehicle', 'no_such_vehicle']),
-    ('delivery_period', 0.0, ['delivery_period', 'range']),
+    ('truth_timeout', 0.0, ['truth_timeout', 'range']),
     ('truth_timeout', math.nan, ['truth_timeout', 'nan']),
 ])
 def test_bad_parameter_refuses_start_up_naming_it(name, value, words):

@@ -10,8 +10,6 @@ sensor_board_node:
     vehicle: lancelet_4jet
     # seed of the sensor noise streams (same seed, same readings)
     seed: 0
-    # period of the timer that delivers readings after the link latency (s)
-    delivery_period: 0.001
     # nu_r from truth/water_velocity (true), or from nu and the vehicle file's current (false)
     water_velocity_from_truth: true
     # truth older than this on the node clock is reported stale (s)

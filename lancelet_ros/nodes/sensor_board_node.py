@@ -22,8 +22,10 @@ in the frames `imu_link` (IMU topics) and `static_port_link`, `pitot_port_link` 
 which it publishes on `/tf_static` from `base_link` at their positions in the vehicle file,
 with the hull on `vehicle/marker` (nodes.description), all prefixed per vehicle (nodes.frames),
 stamped with the measurement time (the truth stamp) and delivered `link_latency` (vehicle file,
-board -> main board) later on the node's clock, by a delivery timer of period
-`delivery_period`: on sim time in lock step the delay is rounded up to the graph's tick.
+board -> main board) later on the node's clock, by a one-shot timer armed for the first reading
+waiting to go out (its stamp plus the latency) and re-armed for the next: the board wakes when a
+reading is due and only then (a 1 kHz periodic timer cost 0.3 CPU as a process of its own). On
+sim time in lock step the delay is rounded up to the graph's tick.
 Covariances are the datasheet white noise per sample, sigma^2 = noise_density^2 rate, plus
 resolution^2 / 12 of the quantisation. /diagnostics: each output's rate against its sensor's
 rate, the truth input's age, and counters (non-finite truth, truth unpaired or out of order).
@@ -64,8 +66,6 @@ PARAMS = [
               'sensor specs, rates, link latency, current', read_only=True),
     ParamSpec('seed', 0, 'seed of the sensor noise streams (same seed, same readings)',
               range=(0, 2**31 - 1), read_only=True),
-    ParamSpec('delivery_period', 0.001, 'period of the timer that delivers readings after the '
-              'link latency (s)', range=(1e-4, 0.1), read_only=True),
     ParamSpec('water_velocity_from_truth', True, 'nu_r from truth/water_velocity (true), or '
               "from nu and the vehicle file's current (false)", read_only=True),
     ParamSpec('truth_timeout', 0.5, 'truth older than this on the node clock is reported '
@@ -195,8 +195,11 @@ class SensorBoardNode(Node):
         if 'water' in self._parts:
             self.create_subscription(TwistStamped, 'truth/water_velocity', self.water_callback,
                                      qos.SENSOR_SUBSCRIPTION)
+        self._delivery = None
         if self.latency_ns > 0:
-            self.create_timer(self.p['delivery_period'], self.delivery_callback)
+            # armed by sample() when a reading waits for its delivery time
+            self._delivery = self.create_timer(self.suite.link_latency, self.delivery_callback,
+                                               autostart=False)
         self.diag.add_task('truth input', self._truth_status)
         self.diag.set_status(OK, 'running', link_latency_s=self.suite.link_latency,
                              seed=self.p['seed'], vehicle=self.vehicle.name)
@@ -265,7 +268,10 @@ class SensorBoardNode(Node):
             if self.latency_ns == 0:
                 self._publish(t_ns, readings)
             else:
-                self._queue.append((t_ns + self.latency_ns, t_ns, readings))
+                due = t_ns + self.latency_ns
+                self._queue.append((due, t_ns, readings))
+                if self._delivery.is_canceled():
+                    self._arm(due, self.get_clock().now().nanoseconds)
 
     def _make_messages(self) -> None:
         # One message per topic, built once and refilled when a reading goes out (publish
@@ -321,12 +327,26 @@ class SensorBoardNode(Node):
                 self.rates[name].tick()
 
     # -- delivery after the link latency ----------------------------------------------------
+    def _arm(self, due_ns: int, now_ns: int) -> None:
+        """The delivery timer to fire at due_ns (node clock), or the delivery now if that is
+        past (a truth sample that came late on the wall clock)."""
+        if due_ns <= now_ns:
+            self.delivery_callback()
+            return
+        timer = self._delivery
+        timer.timer_period_ns = due_ns - now_ns
+        timer.reset()
+
     def delivery_callback(self) -> None:
+        """Publish every reading whose delivery time has come; arm the timer for the next."""
         now = self.get_clock().now().nanoseconds
         q = self._queue
         while q and q[0][0] <= now:
             _, t_ns, readings = q.popleft()
             self._publish(t_ns, readings)
+        self._delivery.cancel()
+        if q:
+            self._arm(q[0][0], now)
 
     def _truth_status(self):
         if self._last_truth_rx_ns is None:
