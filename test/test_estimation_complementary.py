@@ -369,6 +369,37 @@ def test_speed_aided_estimator_beats_the_unaided_one_on_the_plant_surge():
     assert np.all(np.isfinite(aid['surge_accel'][1:]))
 
 
+def test_pitot_noise_at_rest_puts_no_centripetal_into_a_turn_in_place():
+    # the plant turns in place (r up to 0.9 rad/s, u under 0.01 m/s) from rest; with the
+    # turn-on biases zeroed the roll error is the filter's own. A pitot speed taken before its
+    # smoothing settles is its first sample's noise (~0.2 m/s): the surge observer signed it
+    # backwards and held it, and r u tilted the roll by ~0.2 degrees during the turn
+    from lancelet_ros.bench.estimator import (
+        SETTLE,
+        aided_run,
+        attitude_errors,
+        imu_readings,
+        load_vehicle_dict,
+        plant_trajectory,
+    )
+
+    from lancelet_ros.model.params import load_vehicle
+
+    doc = load_vehicle_dict('lancelet_4jet')
+    for name in ('gyro', 'accelerometer', 'magnetometer'):
+        doc['sensors'][name]['bias'] = [0.0, 0.0, 0.0]
+    traj = plant_trajectory('turn_in_place')
+    for seed in (1, 2):         # 0.087 and 0.068 degrees of roll before
+        d = imu_readings(traj, doc, seed)
+        d['params'] = load_vehicle('lancelet_4jet')
+        q, aid = aided_run(d)
+        keep = d['t'] >= SETTLE
+        rms = np.degrees(np.sqrt(np.mean(attitude_errors(d['q_true'][keep], q[keep]) ** 2,
+                                         axis=0)))
+        assert rms[0] < 0.04, (seed, rms)
+        assert np.nanmax(np.abs(aid['speed'][keep])) < 0.08, seed
+
+
 def test_bad_aiding_values_are_ignored_and_counted():
     f, ref = new_filter(), new_filter()
     for filt in (f, ref):

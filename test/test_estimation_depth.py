@@ -116,6 +116,24 @@ def test_pitot_speed_with_port_heights_and_smoothing():
         PitotSpeed(RHO, G, r_pitot, r_static, tau=-1.0)
 
 
+def test_pitot_speed_is_settled_after_tau_of_smoothing():
+    # at rest the first sample's noise alone (30 Pa of differential noise) reads ~0.25 m/s,
+    # above a surge observer's 0.15 m/s floor: not a speed until tau s have smoothed it away
+    s = PitotSpeed(RHO, G, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], tau=0.3)
+    assert not s.settled
+    assert s.update(P_ATM + 30.0, P_ATM, 0.02) == pytest.approx(0.245, abs=1e-3)
+    assert not s.settled
+    for _ in range(14):
+        s.update(P_ATM, P_ATM, 0.02)
+    assert not s.settled                                       # 0.28 s smoothed
+    s.update(P_ATM, P_ATM, 0.02)
+    assert s.settled and s.u < 0.4 * 0.245                     # the first sample: ~e^-1
+    assert PitotSpeed(RHO, G, [0.0] * 3, [0.0] * 3, tau=0.0).update(P_ATM, P_ATM, 0.02) == 0.0
+    unsmoothed = PitotSpeed(RHO, G, [0.0] * 3, [0.0] * 3, tau=0.0)
+    unsmoothed.update(P_ATM, P_ATM, 0.02)
+    assert unsmoothed.settled
+
+
 def test_pitot_speed_uncertainty_grows_towards_zero_speed():
     s = PitotSpeed(RHO, G, [0.23, 0.0, 0.0], [0.08, 0.0, 0.035])
     sigma_dp = 26.0                    # Pa: 1 degree of tilt across the ports' 0.15 m

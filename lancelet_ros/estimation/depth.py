@@ -188,7 +188,9 @@ class PitotSpeed:
     The ports' height difference is removed with the attitude; `tau` (s) is the time constant of
     a first-order smoothing (0: none); NaN readings hold the last value. The speed is UNSIGNED
     (a sqrt: flow from behind reads 0), and `stddev` gives its uncertainty, which grows near
-    zero speed.
+    zero speed. `settled`: the smoothing has run for `tau` s; before that the speed is mostly
+    the first sample's, whose noise alone reads ~0.2 m/s at rest on lancelet_4jet (30 Pa of
+    differential noise a sample).
     """
 
     def __init__(self, rho: float, gravity: float, r_pitot: np.ndarray, r_static: np.ndarray,
@@ -200,6 +202,7 @@ class PitotSpeed:
         self.r_static = np.asarray(r_static, dtype=float)
         self._dr = tuple(float(c) for c in self.r_pitot - self.r_static)
         self.u = math.nan
+        self.smoothed_for = 0.0      # s of samples smoothed after the first
 
     def stddev(self, sigma_dp: float, u: float | None = None) -> float:
         """Standard deviation (m/s) of the speed for a differential-pressure error sigma_dp (Pa).
@@ -237,4 +240,10 @@ class PitotSpeed:
             self.u = V
         else:
             self.u += min(1.0, dt / self.tau) * (V - self.u)
+            self.smoothed_for += dt
         return self.u
+
+    @property
+    def settled(self) -> bool:
+        """True once the smoothing has run for `tau` s (at once without smoothing)."""
+        return not math.isnan(self.u) and self.smoothed_for >= self.tau

@@ -9,7 +9,9 @@ estimator` scores it. `aided_attitude` is estimator_node's path sample by sample
 - the commanded duties through estimation.surge.SurgeModel (signed speed u and u_dot);
 - each IMU sample through ComplementaryFilter.update with that speed, the depth rate and the
   surge acceleration (complementary module doc, "aiding"); a depth or speed older than
-  `pressure_timeout` is not used, as the node does.
+  `pressure_timeout` is not used, nor a pitot speed not yet `settled` (its first sample's
+  noise, ~0.2 m/s at rest, would pass the surge observer's floor and set a false speed: a
+  false centripetal r u in a turn in place), as the node does.
 Only readings and commands the onboard software has: no truth.
 """
 from __future__ import annotations
@@ -84,7 +86,8 @@ def aided_attitude(params: VehicleParams, t: np.ndarray, gyro: np.ndarray, accel
                     t_pitot = t_p[j]
             j += 1
         u = w = ud = nan
-        if pitot is not None and t_pitot is not None and ti - t_pitot <= pressure_timeout:
+        if pitot is not None and t_pitot is not None and ti - t_pitot <= pressure_timeout \
+                and pitot.settled:
             u = pitot.u
         if depth is not None and depth.initialised and t_depth is not None and \
                 ti - t_depth <= pressure_timeout:

@@ -31,7 +31,8 @@ corrects the tilt, the hull's own acceleration u_dot + omega x v is taken out of
 speed, signed, and u_dot come from estimation.surge.SurgeModel, which runs the latest
 commanded duties through the pump lag and thrust curves of the vehicle file, corrected by the
 pitot speed; the depth rate from the depth filter. A depth or speed older than
-`pressure_timeout` is not used. Without current duties (none yet, or the last one older than
+`pressure_timeout` is not used, nor a pitot speed whose smoothing has not yet run for
+`speed_tau` (`PitotSpeed.settled`: until then it is mostly its first sample's noise). Without current duties (none yet, or the last one older than
 `duty_timeout`: the motor driver's watchdog has stopped the pumps, and the model follows them
 down) the speed is the pitot's and no surge acceleration is taken out.
 estimation.offline.aided_attitude is the same path over arrays (`lancelet trial`, `lancelet
@@ -403,7 +404,8 @@ class EstimatorNode(Node):
         the duties in force; without current duties the pitot's speed and no surge
         acceleration."""
         sp, d, sm = self.speed, self.depth, self.surge
-        u = sp.u if sp is not None and self._fresh(t_ns, self._speed_ns) else math.nan
+        u = sp.u if sp is not None and sp.settled and self._fresh(t_ns, self._speed_ns) \
+            else math.nan
         w = d.depth_rate if d is not None and d.initialised and \
             self._fresh(t_ns, self._depth_ns) else None
         if self._duty_ns == _DUTY_FROM_NEXT_IMU:
