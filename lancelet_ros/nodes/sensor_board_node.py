@@ -262,8 +262,8 @@ class SensorBoardNode(Node):
         # time since the first sample, from integer ns: on the wall clock t_ns * 1e-9 is ~1.8e9 s
         # and its rounding (0.2 us) would now and then put a sample a hair before its sensor's
         # period boundary, dropping it when the truth comes at that sensor's rate
-        readings = self.suite.sample((t_ns - self._first_truth_ns) * 1e-9, eta, nu_r, nu,
-                                     nu_dot)
+        readings = self.suite.sample_floats((t_ns - self._first_truth_ns) * 1e-9, eta, nu_r,
+                                            nu, nu_dot)
         if readings:
             if self.latency_ns == 0:
                 self._publish(t_ns, readings)
@@ -297,7 +297,8 @@ class SensorBoardNode(Node):
                 self._pressure_msgs[name].header.frame_id = self.pressure_frames[name]
 
     def _publish(self, t_ns: int, readings: dict) -> None:
-        """Publish the readings of sample time t_ns, each on its topic, stamped t_ns."""
+        """Publish the readings of sample time t_ns (SensorSuite.sample_floats), each on its
+        topic, stamped t_ns."""
         sec, nanosec = divmod(t_ns, 1_000_000_000)
         gyro, acc = readings.get('gyro'), readings.get('accelerometer')
         if gyro is not None or acc is not None:
@@ -305,10 +306,10 @@ class SensorBoardNode(Node):
             m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
             if gyro is not None:
                 v = m.angular_velocity
-                v.x, v.y, v.z = gyro.tolist()
+                v.x, v.y, v.z = gyro
             if acc is not None:
                 v = m.linear_acceleration
-                v.x, v.y, v.z = acc.tolist()
+                v.x, v.y, v.z = acc
             self.pub_imu.publish(m)
             self.rates['imu'].tick()
         mag = readings.get('magnetometer')
@@ -316,7 +317,7 @@ class SensorBoardNode(Node):
             m = self._mag_msg
             m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
             v = m.magnetic_field
-            v.x, v.y, v.z = mag.tolist()
+            v.x, v.y, v.z = mag
             self.pub_mag.publish(m)
             self.rates['magnetometer'].tick()
         for name, m in self._pressure_msgs.items():

@@ -92,7 +92,16 @@ class NoiseModel:
         self.resolution = spec_number(spec, 'resolution', where, 0.0)             # unit per LSB
         self.range = spec_number(spec, 'range', where, math.inf, lo=0.0, lo_open=True)
         self.rng = rng
-        self.bias_walk = np.zeros(dim)        # b_rw of the next sample
+        self._walk = [0.0] * dim              # b_rw of the next sample, floats (bias_walk)
+
+    @property
+    def bias_walk(self) -> np.ndarray:
+        """b_rw of the next sample (dim,)."""
+        return np.array(self._walk)
+
+    @bias_walk.setter
+    def bias_walk(self, value) -> None:
+        self._walk = np.asarray(value, dtype=float).reshape(self.dim).tolist()
 
     @property
     def period(self) -> float:
@@ -125,12 +134,26 @@ class NoiseModel:
         numpy's per-call cost on 3-vectors (the sensor board's every reading)."""
         dim = self.dim
         z = self.rng.standard_normal(2 * dim).tolist()     # the (2, dim) draw, row by row
-        a, sigma = 1.0 + self.scale_error, self.sigma
-        bias, walk = self.bias.tolist(), self.bias_walk.tolist()
-        y = [a * x[i] + bias[i] + walk[i] + sigma * z[i] for i in range(dim)]
-        step = self.bias_random_walk * math.sqrt(self.period)
-        self.bias_walk = np.array([walk[i] + step * z[dim + i] for i in range(dim)])
+        a, sigma = 1.0 + self.scale_error, self.noise_density * math.sqrt(self.rate)
+        step = self.bias_random_walk * math.sqrt(1.0 / self.rate)
+        walk = self._walk
         res, lim = self.resolution, self.range
+        if dim == 3:
+            # unrolled: the sensor board's IMU and magnetometer readings
+            b0, b1, b2 = self.bias.tolist()
+            w0, w1, w2 = walk
+            y = [a * x[0] + b0 + w0 + sigma * z[0], a * x[1] + b1 + w1 + sigma * z[1],
+                 a * x[2] + b2 + w2 + sigma * z[2]]
+            self._walk = [w0 + step * z[3], w1 + step * z[4], w2 + step * z[5]]
+        elif dim == 1:
+            # the pressure ports
+            w0 = walk[0]
+            y = [a * x[0] + float(self.bias[0]) + w0 + sigma * z[0]]
+            self._walk = [w0 + step * z[1]]
+        else:
+            bias = self.bias.tolist()
+            y = [a * x[i] + bias[i] + walk[i] + sigma * z[i] for i in range(dim)]
+            self._walk = [walk[i] + step * z[dim + i] for i in range(dim)]
         if res > 0.0:
             # np.round: half to even, and a zero keeps the sign of what was rounded
             y = [_rint(v / res) * res for v in y]

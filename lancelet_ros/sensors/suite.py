@@ -163,6 +163,12 @@ class SensorSuite:
     def sample(self, t: float, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
                nu_dot: np.ndarray) -> dict[str, Any]:
         """Readings due at plant time t (s): {sensor name: reading}; empty when none is due."""
+        return {name: y if isinstance(y, float) else np.asarray(y, dtype=float)
+                for name, y in self.sample_floats(t, eta, nu_r, nu, nu_dot).items()}
+
+    def sample_floats(self, t: float, eta, nu_r, nu, nu_dot) -> dict[str, Any]:
+        """`sample` with each reading as floats (a float for a one-axis sensor, else a list):
+        the same readings, for the sensor board node that puts them into messages."""
         if self._t0 is None:
             self._t0 = float(t)
         out = {}
@@ -173,14 +179,16 @@ class SensorSuite:
             if m >= self._next[name]:
                 self._next[name] = m + 1
                 if state is None:
-                    state = [np.asarray(a, dtype=float).tolist()
+                    state = [a if type(a) is list else np.asarray(a, dtype=float).tolist()
                              for a in (eta, nu_r, nu, nu_dot)]
                 x = _truth_one(s, *state, rot)
                 if x is None:
-                    out[name] = s.sample(eta, nu_r, nu, nu_dot)
+                    y = s.sample(np.asarray(eta, dtype=float), np.asarray(nu_r, dtype=float),
+                                 np.asarray(nu, dtype=float), np.asarray(nu_dot, dtype=float))
+                    out[name] = y if isinstance(y, float) else np.asarray(y).tolist()
                     continue
                 y = s.noise.sample_floats(x)
-                out[name] = y[0] if s.dim == 1 else np.array(y)
+                out[name] = y[0] if s.dim == 1 else y
         return out
 
     def sample_batch(self, t: np.ndarray, eta: np.ndarray, nu_r: np.ndarray, nu: np.ndarray,
