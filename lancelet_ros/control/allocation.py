@@ -301,7 +301,8 @@ class JetAllocator:
         floor = self.thrust_floor
         T = [0.0 if abs(v) < floor else v for v in a.thrust.tolist()]
         duty = self.thrusters.duty_for_thrust(T, u_in)
-        return np.clip(duty, -1.0, 1.0), a
+        # np.clip's values without its dispatch (a third of the cost on 4 jets)
+        return np.minimum(np.maximum(duty, -1.0), 1.0), a
 
     def reset(self) -> None:
         self.allocator.reset()

@@ -89,7 +89,7 @@ class Estimate:
         w = np.asarray(self.omega, dtype=float).reshape(-1)
         if q.shape != (4,) or w.shape != (3,):
             raise ValueError(f'estimate needs q (4,) and omega (3,), got {q.shape}, {w.shape}')
-        n = float(np.linalg.norm(q))
+        n = math.sqrt(q.dot(q))         # np.linalg.norm's own sum, without its call overhead
         # a NaN stays in the record (the failsafe reports it); only a finite q is normalised
         if math.isfinite(n) and n > 0:
             q = q / n

@@ -215,9 +215,10 @@ class MotorDriverNode(Node):
             self._pending = None
         if self.driver.poll(now):
             self._publish_state()
-        self._publish_faults(now)
+        faults = self.fault_bits(now)
+        self._publish_faults(faults)
         self._count_tx()
-        self._set_status(now)
+        self._set_status(now, faults)
 
     # -- internals --------------------------------------------------------------------------
     def _command(self, duties: tuple[float, ...], now: float) -> None:
@@ -255,12 +256,13 @@ class MotorDriverNode(Node):
             out.append(bits)
         return out
 
-    def _publish_faults(self, now: float) -> None:
+    def _publish_faults(self, faults: list[int]) -> None:
         msg = self._faults_msg
-        msg.data = self.fault_bits(now)
+        msg.data = faults
         self.faults_pub.publish(msg)
 
-    def _set_status(self, now: float) -> None:
+    def _set_status(self, now: float, faults: list[int]) -> None:
+        """The node status from the tick's state; `faults`: fault_bits(now)."""
         level, words = OK, []
         if self.driver.watchdog_active:
             had = self._last_duty_rx is not None
@@ -270,7 +272,6 @@ class MotorDriverNode(Node):
         if not self.bus.up:
             level = worst(level, ERROR)
             words.append(f'CAN bus down ({self.bus.last_error}), reopening')
-        faults = self.fault_bits(now)
         if any(faults):
             level = worst(level, ERROR)
             words.append('motor fault: ' + '; '.join(
