@@ -254,3 +254,48 @@ def test_float_path_is_the_array_path(name):
         np.testing.assert_allclose(duty, want, rtol=1e-12, atol=1e-12)
         n_free += a.iterations == 0
     assert 100 < n_free < 1400          # both paths were taken
+
+
+def _flown_requests(params, steps: int = 1500) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(tau, nu_r) of each allocation of MainControl flying the plant (true-state feedback:
+    dive to 1 m, turn, then a hard reverse and a stop): what the control loop asks for."""
+    from lancelet_ros.control.main_control import MainControl
+    from lancelet_ros.control.setpoint import Estimate, Setpoint
+    from lancelet_ros.model.vehicle import Vehicle
+
+    vehicle, mc = Vehicle(params), MainControl(params)
+    asked = []
+    for ja in (mc.allocator, mc.allocator_in_place):
+        def keep(tau, nu_r=None, _allocate=ja.allocate):
+            asked.append((np.array(tau, dtype=float), None if nu_r is None
+                          else np.array(nu_r, dtype=float)))
+            return _allocate(tau, nu_r)
+        ja.allocate = keep
+    x, dt = vehicle.initial_state(position=(0.0, 0.0, -0.2)), 0.02
+    for k in range(steps):
+        sp = (Setpoint(depth=1.0, heading=0.5, speed=0.3) if k < steps // 2 else
+              Setpoint(depth=0.5, heading=-2.0, speed=-0.2) if k < 3 * steps // 4 else
+              Setpoint(pitch=0.0, heading=1.0, speed=0.0))
+        duty, _tau, _st = mc.update(k * dt, Estimate.from_state(x, k * dt), sp)
+        x = vehicle.step(x, duty, dt)
+    return asked
+
+
+@pytest.mark.parametrize('name', ['lancelet_4jet', 'lancelet_3jet'])
+def test_compiled_path_is_the_float_path_on_a_flown_trajectory(name):
+    # JetAllocator.allocate (numba: inflow, bounds, the optimum in the box, its wrench)
+    # against the Python float path it replaced, on every request of a closed-loop flight
+    params = load_vehicle(name)
+    ja = JetAllocator(params)
+    ref = JetAllocator(params)
+    asked = _flown_requests(params)
+    saturated = 0
+    for tau, nu_r in asked:
+        duty, a = ja.allocate(tau, nu_r)
+        want_duty, b = ref._allocate_floats_reference(tau, nu_r)
+        for got, want in ((duty, want_duty), (a.thrust, b.thrust), (a.wrench, b.wrench)):
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+        assert a.saturated.tolist() == b.saturated.tolist()
+        assert a.iterations == b.iterations
+        saturated += a.iterations > 0
+    assert len(asked) > 1000 and saturated > 0        # both the box and the active set

@@ -24,6 +24,75 @@ import numpy as np
 DOF_NAMES = ('X', 'Y', 'Z', 'K', 'M', 'N')
 
 
+def _allocate_step(G, nu, bounds, P, dofs, B, tau, u_in, lo, hi, x, wrench):
+    """JetAllocator.allocate's per-step arithmetic, compiled (`_compiled`): the axial inflow
+    u_in = G nu, the thrust box (lo, hi) at that inflow, the unconstrained optimum x = P tau_c
+    and, when x lies in the box, its wrench B x (outputs written in place). Returns 1 when x is inside,
+    0 when the box saturates it (the active set solves it), -1 when tau or the box is not
+    finite. The same sums in the same order as the float path (`_allocate_floats_reference`),
+    Python's max(a, b) included (b only when b > a: signed zeros and NaN as Python's), so the
+    same numbers bit for bit (tested)."""
+    n = G.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(6):
+            acc += G[i, j] * nu[j]
+        u_in[i] = acc
+    ok = True
+    for i in range(n):
+        for side in range(2):          # 0: full forward duty (upper), 1: full reverse (lower)
+            sign, k, Vj = bounds[i, side, 0], bounds[i, side, 1], bounds[i, side, 2]
+            if sign == 0.0:
+                v = 0.0
+            else:
+                # Python's max(a, 0.0), spelled out: numba's max need not keep its signed
+                # zeros and NaN
+                a = sign * u_in[i]
+                m = 0.0 if 0.0 > a else a  # noqa: FURB136
+                d = Vj - m
+                v = k * (0.0 if 0.0 > d else d)  # noqa: FURB136
+            if side == 0:
+                hi[i] = v
+            else:
+                lo[i] = v
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i])) or lo[i] > hi[i]:
+            ok = False
+    for j in range(6):
+        if not math.isfinite(tau[j]):
+            ok = False
+    if not ok:
+        return -1
+    inside = True
+    for i in range(n):
+        acc = 0.0
+        for c in range(dofs.shape[0]):
+            acc += P[i, c] * tau[dofs[c]]
+        x[i] = acc
+        if not (lo[i] <= acc <= hi[i]):
+            inside = False
+    if not inside:
+        return 0
+    for r in range(6):
+        acc = 0.0
+        for i in range(n):
+            acc += B[r, i] * x[i]
+        wrench[r] = acc
+    return 1
+
+
+_allocate_nb = None
+
+
+def _compiled():
+    """`_allocate_step` through numba (nopython, cached), compiled at the first allocator:
+    importing this module (the CLI's parser does) imports no numba."""
+    global _allocate_nb
+    if _allocate_nb is None:
+        import numba
+        _allocate_nb = numba.njit(cache=True, error_model='numpy')(_allocate_step)
+    return _allocate_nb
+
+
 def solve_box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                  x0: np.ndarray | None = None, max_iter: int = 100,
                  tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray, int]:
@@ -237,6 +306,9 @@ class JetAllocator:
                  math.sqrt(abs(F0) / (rho * area)))
                 for F0 in (f, r)))
         self.thrust_floor = 1e-6 * float(np.max(self.thrust_bounds()[1]))
+        self._bounds_a = np.array(self._bounds, dtype=float).reshape(self.n, 2, 3)
+        self._dofs_a = self.dofs.astype(np.int64)
+        self._step = _compiled()
 
     def pure_capacity(self, u_in: float = 0.0) -> dict[int, tuple[float, float]]:
         """Per controllable DOF, the (most negative, most positive) value it reaches on its own
@@ -289,7 +361,38 @@ class JetAllocator:
     def allocate(self, tau: np.ndarray, nu_r: np.ndarray | None = None
                  ) -> tuple[np.ndarray, Allocation]:
         """(duty (n,) in [-1, 1], the allocation) for the desired wrench tau (6,)."""
-        # in floats (a control step's path): the inflow G nu_r, the bounds, the allocation
+        # compiled (a control step's path): the inflow G nu_r, the bounds, the optimum in the
+        # box and its wrench in one call; a saturated request goes to the active set
+        al, n = self.allocator, self.n
+        tau_a = np.asarray(tau, dtype=float).reshape(-1)
+        nu = np.zeros(6) if nu_r is None else np.asarray(nu_r, dtype=float).reshape(-1)
+        if tau_a.shape != (6,) or nu.shape != (6,):
+            return self._allocate_floats_reference(tau, nu_r)       # raises, naming it
+        u_in, lo, hi, x, wrench = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                                   np.empty(6))
+        inside = self._step(self._G, nu, self._bounds_a, al._P, self._dofs_a, al.B, tau_a,
+                              u_in, lo, hi, x, wrench)
+        u_l = u_in.tolist()
+        if inside == 1:
+            al._x = None
+            a = Allocation(thrust=x, wrench=wrench, saturated=np.zeros(n, bool), iterations=0)
+        elif inside == 0:
+            a = al.allocate(tau_a.copy(), lo, hi)
+        else:
+            a = al.allocate_floats(tau_a.tolist(), lo.tolist(), hi.tolist())   # raises
+        return self._duty(a, u_l)
+
+    def _duty(self, a: Allocation, u_in: list[float]) -> tuple[np.ndarray, Allocation]:
+        # a rounding residue (1e-14 N) is no request: it must not lift the duty to the deadband
+        floor = self.thrust_floor
+        T = [0.0 if abs(v) < floor else v for v in a.thrust.tolist()]
+        duty = self.thrusters.duty_for_thrust(T, u_in)
+        # np.clip's values without its dispatch (a third of the cost on 4 jets)
+        return np.minimum(np.maximum(duty, -1.0), 1.0), a
+
+    def _allocate_floats_reference(self, tau: np.ndarray, nu_r: np.ndarray | None = None
+                                   ) -> tuple[np.ndarray, Allocation]:
+        """`allocate` in Python floats: the reference of its compiled path (tested equal)."""
         if nu_r is None:
             u_in = [0.0] * self.n
         else:
@@ -297,12 +400,7 @@ class JetAllocator:
             u_in = [sum(g * v for g, v in zip(row, nu)) for row in self._G_l]
         lo, hi = self._bounds_floats(u_in)
         a = self.allocator.allocate_floats([float(v) for v in tau], lo, hi)
-        # a rounding residue (1e-14 N) is no request: it must not lift the duty to the deadband
-        floor = self.thrust_floor
-        T = [0.0 if abs(v) < floor else v for v in a.thrust.tolist()]
-        duty = self.thrusters.duty_for_thrust(T, u_in)
-        # np.clip's values without its dispatch (a third of the cost on 4 jets)
-        return np.minimum(np.maximum(duty, -1.0), 1.0), a
+        return self._duty(a, u_in)
 
     def reset(self) -> None:
         self.allocator.reset()
