@@ -309,6 +309,9 @@ class JetAllocator:
         self._bounds_a = np.array(self._bounds, dtype=float).reshape(self.n, 2, 3)
         self._dofs_a = self.dofs.astype(np.int64)
         self._step = _compiled()
+        # compiled (or loaded from numba's cache) now, not in the first control step: on the
+        # wall clock a step that waits for the compiler trips the stale-estimate failsafe
+        self.allocate(np.zeros(6))
 
     def pure_capacity(self, u_in: float = 0.0) -> dict[int, tuple[float, float]]:
         """Per controllable DOF, the (most negative, most positive) value it reaches on its own
