@@ -7,3 +7,4 @@ recorder:
     discovery_period: 0.5 # s, wall clock; 0: only when discover() is called
     chunk_size: 1048576   # bytes held in memory before a chunk is written
     compression: zstd     # none, zstd or lz4
+    take_period: 0.02     # s, wall clock: messages taken in one go; 0: a callback each

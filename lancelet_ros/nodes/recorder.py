@@ -6,6 +6,14 @@ wire (raw subscriptions: nothing is deserialized). The file is written in chunks
 memory stays bounded; `close()` writes the summary, and the console entry point closes the file
 on SIGINT and SIGTERM, so an interrupted recording opens with everything up to the signal.
 
+On the wall clock (use_sim_time false) a recorder of its own process does not have the executor
+run a callback per message (about 1,500 a second from the stack, the most of any node): its
+subscriptions are in a callback group the executor never runs, and a timer every `take_period`
+takes what each has in one go, in reception order, stamped with the middleware's reception
+time (the system clock, which is the node's). On sim time, or with take_period 0, every message
+is a callback at the node clock's time. The in-process graph calls the callbacks itself either
+way (nodes/graph.py), so its recordings do not change.
+
     python -m lancelet_ros.nodes.recorder --ros-args -p path:=run.mcap
 """
 from __future__ import annotations
@@ -38,6 +46,7 @@ from mcap.records import (
     SummaryOffset,
 )
 from mcap.writer import MCAP0_MAGIC
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (
@@ -483,7 +492,17 @@ PARAMS = [
               range=(1024, 1 << 28), read_only=True),
     ParamSpec('compression', 'zstd', 'chunk compression', choices=('none', 'zstd', 'lz4'),
               read_only=True),
+    ParamSpec('take_period', 0.02, 'on the wall clock: period (s) of taking every topic\'s '
+              'messages in one go instead of a callback per message (0 = a callback each; on '
+              'sim time always a callback each)', range=(0.0, 0.5), read_only=True),
 ]
+
+
+class _TakenByTimer(CallbackGroup):
+    """The group of subscriptions the recorder's timer takes from: never the executor's."""
+
+    def can_execute(self, entity) -> bool:
+        return False
 
 
 class RecorderNode(Node):
@@ -497,6 +516,12 @@ class RecorderNode(Node):
         self.p = declare_parameters(self, PARAMS)
         self.writer = McapWriter(self.p['path'], self.p['chunk_size'], self.p['compression'])
         self._subs = {}
+        self._group = None
+        self._taken: list[tuple[object, Callable[[bytes, int], None]]] = []
+        if self.p['take_period'] > 0.0 and not self.get_parameter('use_sim_time').value:
+            self._group = _TakenByTimer()
+            self.create_timer(self.p['take_period'], self.take_callback,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.p['discovery_period'] > 0.0:
             self.create_timer(self.p['discovery_period'], self.discover,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -519,10 +544,25 @@ class RecorderNode(Node):
             msg_type = _import_type(types[0])
             self.writer.add_topic(topic, types[0],
                                   offered_qos_yaml([p.qos_profile for p in publishers]))
-            self._subs[topic] = self.create_subscription(
-                msg_type, topic, self._recorder_of(topic), _qos_for(publishers), raw=True)
+            self._subs[topic] = sub = self.create_subscription(
+                msg_type, topic, self._recorder_of(topic), _qos_for(publishers), raw=True,
+                callback_group=self._group)
+            if self._group is not None:
+                self._taken.append((sub, self.writer.writer_for(topic)))
             added.append(topic)
         return added
+
+    def take_callback(self) -> None:
+        """Take every message waiting in the timer's subscriptions; write them in the order
+        they were received, at their reception time (ns, system clock)."""
+        batch = []
+        for sub, write in self._taken:
+            take, msg_type = sub.handle.take_message, sub.msg_type
+            while (taken := take(msg_type, True)) is not None:
+                batch.append((taken[1]['received_timestamp'], write, taken[0]))
+        batch.sort(key=_first)
+        for log_time, write, data in batch:
+            write(data, log_time)
 
     def _recorder_of(self, topic: str) -> Callable[[bytes], None]:
         """The subscription callback of `topic`: the CDR bytes at the node clock's time."""
@@ -534,11 +574,17 @@ class RecorderNode(Node):
         return record
 
     def close(self) -> None:
+        if self._taken and not self.writer.closed:
+            self.take_callback()            # what came since the last tick
         self.writer.close()
 
     def destroy_node(self) -> None:
         self.close()
         super().destroy_node()
+
+
+def _first(item: tuple) -> int:
+    return item[0]
 
 
 def _import_type(type_name: str):
