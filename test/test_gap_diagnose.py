@@ -96,3 +96,30 @@ def test_a_trial_too_short_to_hold_out_is_refused_by_name():
     short = TrialLog({k: np.asarray(v)[:12] for k, v in r.trial.items()}, source='short.csv')
     with pytest.raises(DiagnosisError, match=r'short\.csv.*too few'):
         diagnose([short], read_yaml(VEHICLE, 'vehicle file'))
+
+
+def test_a_held_out_block_replays_as_that_window_of_the_whole_trial():
+    # a slow thruster (1 s) on a zigzag: at a block's cut the jets are still spinning up, so
+    # a piece that took them as settled at its first command would replay another vehicle
+    import sys
+    sys.path.insert(0, str(__import__('pathlib').Path(__file__).parent))
+    from _ident_fixtures import lancelet_doc, synthetic_log, zigzag_commands
+
+    from lancelet_ros.gap.diagnose import FREE_STATES, _blocks
+    from lancelet_ros.ident.parameters import vehicle_with
+    from lancelet_ros.ident.replay import Replay, prepare_trial
+    doc = lancelet_doc()
+    truth = {'thrusters.defaults.time_constant': 1.0}
+    params = vehicle_with(doc, truth)
+    tr = prepare_trial(synthetic_log(doc, truth, zigzag_commands(24.0, 50.0), 0.02, noise=0.0),
+                       list(params.actuators))
+    _, held, _ = _blocks(tr, 4.0, 3)
+    whole = Replay([tr], 4.0, FREE_STATES)
+    piece = Replay(held, 4.0, FREE_STATES)
+    # the piece's first segment is the whole trial's second (4-8 s)
+    assert piece.segs[0].k0 + held[0].k_offset == whole.segs[1].k0
+    np.testing.assert_allclose(piece.initial[0], whole.initial[1], atol=1e-12)
+    x_piece = piece.x0(params, piece.free_guess())[0]
+    x_whole = whole.x0(params, whole.free_guess())[1]
+    assert np.max(np.abs(x_whole[13:] - tr.U[whole.segs[1].k0, :4])) > 0.05   # not settled
+    np.testing.assert_allclose(x_piece, x_whole, atol=1e-12)

@@ -8,8 +8,9 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    is, and every reference trial goes to step 2.
 2. The other reference trials are diagnosed with the calibrated model. A normal trial should
    come out `none`: the 95th percentile of their held-out gap becomes `none_gap`, the 95th
-   percentile of their best plant candidate's score margin the `significance` a candidate
-   must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
+   percentile of their best false-alarm candidate's score margin (a plant candidate fitted
+   outside the range the other references give its effect) the `significance` a plant
+   candidate must beat, and the largest fitted size of each sensor consistency candidate (bias, gain,
    latency of a channel; the highest but one of n) its `sensor_limits` entry, the size a
    fault must exceed, and the range each plant effect's fitted numbers span (widened by half
    of it on each side, `effect_range`) its `effect_ranges` entry; sizes and ranges only over
@@ -35,6 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from lancelet_ros.gap.consistency import PressureRelation, tare
+from lancelet_ros.gap.diagnose import VISIBLE_CLOSURE
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, MEASURED_CHANNELS
 
 MAX_FIT = 40            # reference trials the parameters are identified on
@@ -121,21 +123,14 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         if 'error' in entry:
             continue
         gaps.append(entry['verdict']['gap_before'])
-        # the margin a candidate that could be a verdict (it closes min_shrink of the gap)
-        # reaches on a normal trial; a significant candidate that closes next to nothing
-        # (a real but negligible discrepancy) is no false alarm and sets no threshold
-        scores = [c['score'] for c in entry['candidates'] if c['check'] == 'replay'
-                  and c['shrink'] >= opt.min_shrink]
-        margins.append(max(0.0, -min(scores)) if scores else 0.0)
         for c in entry['candidates']:
             significant = c['score'] < -DiagnoseOptions.significance
             # a candidate's numbers count only where it was significant on a normal trial
             # (where it could be a false alarm): an unidentified plant effect's wander
             # freely, and a sensor latency whose fit is flat drifts to its bound
             if c['check'] == 'replay' and 'also' not in c and significant:
-                key = f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
                 for f, v in c['params'].items():
-                    plants.setdefault(key, {}).setdefault(f, []).append(float(v))
+                    plants.setdefault(_key(c), {}).setdefault(f, {})[i] = float(v)
             if c['check'] == 'consistency':
                 # how far a healthy channel disagrees with what else measures its quantity
                 agree = disagreement.setdefault(c['target'], {})
@@ -145,6 +140,9 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
                     v = next(iter(c['params'].values()))
                     neutral = 1.0 if c['effect'] == 'sensor_gain' else 0.0
                     sensors.setdefault(key, []).append(abs(v - neutral))
+    for i, entry in enumerate(entries):
+        if 'error' not in entry:
+            margins.append(_false_alarm_margin(entry, i, plants, opt.min_shrink))
     if gaps:
         info['none_gap'] = float(np.percentile(gaps, PERCENTILE))
         info['significance'] = max(DiagnoseOptions.significance,
@@ -158,9 +156,39 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         info['sensor_limits'] = {k: float(np.percentile(v, 100.0 - 100.0 / (len(v) + 1)))
                                  for k, v in sensors.items()}
         # the range each plant effect's fitted numbers span on normal trials
-        info['effect_ranges'] = {k: {f: effect_range(v) for f, v in fields.items()}
+        info['effect_ranges'] = {k: {f: effect_range(list(v.values()))
+                                     for f, v in fields.items()}
                                  for k, fields in plants.items()}
     return doc, info
+
+
+def _key(c: dict) -> str:
+    return f'{c["effect"]}:{c["target"]}' if c['target'] else c['effect']
+
+
+def _false_alarm_margin(entry: dict, i: int, plants: dict, min_shrink: float) -> float:
+    """The score margin of reference trial i's best plant candidate that would be a false
+    alarm: one that closes min_shrink of the gap and at least VISIBLE_CLOSURE of it (a
+    significant candidate that closes next to nothing is a real but negligible
+    discrepancy, as the verdict says) and is fitted outside the range the
+    other references give its effect (left out: within it, the verdict's own range check
+    already calls it normal; a discrepancy every normal trial shares, e.g. a motor lag a
+    little off the file's, would otherwise set a threshold no fault could pass)."""
+    def normal(c):
+        fields = plants.get(_key(c), {})
+        for f, v in c['params'].items():
+            others = [x for j, x in fields.get(f, {}).items() if j != i]
+            if len(others) < 2:
+                return False
+            lo, hi = effect_range(others)
+            if not lo <= v <= hi:
+                return False
+        return bool(c['params'])
+
+    scores = [c['score'] for c in entry['candidates'] if c['check'] == 'replay'
+              and c['shrink'] >= min_shrink and not normal(c)
+              and c['gap_before'] - c['gap_after'] >= VISIBLE_CLOSURE]
+    return max(0.0, -min(scores)) if scores else 0.0
 
 
 def options_from(info: dict, **kwargs):

@@ -60,6 +60,11 @@ FREE_STATES = STATE_KEYS
 # not ranked by the model's small wiggles in it
 SCALE_FLOOR = {'depth': 0.02, 'roll': 0.0175, 'pitch': 0.0175, 'yaw': 0.0175, 'p': 0.0087,
                'q': 0.0087, 'r': 0.0087, 'u': 0.02, 'ax': 0.05, 'ay': 0.05, 'az': 0.05}
+# of the channels' scales: a candidate must close at least this much of the held-out gap
+# (gap_before - gap_after) to be a verdict; below it no plot of the channels shows what it
+# changes, however significant the likelihood calls it (a clean trial that the replay
+# matches to a thousandth of its scale still has a parameter that trims its residual)
+VISIBLE_CLOSURE = 0.005
 # of a channel's scale: a disagreement smaller than this is no sensor fault whatever the
 # references show (a simulated depth and its pressure agree to rounding)
 DISAGREEMENT_FLOOR = 0.1
@@ -93,6 +98,10 @@ class DiagnoseOptions:
     held_start: float = 2.0
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
+    # a sensor candidate's: not calibrated with the plant's (its size must also pass the
+    # references' sensor_limits, and a plant discrepancy all normal trials share cannot
+    # make channels disagree)
+    sensor_significance: float = 10.0
     pairs: int = 2                       # best single candidates combined in pairs
     max_iterations: int = 10
     pressure_relation: consistency.PressureRelation | None = None   # from the references
@@ -186,7 +195,7 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
     def part(k0: int, k1: int, name: str) -> Trial:
         return Trial(name=f'{tr.name} ({name} {tr.t[k0]:.1f}-{tr.t[k1 - 1]:.1f} s)',
                      t=tr.t[k0:k1], dt=tr.dt, U=tr.U[k0:k1],
-                     y={c: v[k0:k1] for c, v in tr.y.items()})
+                     y={c: v[k0:k1] for c, v in tr.y.items()}, whole=tr, k_offset=k0)
     train, held, intervals = [], [], []
     for i, (k0, k1) in enumerate(pieces):
         if i % every == 1:
@@ -489,8 +498,8 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     for log, tr, (_, _, intervals) in zip(logs, full, parts):
         t = tr.t
         held_mask = np.zeros(len(t), dtype=bool)
-        for t0, t1 in intervals:
-            held_mask |= (t >= t0) & (t <= t1)
+        for a, b in intervals:
+            held_mask |= (t >= a) & (t <= b)
         sensors += consistency.sensor_candidates(
             _aligned(log, tr), nominal, t, ~held_mask, held_mask, scale,
             opt.pressure_relation, SCALE_FLOOR, opt.sensor_limits)
@@ -588,15 +597,18 @@ def _public(r: dict) -> dict:
 
 def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> dict:
     """The verdict: a visible sensor inconsistency first (a plant effect cannot make channels
-    disagree); else the best plant candidate that is significant (score below
-    -significance), closes at least `min_shrink` of the gap and, with reference trials, is
-    fitted outside the range they give it; else `unexplained` when the best candidate is
+    disagree; significant by `sensor_significance`); else the best plant candidate that is
+    significant (score below -significance), closes at least `min_shrink` and
+    VISIBLE_CLOSURE of the gap and, with reference trials, is fitted outside the range they
+    give it; else `unexplained` when the best candidate is
     significant (there is structure) but does not qualify, and the gap is beyond the
     reference trials' `none_gap` where they set one; else `none`."""
-    def ok(r):
-        return r['score'] < -opt.significance and r['shrink'] >= opt.min_shrink
+    def ok(r, significance=opt.significance):
+        return r['score'] < -significance and r['shrink'] >= opt.min_shrink and \
+            r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
 
-    sensor = [r for r in results if r['check'] == 'consistency' and ok(r)
+    sensor = [r for r in results if r['check'] == 'consistency'
+              and ok(r, opt.sensor_significance)
               and r['shrink'] >= 0.5 and r.get('visible', False)]
     plant = [r for r in results if r['check'] == 'replay']
 

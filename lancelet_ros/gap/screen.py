@@ -469,7 +469,14 @@ class Screen(LeastSquares):
         t = self.start(s['cols'], res.estimate, S=s['S'], strict=False)
         if t['e'] is None:
             return 'its identified model cannot replay the training trials'
-        self.iterate_states([t], iterations=4)
+        # the states at the estimate with their own sensitivities: far from the nominal
+        # model (a tenfold motor lag) the nominal fit's mislead, and a candidate would be
+        # ranked by a state fit that did not converge (the chord steps keep the nominal's)
+        Jx = self.Jx
+        try:
+            self.fit_states(t)
+        finally:
+            self.Jx = Jx
         s.update(theta=t['theta'], S=t['S'], e=t['e'], cost=t['cost'], identified=True)
         return None
 

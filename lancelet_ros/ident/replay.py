@@ -48,6 +48,13 @@ class Trial:
     U: np.ndarray                     # (N, n_u)
     y: dict[str, np.ndarray]          # measured fitted channels, (N,) each
     warnings: list[str] = field(default_factory=list)
+    # a piece cut from a longer trial: that trial and the piece's first sample in it. The
+    # thruster lag states then follow from the whole command history, not from a settled
+    # first command, and the initial-state guesses are local fits centred in the whole
+    # trial, not one-sided at the cut (from a one-sided guess an unstable hull's state fit
+    # can settle in a far worse optimum)
+    whole: Trial | None = None
+    k_offset: int = 0
 
     @property
     def channels(self) -> list[str]:
@@ -185,6 +192,14 @@ def thruster_levels(U: np.ndarray, taus: np.ndarray, dt: float, substeps: int) -
     return out.T
 
 
+def _levels_of(tr: Trial, taus: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+    """A trial's lag states at its samples (a piece's from its whole trial's commands)."""
+    if tr.whole is None:
+        return thruster_levels(tr.U, taus, dt, substeps)
+    k = tr.k_offset
+    return thruster_levels(tr.whole.U[:k + len(tr.t)], taus, dt, substeps)[k:]
+
+
 @dataclass
 class Segment:
     trial: int
@@ -250,13 +265,16 @@ class Replay:
         col = {k: j for j, k in enumerate(STATE_KEYS)}
         for g, s in enumerate(self.segs):
             tr = trials[s.trial]
+            k0 = s.k0 + tr.k_offset
+            if tr.whole is not None:
+                tr = tr.whole
             for key in ('depth', 'roll', 'pitch', 'yaw', 'p', 'q', 'r', 'u'):
                 if key in tr.y:
                     yv = np.unwrap(tr.y[key]) if key in WRAPPED else tr.y[key]
-                    self.initial[g, col[key]] = _local_fit(tr.t, yv, s.k0, h)
+                    self.initial[g, col[key]] = _local_fit(tr.t, yv, k0, h)
             if 'depth' in tr.y and 'pitch' in tr.y and 'roll' in tr.y:
                 # heave guess from the depth rate with v = 0: -d' = R20 u + R22 w (ENU up)
-                rate = _local_slope(tr.t, tr.y['depth'], s.k0, 2 * h)
+                rate = _local_slope(tr.t, tr.y['depth'], k0, 2 * h)
                 ph, rl = self.initial[g, col['pitch']], self.initial[g, col['roll']]
                 R20, R22 = -math.sin(ph), math.cos(ph) * math.cos(rl)
                 if abs(R22) > 0.3:
@@ -320,8 +338,7 @@ class Replay:
         levels = self._levels.get(key)
         if levels is None:
             levels = np.empty((self.n_seg, n_thr))
-            per_trial = [thruster_levels(tr.U, taus, self.dt, self.substeps)
-                         for tr in self.trials]
+            per_trial = [_levels_of(tr, taus, self.dt, self.substeps) for tr in self.trials]
             for g, s in enumerate(self.segs):
                 levels[g] = per_trial[s.trial][s.k0]
             if len(self._levels) > 64:
