@@ -172,7 +172,8 @@ class Failsafe:
         return True
 
     def check_output(self, now: float, values: Sequence[float], what: str) -> bool:
-        if not all(math.isfinite(float(v)) for v in values):
+        tolist = getattr(values, 'tolist', None)        # an array's floats in one call
+        if not all(map(math.isfinite, map(float, values if tolist is None else tolist()))):
             self.trip(now, 'nan_output', f'{what} not finite: all stop')
             return False
         return True
