@@ -123,3 +123,35 @@ def test_a_held_out_block_replays_as_that_window_of_the_whole_trial():
     x_whole = whole.x0(params, whole.free_guess())[1]
     assert np.max(np.abs(x_whole[13:] - tr.U[whole.segs[1].k0, :4])) > 0.05   # not settled
     np.testing.assert_allclose(x_piece, x_whole, atol=1e-12)
+
+
+def _latencies(maneuver, inject=()):
+    """{angle: (latency, score, shrink, visible)} of the rate-consistency check of a trial."""
+    from lancelet_ros.gap import consistency
+    from lancelet_ros.gap.diagnose import SCALE_FLOOR, _aligned, _blocks, _scales
+    from lancelet_ros.ident.replay import prepare_trial
+    from lancelet_ros.model.params import vehicle_from_dict
+    params = vehicle_from_dict(read_yaml(VEHICLE, 'vehicle file'))
+    log = TrialLog(run_trial(VEHICLE, maneuver, seed=3, inject=list(inject)).trial)
+    tr = prepare_trial(log, list(params.actuators))
+    scale, _, _ = _scales([tr], None)
+    held = np.zeros(len(tr.t), dtype=bool)
+    for a, b in _blocks(tr, 4.0, 3)[2]:
+        held |= (tr.t >= a) & (tr.t <= b)
+    out = {}
+    for c in consistency.sensor_candidates(_aligned(log, tr), params, tr.t, ~held, held,
+                                           scale, None, SCALE_FLOOR):
+        e = c['effects'][0]
+        if e.effect == 'sensor_latency' and e.target != 'depth':
+            out[e.target] = (e.params['latency'], c['score'], c['shrink'], c['visible'])
+    return out
+
+
+def test_a_late_pitch_channel_shows_against_the_gyro_and_a_clean_one_does_not():
+    # the logged pitch 0.3 s late: its rate lags the Euler rate the gyro makes by that
+    lat, score, shrink, visible = _latencies('zigzag', ['sensor_latency:pitch=0.3'])['pitch']
+    assert lat == pytest.approx(0.3, abs=0.04)
+    assert score < -10 and shrink > 0.5 and visible
+    # an onboard filter's attitude follows its gyro without lag: nothing to explain
+    for c, (lat, score, shrink, visible) in _latencies('zigzag').items():
+        assert not (score < -10 and shrink > 0.5), (c, lat, score, shrink)

@@ -10,8 +10,11 @@ A sensor effect makes channels disagree with each other; a plant effect moves th
     roll, pitch   against the tilt of the accelerometer's gravity at quiet moments (specific
             force within 3% of g and rates under 0.1 rad/s): roll = atan2(ay, az),
             pitch = atan2(-ax, hypot(ay, az)) (ZYX angles, FLU body, z up)
-    pitch, roll, yaw  against the integrated gyro: the angle's rate and the body rates agree
-            at the lag of a late channel (cross-correlation)
+    pitch, roll, yaw  against the gyro: the angle's rate (a local linear fit) and the Euler
+            rates the body rates make (ZYX kinematics at the logged roll and pitch) agree at
+            the lag of a late channel, up to the gyro's constant bias. Rates, not the
+            integrated gyro: the integral drifts with the bias and its error grows with
+            time, which a latency fit then trades against
 
 The relation's residual is fitted with the candidate effect (bias, gain or latency of the
 channel) on the training part and scored on the held-out part, as the plant effects are.
@@ -171,29 +174,29 @@ def _fit_linear(c: str, measured: np.ndarray, reference: np.ndarray, train: np.n
 
 def _latency(c: str, t: np.ndarray, measured: np.ndarray, reference: np.ndarray,
              train: np.ndarray, held: np.ndarray, scale: float,
-             wrapped: bool = False) -> dict | None:
-    """The delay of channel c behind its reference that fits the training part best."""
+             offset: bool = False) -> dict | None:
+    """The delay of channel c behind its reference that fits the training part best;
+    offset: a constant difference (a rate's bias) is fitted on the training part with it,
+    and taken off before as after (the latency is scored, not the bias)."""
     if len(t) < 10:
         return None
     dt = float(np.median(np.diff(t)))
-    ref = np.unwrap(reference) if wrapped else reference
+
+    def residual(lag: float) -> np.ndarray:
+        r = measured - (np.interp(t - lag, t, reference) if lag > 0 else reference)
+        if offset:
+            r = r - np.nanmean(r[train])
+        return r
+
     best, best_lag = math.inf, 0.0
-    r0 = _wrap(measured - reference) if wrapped else measured - reference
     for lag in np.arange(dt, MAX_LATENCY + 1e-9, dt):
-        shifted = np.interp(t - lag, t, ref)
-        r = measured - (_wrap(shifted) if wrapped else shifted)
-        if wrapped:
-            r = _wrap(r)
-        cost = float(np.nanmean(r[train] ** 2))
+        cost = float(np.nanmean(residual(lag)[train] ** 2))
         if cost < best:
             best, best_lag = cost, float(lag)
     if not math.isfinite(best):
         return None
-    shifted = np.interp(t - best_lag, t, ref)
-    r = measured - (_wrap(shifted) if wrapped else shifted)
-    if wrapped:
-        r = _wrap(r)
-    return _candidate(Effect('sensor_latency', c, {'latency': best_lag}), r0, r, held, scale)
+    return _candidate(Effect('sensor_latency', c, {'latency': best_lag}), residual(0.0),
+                      residual(best_lag), held, scale)
 
 
 def sensor_candidates(log, params, t: np.ndarray, train: np.ndarray, held: np.ndarray,
@@ -243,14 +246,37 @@ def _candidates(log, params, t, train, held, scale, relation) -> list[dict]:
         m = np.asarray(log[c], float)
         out += [r for r in _fit_linear(c, m, angle, train & quiet, held & quiet,
                                        scale.get(c, 0.0175), wrapped=True)]
-    rates = {'roll': 'p', 'pitch': 'q', 'yaw': 'r'}
-    for c, w in rates.items():
-        if c in log and w in log and len(t) > 10:
+    for c, (measured, reference) in euler_rates(log, t).items():
+        # an angle's rate is scaled as its body rate is (floored as the diagnosis floors it)
+        s = max(scale.get(RATE_OF[c], 0.0), RATE_FLOOR)
+        lat = _latency(c, t, measured, reference, train, held, s, offset=True)
+        if lat is not None:
+            out.append(lat)
+    return out
+
+
+RATE_OF = {'roll': 'p', 'pitch': 'q', 'yaw': 'r'}
+RATE_FLOOR = 0.0087         # rad/s
+
+
+def euler_rates(log, t: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{angle: (its measured rate, the rate the gyro's body rates make)} for the angles a
+    log has with all three rates, roll and pitch (ZYX: phi' = p + (q s_phi + r c_phi)
+    tan theta, theta' = q c_phi - r s_phi, psi' = (q s_phi + r c_phi) / c_theta)."""
+    if len(t) < 10 or not all(c in log for c in ('p', 'q', 'r', 'roll', 'pitch')):
+        return {}
+    from scipy.signal import savgol_filter
+    dt = float(np.median(np.diff(t)))
+    p, q, r = (np.asarray(log[c], float) for c in ('p', 'q', 'r'))
+    phi, th = np.asarray(log['roll'], float), np.asarray(log['pitch'], float)
+    sp, cp = np.sin(phi), np.cos(phi)
+    ct = np.maximum(np.cos(th), 0.1)
+    gyro = {'roll': p + (q * sp + r * cp) * np.tan(th), 'pitch': q * cp - r * sp,
+            'yaw': (q * sp + r * cp) / ct}
+    window = max(5, 2 * round(0.05 / dt) + 1)
+    out = {}
+    for c, ref in gyro.items():
+        if c in log:
             angle = np.unwrap(np.asarray(log[c], float))
-            # the angle integrated from the rate, anchored at the channel's own start
-            integ = angle[0] + np.concatenate([[0.0], np.cumsum(
-                0.5 * (np.asarray(log[w])[1:] + np.asarray(log[w])[:-1]) * np.diff(t))])
-            lat = _latency(c, t, angle, integ, train, held, scale.get(c, 0.0175))
-            if lat is not None:
-                out.append(lat)
+            out[c] = (savgol_filter(angle, window, 1, deriv=1, delta=dt), ref)
     return out

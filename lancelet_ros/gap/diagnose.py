@@ -65,6 +65,10 @@ SCALE_FLOOR = {'depth': 0.02, 'roll': 0.0175, 'pitch': 0.0175, 'yaw': 0.0175, 'p
 # changes, however significant the likelihood calls it (a clean trial that the replay
 # matches to a thousandth of its scale still has a parameter that trims its residual)
 VISIBLE_CLOSURE = 0.005
+# times the references' none_gap: a held-out gap this far beyond what normal trials reach is
+# `unexplained` when no candidate of the library qualifies, even if none is significant (a
+# cause outside the library need not look like any of its effects at all)
+OUTSIDE_GAP = 2.0
 # of a channel's scale: a disagreement smaller than this is no sensor fault whatever the
 # references show (a simulated depth and its pressure agree to rounding)
 DISAGREEMENT_FLOOR = 0.1
@@ -602,7 +606,8 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     VISIBLE_CLOSURE of the gap and, with reference trials, is fitted outside the range they
     give it; else `unexplained` when the best candidate is
     significant (there is structure) but does not qualify, and the gap is beyond the
-    reference trials' `none_gap` where they set one; else `none`."""
+    reference trials' `none_gap` where they set one, or the gap is beyond OUTSIDE_GAP times
+    that; else `none`."""
     def ok(r, significance=opt.significance):
         return r['score'] < -significance and r['shrink'] >= opt.min_shrink and \
             r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
@@ -660,10 +665,13 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
         return v
     best = plant[0] if plant else None
     # something systematic the library does not name: a candidate finds structure (its
-    # score is significant) but none qualifies, and the gap is beyond the references'
+    # score is significant) but none qualifies, and the gap is beyond the references'; or
+    # the gap is so far beyond theirs (OUTSIDE_GAP times) that it is significant on its
+    # own, whether or not any candidate finds a part of it
     unexplained = best is not None and best['score'] < -opt.significance
     if opt.none_gap is not None:
-        unexplained = unexplained and gap_before > opt.none_gap
+        unexplained = (unexplained and gap_before > opt.none_gap) or \
+            gap_before > OUTSIDE_GAP * opt.none_gap
     if not unexplained:
         return {'effect': 'none', 'target': None, 'params': {}, 'gap_before': gap_before,
                 'gap_after': gap_before, 'shrink': 0.0, 'confidence': float(weights[-1]),
