@@ -76,14 +76,16 @@ def vertical_plane_signals(trial: Trial, params: VehicleParams, smooth: float = 
 
     def sg(y, d=0):
         return savgol_filter(np.asarray(y, float), win, 3, deriv=d, delta=dt)
-    from lancelet_ros.ident.observe import Observer
+    from lancelet_ros.ident.observe import Observer, pitot_speed_from_reading
     obs = Observer.from_params(params)
     theta = sg(trial.y['pitch'])
     phi = sg(trial.y['roll']) if 'roll' in trial.y else np.zeros(n)
     q_true = (trial.y['q'] - obs.gyro_bias[1]) / (1.0 + obs.gyro_scale)   # the gyro's error
     q = sg(q_true)
     q_dot = sg(q_true, 1)
-    u = np.maximum(sg(trial.y['u']), 0.0) if 'u' in trial.y else np.zeros(n)
+    # the pitot's reading is its speed through the rectified pressure noise (the observer's)
+    u = (pitot_speed_from_reading(sg(trial.y['u']), obs.rho, obs.pitot_noise)
+         if 'u' in trial.y else np.zeros(n))
     depth_dot = sg(trial.y['depth'], 1)
     c = np.cos(theta) * np.cos(phi)
     w = (-depth_dot + u * np.sin(theta)) / np.where(np.abs(c) > 0.2, c, np.nan)

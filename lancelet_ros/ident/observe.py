@@ -9,7 +9,8 @@ vehicle file's error model (turn-on bias and scale error; lancelet_ros.sensors.n
                 with depth_at='port', the depth of the port itself
     roll, pitch, yaw   ZYX Euler angles of the attitude
     p, q, r     gyro: (1 + s) omega + b
-    u           pitot: the forward water speed at the pitot port, max(0, (v_r + omega x r)_x)
+    u           pitot: the forward water speed at the pitot port, max(0, (v_r + omega x r)_x),
+                read through the pressure noise as a pitot reads it (mean_pitot_speed)
     ax, ay, az  accelerometer: (1 + s) f + b, f the specific force at the IMU (needs nu_dot)
 
 `Observer.initial_state` inverts the measured depth, attitude and rates into a plant state for
@@ -17,6 +18,7 @@ the multiple-shooting replay.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +51,50 @@ def _error_model(sensors: dict, name: str, dim: int) -> tuple[np.ndarray, float]
     return bias, scale
 
 
+def _pitot_noise(sensors: dict) -> float:
+    """Pa: the white noise of one sample of p_total - p_static (each port's noise density
+    at its rate and its rounding), 0 without both ports."""
+    var = 0.0
+    for name in ('pitot_port', 'static_port'):
+        spec = sensors.get(name)
+        if not isinstance(spec, dict) or 'noise_density' not in spec or 'rate' not in spec:
+            return 0.0
+        sigma = spec_number(spec, 'noise_density', name) * math.sqrt(
+            spec_number(spec, 'rate', name, lo=0.0, lo_open=True))
+        var += sigma * sigma + spec_number(spec, 'resolution', name, 0.0) ** 2 / 12.0
+    return math.sqrt(var)
+
+
+# probabilists' Gauss-Hermite nodes and weights (sum 1) of the pitot noise's expectation
+_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(32)
+_GH_W = _GH_W / _GH_W.sum()
+
+
+def mean_pitot_speed(u_forward: np.ndarray, rho: float, sigma: float) -> np.ndarray:
+    """The pitot's expected reading E[sqrt(2 max(0, q + n) / rho)], q = rho max(u, 0)^2 / 2
+    the dynamic pressure of the forward flow u, n ~ N(0, sigma^2) the pressure difference's
+    noise (sigma 0: max(u, 0)). A pitot reads the rectified noise, not zero, at rest (about
+    0.1 m/s for 30 Pa), so a model reading zero there would be wrong by that much whenever
+    the vehicle idles or backs up."""
+    u = np.maximum(np.asarray(u_forward, dtype=float), 0.0)
+    if sigma <= 0.0:
+        return u
+    q = 0.5 * rho * u * u
+    dp = np.maximum(q[..., None] + sigma * _GH_X, 0.0)
+    return np.sqrt(2.0 / rho * dp) @ _GH_W
+
+
+def pitot_speed_from_reading(reading: np.ndarray, rho: float, sigma: float) -> np.ndarray:
+    """The forward water speed whose expected pitot reading (mean_pitot_speed) is `reading`:
+    its inverse, 0 for readings at or below the rectified noise's."""
+    r = np.asarray(reading, dtype=float)
+    if sigma <= 0.0:
+        return np.maximum(r, 0.0)
+    top = max(float(np.nanmax(r, initial=0.0)), 1.0) + 1.0
+    grid = np.linspace(0.0, top, 2001)
+    return np.interp(r, mean_pitot_speed(grid, rho, sigma), grid)
+
+
 @dataclass(frozen=True)
 class Observer:
     """Channels of one vehicle's sensors; build with `Observer.from_params`."""
@@ -66,6 +112,9 @@ class Observer:
     static_bias: float           # Pa
     static_scale: float
     depth_at: str = 'cb'
+    # Pa, white noise of one sample of p_total - p_static (both ports' noise and rounding):
+    # at low speed it, not the flow, sets the pitot's reading (see mean_pitot_speed)
+    pitot_noise: float = 0.0
 
     @classmethod
     def from_params(cls, params: VehicleParams, depth_at: str = 'cb') -> Observer:
@@ -80,6 +129,7 @@ class Observer:
         ab, as_ = _error_model(s, 'accelerometer', 3)
         sb, ss = _error_model(s, 'static_port', 1)
         return cls(gravity=params.fluid.gravity, rho=params.fluid.density,
+                   pitot_noise=_pitot_noise(s),
                    p_atm=params.environment.atmospheric_pressure,
                    current=np.asarray(params.environment.current, dtype=float),
                    r_static=position('static_port'), r_pitot=position('pitot_port'),
@@ -109,7 +159,8 @@ class Observer:
             if np.any(self.current != 0.0):
                 v_c = Q.rotate_inverse(eta[..., 3:7], self.current)
                 nu_r = np.concatenate([nu[..., :3] - v_c, nu[..., 3:]], axis=-1)
-            out['u'] = np.maximum(port_forward_flow(nu_r, self.r_pitot), 0.0)
+            out['u'] = mean_pitot_speed(port_forward_flow(nu_r, self.r_pitot), self.rho,
+                                        self.pitot_noise)
         if any(n in names for n in ACCEL):
             if nu_dot is None:
                 raise ValueError('the accelerometer channels need nu_dot')
