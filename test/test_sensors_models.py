@@ -227,3 +227,24 @@ def test_noise_sample_in_floats_is_the_array_sample_bit_for_bit(spec, dim):
         got = floats.sample_floats(x.tolist())
         assert np.asarray(got, float).tobytes() == np.asarray(want, float).tobytes(), k
     assert floats.bias_walk.tobytes() == arrays.bias_walk.tobytes()
+
+
+@pytest.mark.parametrize('dim', [1, 3])
+def test_any_mix_of_the_sample_apis_reads_the_stream_in_order(dim):
+    # the normals come from the Generator in blocks: whatever mix of sample_floats, sample and
+    # sample_batch reads the model, the readings are one sample_batch's over all the values
+    spec = {'rate': 100, 'noise_density': 0.01, 'resolution': 0.001, 'bias_random_walk': 0.001,
+            'bias': [0.01, -0.02, 0.03][:dim]}
+    mixed = NoiseModel(spec, dim, np.random.default_rng(4))
+    rng = np.random.default_rng(1)
+    xs, got = [], []
+    for k in range(400):
+        if k % 37 == 5:
+            x = rng.normal(0.0, 1.0, (int(rng.integers(0, 200)), dim))
+            got.extend(mixed.sample_batch(x))
+        else:
+            x = rng.normal(0.0, 1.0, (1, dim))
+            got.append(mixed.sample_floats(x[0].tolist()) if k % 3 else mixed.sample(x[0]))
+        xs.append(x)
+    whole = NoiseModel(spec, dim, np.random.default_rng(4)).sample_batch(np.vstack(xs))
+    assert np.asarray(got, float).reshape(whole.shape).tobytes() == whole.tobytes()

@@ -9,7 +9,10 @@
 
 Each model owns its numpy Generator. Both APIs draw the same normal numbers in the same order
 (white then walk, per sample), so `sample` called N times and `sample_batch` over N samples give
-identical readings from the same seed.
+identical readings from the same seed. The model takes its normals from the Generator in blocks
+(`_BLOCK` samples' worth) and hands them out in order: a Generator gives the same numbers drawn
+one by one or many at once, so the readings are those of per-sample draws, without a Generator
+call per reading (the costliest line of the sensor board's path).
 """
 from __future__ import annotations
 
@@ -19,6 +22,8 @@ from typing import Any
 import numpy as np
 
 from lancelet_ros.errors import InputError
+
+_BLOCK = 64         # samples' worth of normal draws taken from the Generator at once
 
 
 class SensorSpecError(InputError):
@@ -93,6 +98,28 @@ class NoiseModel:
         self.range = spec_number(spec, 'range', where, math.inf, lo=0.0, lo_open=True)
         self.rng = rng
         self._walk = [0.0] * dim              # b_rw of the next sample, floats (bias_walk)
+        self._z: list[float] = []             # normals drawn from rng, not yet used
+        self._zi = 0                          # the next of them
+
+    def _normals(self, k: int) -> list[float]:
+        """The next k normal draws of the model's stream, as floats."""
+        z, i = self._z, self._zi
+        if i + k > len(z):
+            z = z[i:] + self.rng.standard_normal(max(k, 2 * self.dim * _BLOCK)).tolist()
+            self._z, i = z, 0
+        self._zi = i + k
+        return z[i:i + k]
+
+    def _normals_array(self, k: int) -> np.ndarray:
+        """The next k draws as an array: what is left of the block, then from the Generator
+        (a batch needs no block of its own)."""
+        rest = self._z[self._zi:]
+        self._z, self._zi = [], 0
+        if len(rest) >= k:
+            self._z = rest[k:]
+            return np.array(rest[:k])
+        return np.concatenate([np.array(rest, dtype=float),
+                               self.rng.standard_normal(k - len(rest))])
 
     @property
     def bias_walk(self) -> np.ndarray:
@@ -123,7 +150,7 @@ class NoiseModel:
     def sample(self, x: np.ndarray | float) -> np.ndarray:
         """One reading of the true value x (shape (dim,)); advances the bias walk one period."""
         x = np.asarray(x, dtype=float).reshape(self.dim)
-        z = self.rng.standard_normal((2, self.dim))
+        z = self._normals_array(2 * self.dim).reshape(2, self.dim)
         y = (1.0 + self.scale_error) * x + self.bias + self.bias_walk + self.sigma * z[0]
         self.bias_walk = self.bias_walk + self.bias_random_walk * math.sqrt(self.period) * z[1]
         return self._finish(y)
@@ -133,7 +160,7 @@ class NoiseModel:
         stream and the same arithmetic, so the same reading bit for bit (tested), without
         numpy's per-call cost on 3-vectors (the sensor board's every reading)."""
         dim = self.dim
-        z = self.rng.standard_normal(2 * dim).tolist()     # the (2, dim) draw, row by row
+        z = self._normals(2 * dim)                         # the (2, dim) draw, row by row
         a, sigma = 1.0 + self.scale_error, self.noise_density * math.sqrt(self.rate)
         step = self.bias_random_walk * math.sqrt(1.0 / self.rate)
         walk = self._walk
@@ -165,7 +192,7 @@ class NoiseModel:
         """Readings (N, dim) of N consecutive true values (N, dim) at the sensor's rate."""
         x = np.asarray(x, dtype=float).reshape(-1, self.dim)
         n = x.shape[0]
-        z = self.rng.standard_normal((n, 2, self.dim))
+        z = self._normals_array(n * 2 * self.dim).reshape(n, 2, self.dim)
         steps = self.bias_random_walk * math.sqrt(self.period) * z[:, 1]
         # cumulative sum from the current walk, in the per-sample order of additions
         walk = np.cumsum(np.vstack([self.bias_walk[None, :], steps]), axis=0)
