@@ -24,8 +24,11 @@ Figures that mean the same on any machine are ratios measured in the same run:
   which other processes on the machine change less than the wall time; `rtf_load` is the
   machine's load over the chunks (below).
 - profile: after that run, `Graph.profile(--profile-seconds)` on the same mission: each
-  callback's cost (ms per sim s, calls per sim s, us per call; the top ones) and the graph's
-  own share (taking and deserializing messages, dispatch, clocks): where the RTF goes.
+  callback's cost (ms per sim s, calls per sim s, us per call; the top ones), the part of it
+  spent in its publishes (`publish_ms_per_sim_s`: serialization and the rmw, which the floor
+  pays too) and the graph's own share (taking and deserializing messages, dispatch, clocks):
+  where the RTF goes. `callbacks_own_ms_per_sim_s` is the callbacks' cost without their
+  publishes: the nodes' own work.
 - postprocess_fraction: `lancelet sim` on the default mission (sim time, in this process): the
   wall time of turning its recording into trial.csv, truth.csv, summary.json and plots.png
   (`postprocess_s`: its write_outputs, timed) over the run's own wall time (`run_wall_s`,
@@ -329,9 +332,13 @@ def _profile(g, seconds: float, top: int = 12) -> dict:
     """Graph.profile, rounded, the `top` most expensive callbacks by name."""
     p = g.profile(seconds)
     costs = list(p['costs'].items())
+    total = sum(c['ms_per_sim_s'] for _, c in costs)
+    published = sum(c['publish_ms_per_sim_s'] for _, c in costs)
     return {'rtf': round(p['rtf'], 3), 'sim_s': round(p['sim_s'], 3),
             'graph_ms_per_sim_s': round(p['graph_ms_per_sim_s'], 2),
-            'callbacks_ms_per_sim_s': round(sum(c['ms_per_sim_s'] for _, c in costs), 2),
+            'callbacks_ms_per_sim_s': round(total, 2),
+            'callbacks_publish_ms_per_sim_s': round(published, 2),
+            'callbacks_own_ms_per_sim_s': round(total - published, 2),
             'top': {name: {k: round(v, 2) for k, v in c.items()} for name, c in costs[:top]}}
 
 

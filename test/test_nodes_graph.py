@@ -386,8 +386,14 @@ def test_profile_times_every_callback_and_restores_them():
         assert costs['driver step']['calls_per_sim_s'] == pytest.approx(200.0)
         spent = sum(c['ms_per_sim_s'] for c in costs.values()) + report['graph_ms_per_sim_s']
         assert spent == pytest.approx(1e3 * report['wall_s'] / report['sim_s'])
-        # the callbacks are the nodes' own again, and a second run goes on as before
+        # the sampler's cost is mostly its publish; the loop's subscription publishes nothing
+        sampler = costs['sampler timer 0.005 s']
+        assert 0.0 < sampler['publish_ms_per_sim_s'] <= sampler['ms_per_sim_s']
+        assert costs['loop sub /imu/data_raw']['publish_ms_per_sim_s'] == 0.0
+        # the callbacks and publishers are the nodes' own again, and a second run goes on
         assert all(e.callback is cb for e, cb in before)
+        assert all(getattr(p.publish, 'lockstep', None) is g._lockstep
+                   for n in g.nodes for p in n.publishers)
         g.run(0.1)
         assert len(loop.log) == 55
         assert all(t == stamp for t, stamp in loop.log)

@@ -858,23 +858,28 @@ class Graph:
         """Run like `run(duration)` with every callback timed: where the wall time goes.
 
         Returns {'rtf', 'sim_s', 'wall_s', 'callbacks_per_sim_s', 'costs': {entity:
-        {'calls_per_sim_s', 'us_per_call', 'ms_per_sim_s'}}, 'graph_ms_per_sim_s'}. An entity
-        is 'driver step', '<node> timer <period> s' or '<node> sub <topic>'; its cost includes
-        the messages it builds and publishes. 'graph_ms_per_sim_s' is the rest: taking
-        messages (deserialization), dispatch, clocks, housekeeping. For `lancelet bench stack`
-        and for node authors looking for their share.
+        {'calls_per_sim_s', 'us_per_call', 'ms_per_sim_s', 'publish_ms_per_sim_s'}},
+        'graph_ms_per_sim_s'}. An entity is 'driver step', '<node> timer <period> s' or
+        '<node> sub <topic>'; its cost includes the messages it builds and publishes, of which
+        `publish_ms_per_sim_s` is in the publishers' publish (serialization and the rmw: what
+        the middleware needs anyway, the rest is the node's own work). 'graph_ms_per_sim_s' is
+        the rest: taking messages (deserialization), dispatch, clocks, housekeeping. For
+        `lancelet bench stack` and for node authors looking for their share.
         """
-        spent: dict[str, list] = {}
+        spent: dict[str, list] = {}           # entity -> [calls, s, s in publish]
+        clock = time.perf_counter
+        running: list[list] = []              # the cell of the callback running now
 
         def timed(name: str, fn: Callable, with_info: bool) -> Callable:
-            cell = spent.setdefault(name, [0, 0.0])
-            clock = time.perf_counter
+            cell = spent.setdefault(name, [0, 0.0, 0.0])
 
             def one(*args: Any) -> Any:
                 t = clock()
+                running.append(cell)
                 try:
                     return fn(*args)
                 finally:
+                    running.pop()
                     cell[0] += 1
                     cell[1] += clock() - t
 
@@ -893,6 +898,27 @@ class Graph:
                 restore.append((tmr, tmr.callback))
                 tmr.callback = timed(f'{node.get_name()} timer {tmr.timer_period_ns * 1e-9:g} s',
                                      tmr.callback, False)
+
+        def timed_publish(publish: Callable) -> Callable:
+            def publish_timed(msg: Any) -> None:
+                t = clock()
+                try:
+                    publish(msg)
+                finally:
+                    if running:
+                        running[-1][2] += clock() - t
+
+            # the lock step's wrapper stays recognised (refresh must not wrap it again)
+            publish_timed.lockstep = getattr(publish, 'lockstep', None)
+            return publish_timed
+
+        if self.dispatch == 'lockstep' and self._lockstep.stale:
+            self._lockstep.refresh()          # every publisher wrapped before it is timed
+        publishers = []
+        for node in self.nodes:
+            for pub in node.publishers:
+                publishers.append((pub, pub.publish))
+                pub.publish = timed_publish(pub.publish)
         step = self._step
         if step is not None:
             self._step = timed('driver step', step, False)
@@ -902,13 +928,15 @@ class Graph:
             self._step = step
             for entity, callback in restore:
                 entity.callback = callback
+            for pub, publish in publishers:
+                pub.publish = publish
         sim = stats.sim_s or float('nan')
         costs = {name: {'calls_per_sim_s': n / sim, 'us_per_call': 1e6 * t / n if n else 0.0,
-                        'ms_per_sim_s': 1e3 * t / sim}
-                 for name, (n, t) in sorted(spent.items(), key=lambda kv: -kv[1][1])}
+                        'ms_per_sim_s': 1e3 * t / sim, 'publish_ms_per_sim_s': 1e3 * tp / sim}
+                 for name, (n, t, tp) in sorted(spent.items(), key=lambda kv: -kv[1][1])}
         return {'rtf': stats.rtf, 'sim_s': stats.sim_s, 'wall_s': stats.wall_s,
                 'callbacks_per_sim_s': stats.callbacks / sim, 'costs': costs,
-                'graph_ms_per_sim_s': 1e3 * (stats.wall_s - sum(t for _, t in spent.values()))
+                'graph_ms_per_sim_s': 1e3 * (stats.wall_s - sum(t for _, t, _ in spent.values()))
                 / sim}
 
     # teardown -----------------------------------------------------------------------------
