@@ -76,7 +76,8 @@ def test_a_depth_sensor_bias_is_a_sensor_fault_not_a_plant_effect():
 def test_a_drifting_depth_sensor_is_unexplained_not_a_plant_effect():
     # a depth channel that drifts off its static pressure (no effect of the library does
     # that): a sinking vehicle would move both, so no plant verdict may explain it; on a
-    # zigzag, which holds its depth, neither does a gain or a bias
+    # zigzag, which holds its depth, neither does a gain or a bias, which leave the drift
+    # (on a steady dive, depth growing with time, a drift is a gain error to any check)
     r = run_trial(VEHICLE, 'zigzag', seed=3)
     trial = dict(r.trial)
     t = np.asarray(trial['t'])
@@ -125,8 +126,8 @@ def test_a_held_out_block_replays_as_that_window_of_the_whole_trial():
     np.testing.assert_allclose(x_piece, x_whole, atol=1e-12)
 
 
-def _latencies(maneuver, inject=()):
-    """{angle: (latency, score, shrink, visible)} of the rate-consistency check of a trial."""
+def _sensor_checks(maneuver, inject=()):
+    """{(effect, channel): (size, score, shrink, visible)} of a trial's consistency checks."""
     from lancelet_ros.gap import consistency
     from lancelet_ros.gap.diagnose import SCALE_FLOOR, _aligned, _blocks, _scales
     from lancelet_ros.ident.replay import prepare_trial
@@ -142,16 +143,27 @@ def _latencies(maneuver, inject=()):
     for c in consistency.sensor_candidates(_aligned(log, tr), params, tr.t, ~held, held,
                                            scale, None, SCALE_FLOOR):
         e = c['effects'][0]
-        if e.effect == 'sensor_latency' and e.target != 'depth':
-            out[e.target] = (e.params['latency'], c['score'], c['shrink'], c['visible'])
+        out[e.effect, e.target] = (next(iter(e.params.values())), c['score'], c['shrink'],
+                                   c['visible'])
     return out
 
 
 def test_a_late_pitch_channel_shows_against_the_gyro_and_a_clean_one_does_not():
     # the logged pitch 0.3 s late: its rate lags the Euler rate the gyro makes by that
-    lat, score, shrink, visible = _latencies('zigzag', ['sensor_latency:pitch=0.3'])['pitch']
+    checks = _sensor_checks('zigzag', ['sensor_latency:pitch=0.3'])
+    lat, score, shrink, visible = checks['sensor_latency', 'pitch']
     assert lat == pytest.approx(0.3, abs=0.04)
     assert score < -10 and shrink > 0.5 and visible
     # an onboard filter's attitude follows its gyro without lag: nothing to explain
-    for c, (lat, score, shrink, visible) in _latencies('zigzag').items():
-        assert not (score < -10 and shrink > 0.5), (c, lat, score, shrink)
+    for (effect, c), (lat, score, shrink, visible) in _sensor_checks('zigzag').items():
+        if effect == 'sensor_latency' and c != 'depth':
+            assert not (score < -10 and shrink > 0.5), (c, lat, score, shrink)
+
+
+def test_a_pitch_bias_shows_against_the_accelerometers_tilt():
+    # 3 degrees on a surge: the tilt of gravity at quiet moments (the surge acceleration the
+    # pitot's slope gives taken off) says by how much
+    bias, score, shrink, visible = _sensor_checks(
+        'surge', ['sensor_bias:pitch=-0.05'])['sensor_bias', 'pitch']
+    assert bias == pytest.approx(-0.05, abs=0.005)
+    assert score < -10 and shrink > 0.5 and visible

@@ -31,6 +31,7 @@ from lancelet_ros.gap.effects import Effect
 QUIET_FORCE = 0.03          # |f| within this fraction of g
 QUIET_RATE = 0.1            # rad/s
 MAX_LATENCY = 1.0           # s searched
+SURGE_WINDOW = 1.0          # s, the pitot speed's slope taken off the accelerometer's x
 
 
 TARE_SAMPLES = 3            # samples at a trial's start whose median is its pressure tare
@@ -100,11 +101,15 @@ def tilt_reference(log, params) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     f = np.column_stack([np.asarray(log[c], float) for c in ('ax', 'ay', 'az')])
     f = (f - obs.accel_bias) / (1.0 + obs.accel_scale)
     ax, ay, az = f.T
-    if 'u' in log and 't' in log and len(f) > 7:
-        # the surge acceleration the pitot sees is not gravity
+    if 'u' in log and 't' in log:
+        # the surge acceleration the pitot sees is not gravity: its slope over SURGE_WINDOW
+        # (over 7 samples the pitot's noise, 0.1 m/s at low speed, made it 1 m/s^2 of
+        # noise, 0.1 rad of pitch, far more than what it removed)
         from scipy.signal import savgol_filter
         dt = float(np.median(np.diff(np.asarray(log['t'], float))))
-        ax = ax - savgol_filter(np.asarray(log['u'], float), 7, 1, deriv=1, delta=dt)
+        n = min(2 * round(SURGE_WINDOW / dt / 2) + 1, len(f) - (1 - len(f) % 2))
+        if n >= 5:
+            ax = ax - savgol_filter(np.asarray(log['u'], float), n, 1, deriv=1, delta=dt)
     norm = np.sqrt(ax * ax + ay * ay + az * az)
     quiet = np.abs(norm / params.fluid.gravity - 1.0) < QUIET_FORCE
     for c in ('p', 'q', 'r'):

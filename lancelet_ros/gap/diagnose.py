@@ -612,9 +612,21 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
         return r['score'] < -significance and r['shrink'] >= opt.min_shrink and \
             r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
 
+    def disagreement_limit(target: str) -> float | None:
+        if target not in DISAGREEING or target not in opt.disagreement_limits:
+            return None
+        return max(2.0 * opt.disagreement_limits[target], DISAGREEMENT_FLOOR)
+
+    def leaves_healthy(r) -> bool:
+        # a sensor effect explains channels that disagree only if what it leaves is as
+        # consistent as healthy channels are (a bias fitted to a drifting depth leaves the
+        # drift)
+        limit = disagreement_limit(r['effects'][0].target)
+        return limit is None or r['gap_after'] <= limit
+
     sensor = [r for r in results if r['check'] == 'consistency'
               and ok(r, opt.sensor_significance)
-              and r['shrink'] >= 0.5 and r.get('visible', False)]
+              and r['shrink'] >= 0.5 and r.get('visible', False) and leaves_healthy(r)]
     plant = [r for r in results if r['check'] == 'replay']
 
     def single(e: Effect) -> float:
@@ -640,10 +652,8 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     # channels that disagree far beyond what healthy ones do, and no sensor effect of the
     # library explains it: no plant effect can either
     apart = [r for r in results if r['check'] == 'consistency'
-             and r['effects'][0].target in DISAGREEING
-             and r['effects'][0].target in opt.disagreement_limits
-             and r['gap_before'] > max(2.0 * opt.disagreement_limits[r['effects'][0].target],
-                                       DISAGREEMENT_FLOOR)]
+             and disagreement_limit(r['effects'][0].target) is not None
+             and r['gap_before'] > disagreement_limit(r['effects'][0].target)]
     if apart:
         worst = max(apart, key=lambda r: r['gap_before'])
         best = min(apart, key=lambda r: r['gap_after'])
