@@ -28,9 +28,13 @@ def test_clock_drive_steps_to_the_timers_schedule(channel):
         tick()
         # this tick's due time: the next one's minus a period (rcl keeps the timer on its
         # schedule); a tick late by a whole period or more is left out (rcl skipped some)
-        due = plant.get_clock().now().nanoseconds + timer.time_until_next_call() \
-            - timer.timer_period_ns
-        if plant.get_clock().now().nanoseconds - due < timer.timer_period_ns:
+        # (read between two clock reads: on a loaded machine the process can be preempted
+        # between them, so the due time is known to lie in that window)
+        before = plant.get_clock().now().nanoseconds
+        left = timer.time_until_next_call()
+        after = plant.get_clock().now().nanoseconds
+        due = (before + left - timer.timer_period_ns, after + left - timer.timer_period_ns)
+        if after - due[1] < timer.timer_period_ns:
             pairs.append((plant.now_ns, due))
     timer.callback = watched
     try:
@@ -43,6 +47,6 @@ def test_clock_drive_steps_to_the_timers_schedule(channel):
     # the plant's time is the tick's due time (to the microseconds between two clock reads):
     # its truth of time t goes out at t plus the tick's own lateness, not a step later for
     # the phase of its first, late tick
-    off = [(t - due) * 1e-6 for t, due in pairs]
-    assert max(abs(x) for x in off) < 0.1, f'plant time - due time (ms): {off[:8]}'
+    off = [(min(max(t, lo), hi) - t) * 1e-6 for t, (lo, hi) in pairs]
+    assert max(abs(x) for x in off) < 0.1, f'plant time off its due window (ms): {off[:8]}'
 
