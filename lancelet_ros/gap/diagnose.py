@@ -51,6 +51,7 @@ from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_
 from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
 from lancelet_ros.ident.replay import Replay, Trial, prepare_trial
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
+from lancelet_ros.model.vehicle import SimulationError
 
 # every initial state of a segment is fitted (ident's default): a segment's start then
 # carries no sensor error, and what is left over the segment is the dynamics
@@ -416,16 +417,26 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     rep = sf.replay
     # the identified ones (the best few, where the verdict comes from) to convergence, with
     # their own state sensitivities: far from the nominal model its sensitivities mislead
+    # From the nominal model's held-out states, and by the nominal's own procedure from the
+    # measured guess: the nominal's states can sit in a basin the candidate's trajectory
+    # leaves (a true cg offset on a surge fitted a held-out gap of 0.95 from there, 0.04 by
+    # the procedure), and the nominal gets the candidate's states too (e_nc below)
     for i, (_, fit) in enumerate(kept):
         if fit.identified:
             own = screen.LeastSquares(rep, fit.doc, ctx['source'], [], ctx['channels'],
                                       ctx['scale'])
-            s = own.start(S=ctx['held_S'], strict=False)
-            if s['e'] is not None:
-                own.fit_states(s)
-                if s['cost'] < sf.cost(e_c[i], S_c[i]):
-                    S_c[i] = s['S']
-                    e_c[i] = own.residuals([fit.vehicle], [s['S']])[0]
+            tries = [own.start(S=ctx['held_S'], strict=False)]
+            if tries[0]['e'] is not None:
+                own.fit_states(tries[0])
+            try:
+                tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
+                                          ctx['source'], ctx['channels'], ctx['scale'])[1])
+            except SimulationError:
+                pass
+            s = min(tries, key=lambda t: t['cost'])
+            if s['e'] is not None and s['cost'] < sf.cost(e_c[i], S_c[i]):
+                S_c[i] = s['S']
+                e_c[i] = own.residuals([fit.vehicle], [s['S']])[0]
     e_nc = sf.residuals([ctx['nominal']] * len(kept), S_c)
     e_cn = sf.residuals(vehicles, [ctx['held_S']] * len(kept))
     w = ctx['weights']
@@ -476,7 +487,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
-           'held_S': S_held, 'source': source,
+           'held_S': S_held, 'source': source, 'held_trials': held, 'options': opt,
            'nominal': base.vehicle,
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)
