@@ -209,40 +209,52 @@ class LeastSquares:
 
     # ---- Levenberg-Marquardt through the Schur complement -------------------------------------
 
-    def _step(self, Jt: np.ndarray, s: dict) -> tuple[np.ndarray, np.ndarray]:
+    def _linearise(self, Jt: np.ndarray, s: dict) -> tuple:
+        """The parts of a chord step's normal equations that stay while the sensitivities
+        do: (Bt, Bx, Att, Atx, Axx with the states' prior)."""
         sv = self.sv
         o, b = sv.order, sv.bounds
         Bx = s.get('Jx', self.Jx)[o] * self.sw[:, None]
         Bt = Jt[o] * self.sw[:, None]
-        ew = s['e'][sv.mask][o] * self.sw
         n_seg, n_free, n_t = sv.n_seg, Bx.shape[1], Bt.shape[1]
         Axx = np.empty((n_seg, n_free, n_free))
         Atx = np.empty((n_seg, n_t, n_free))
-        gx = np.empty((n_seg, n_free))
         for g in range(n_seg):
-            X, T, r = Bx[b[g]:b[g + 1]], Bt[b[g]:b[g + 1]], ew[b[g]:b[g + 1]]
+            X, T = Bx[b[g]:b[g + 1]], Bt[b[g]:b[g + 1]]
             Axx[g] = X.T @ X
             Atx[g] = T.T @ X
-            gx[g] = X.T @ r
         k = np.arange(n_free)
         Axx[:, k, k] += self.prior
+        return Bt, Bx, Bt.T @ Bt, Atx, Axx
+
+    def _step(self, lin: tuple, s: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The Levenberg-Marquardt step of a state dict on its linearisation (_linearise)."""
+        sv = self.sv
+        o, b = sv.order, sv.bounds
+        Bt, Bx, Att, Atx, Axx = lin
+        ew = s['e'][sv.mask][o] * self.sw
+        gx = np.empty((sv.n_seg, Bx.shape[1]))
+        for g in range(sv.n_seg):
+            gx[g] = Bx[b[g]:b[g + 1]].T @ ew[b[g]:b[g + 1]]
         gx -= self.prior * (s['S'] - self.guess)
-        blocks = (Bt.T @ Bt, Atx, Axx, Bt.T @ ew, gx)
-        return sv.step(blocks, s['lam'])
+        return sv.step((Att, Atx, Axx, Bt.T @ ew, gx), s['lam'])
 
     def iterate(self, states: list[dict], J: dict[int, np.ndarray] | None = None,
                 iterations: int = CHORD_ITERATIONS) -> None:
         """Chord Levenberg-Marquardt steps of each state dict on the current sensitivities
         (Jx, and J[id] columns for its cols; none: states only), a step kept only where it
         lowers the cost; the state dicts are updated."""
+        lin: dict[int, tuple] = {}          # the sensitivities stay: so do these parts
         for _ in range(iterations):
             tries = []
             for s in states:
                 if s['done']:
                     continue
-                Jt = J[id(s)] if J else np.zeros((self.sv.mask.sum(), 0))
+                if id(s) not in lin:
+                    Jt = J[id(s)] if J else np.zeros((self.sv.mask.sum(), 0))
+                    lin[id(s)] = self._linearise(Jt, s)
                 try:
-                    dt, dx = self._step(Jt, s)
+                    dt, dx = self._step(lin[id(s)], s)
                 except np.linalg.LinAlgError:
                     s['done'] = True
                     continue

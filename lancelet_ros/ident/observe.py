@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from lancelet_ros.model import quaternion as Q
@@ -170,6 +171,23 @@ class Observer:
                     out[n] = (1.0 + self.accel_scale) * f[..., j] + self.accel_bias[j]
         return {n: out[n] for n in names}
 
+    def packed(self) -> np.ndarray:
+        """The constants of `channels_at_nb` (OBS_* below), one flat array."""
+        c = np.zeros(OBS_N)
+        c[OBS_G], c[OBS_RHO], c[OBS_PATM] = self.gravity, self.rho, self.p_atm
+        c[OBS_CUR:OBS_CUR + 3] = self.current
+        c[OBS_STATIC:OBS_STATIC + 3] = self.r_static
+        c[OBS_PITOT:OBS_PITOT + 3] = self.r_pitot
+        c[OBS_IMU:OBS_IMU + 3] = self.r_imu
+        c[OBS_GB:OBS_GB + 3] = self.gyro_bias
+        c[OBS_GS] = self.gyro_scale
+        c[OBS_AB:OBS_AB + 3] = self.accel_bias
+        c[OBS_AS], c[OBS_SB], c[OBS_SS] = self.accel_scale, self.static_bias, self.static_scale
+        c[OBS_CB] = self.depth_at == 'cb'
+        c[OBS_HAS_CUR] = bool(np.any(self.current != 0.0))
+        c[OBS_HAS_IMU] = bool(np.any(self.r_imu))
+        return c
+
     def depth(self, eta: np.ndarray) -> np.ndarray:
         """The depth channel (m, down) of states eta (..., 7)."""
         d_port = port_depth(eta, self.r_static)
@@ -207,3 +225,106 @@ class Observer:
             x[:, 10 + j] = (values[:, k[name]] - self.gyro_bias[j]) / (1.0 + self.gyro_scale)
         x[:, 13:] = levels
         return x
+
+
+# ---- the same channels compiled, at given samples of replayed segments ---------------------------
+
+OBS_G, OBS_RHO, OBS_PATM, OBS_CUR, OBS_STATIC, OBS_PITOT, OBS_IMU = 0, 1, 2, 3, 6, 9, 12
+OBS_GB, OBS_GS, OBS_AB, OBS_AS, OBS_SB, OBS_SS = 15, 18, 19, 22, 23, 24
+OBS_CB, OBS_HAS_CUR, OBS_HAS_IMU = 25, 26, 27
+OBS_N = 28
+
+
+@nb.njit(cache=True, error_model='numpy')
+def _nu_dot_at(X, changed, dt, g, k, j):
+    """Body acceleration j at sample k of segment g (Replay._nu_dot: second-order central
+    differences, one-sided at the ends and forward where the command changes at the sample)."""
+    last = X.shape[1] - 1
+    c = 7 + j
+    if k == 0 or (k <= last - 2 and changed[g, k]):
+        return (-3.0 * X[g, k, c] + 4.0 * X[g, k + 1, c] - X[g, k + 2, c]) / (2.0 * dt)
+    if k == last:
+        return (3.0 * X[g, k, c] - 4.0 * X[g, k - 1, c] + X[g, k - 2, c]) / (2.0 * dt)
+    return (X[g, k + 1, c] - X[g, k - 1, c]) / (2.0 * dt)
+
+
+@nb.njit(cache=True, error_model='numpy')
+def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, out):
+    """Observer.channels at samples (gi[n], ki[n]) of replayed segments X (n_seg, steps + 1,
+    n_state) into out[n]: channel FITTED_CHANNELS[codes[i]] for n in bounds[i, 0] ..
+    bounds[i, 1] - 1; obs: Observer.packed(); nu_dot as Replay._nu_dot (changed: (n_seg,
+    steps + 1), where the command changes at the sample)."""
+    rg = obs[OBS_RHO] * obs[OBS_G]
+    for i in range(codes.shape[0]):
+        code = codes[i]
+        for n in range(bounds[i, 0], bounds[i, 1]):
+            g, k = gi[n], ki[n]
+            x = X[g, k]
+            qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+            if code <= 3:
+                # depth, or the ZYX Euler angles of the normalised quaternion (to_euler)
+                if code == 0:
+                    R20 = 2 * (qx * qz - qw * qy)
+                    R21 = 2 * (qy * qz + qw * qx)
+                    R22 = 1 - 2 * (qx * qx + qy * qy)
+                    rz = (R20 * obs[OBS_STATIC] + R21 * obs[OBS_STATIC + 1]
+                          + R22 * obs[OBS_STATIC + 2])
+                    d_port = -(x[2] + rz)
+                    p = (1.0 + obs[OBS_SS]) * (obs[OBS_PATM] + rg * max(d_port, 0.0)) \
+                        + obs[OBS_SB]
+                    d = (p - obs[OBS_PATM]) / rg
+                    if obs[OBS_CB] != 0.0:
+                        d = d - (d_port + x[2])
+                    out[n] = d
+                    continue
+                qn = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+                w, a, b, c = qw / qn, qx / qn, qy / qn, qz / qn
+                if code == 1:
+                    out[n] = np.arctan2(2 * (w * a + b * c), 1 - 2 * (a * a + b * b))
+                elif code == 2:
+                    out[n] = np.arcsin(min(max(2 * (w * b - a * c), -1.0), 1.0))
+                else:
+                    out[n] = np.arctan2(2 * (w * c + a * b), 1 - 2 * (b * b + c * c))
+            elif code <= 6:
+                j = code - 4
+                out[n] = (1.0 + obs[OBS_GS]) * x[10 + j] + obs[OBS_GB + j]
+            elif code == 7:
+                # pitot: forward flow (v_r + omega x r_p)_x, v_r = v - R^T v_c
+                ur = x[7]
+                if obs[OBS_HAS_CUR] != 0.0:
+                    R00 = 1 - 2 * (qy * qy + qz * qz)
+                    R10 = 2 * (qx * qy + qw * qz)
+                    R20 = 2 * (qx * qz - qw * qy)
+                    ur = x[7] - (R00 * obs[OBS_CUR] + R10 * obs[OBS_CUR + 1]
+                                 + R20 * obs[OBS_CUR + 2])
+                rp1, rp2 = obs[OBS_PITOT + 1], obs[OBS_PITOT + 2]
+                out[n] = max(ur + (x[11] * rp2 - x[12] * rp1), 0.0)
+            else:
+                # accelerometer: f = v_dot + omega x v (+ alpha x r + omega x (omega x r))
+                # + g R^T e_z, then its scale and bias
+                j = code - 8
+                p, q, r = x[10], x[11], x[12]
+                u, v, ww = x[7], x[8], x[9]
+                if j == 0:
+                    a = _nu_dot_at(X, changed, dt, g, k, 0) + (q * ww - r * v)
+                    up = 2 * (qx * qz - qw * qy)
+                elif j == 1:
+                    a = _nu_dot_at(X, changed, dt, g, k, 1) + (r * u - p * ww)
+                    up = 2 * (qy * qz + qw * qx)
+                else:
+                    a = _nu_dot_at(X, changed, dt, g, k, 2) + (p * v - q * u)
+                    up = 1 - 2 * (qx * qx + qy * qy)
+                if obs[OBS_HAS_IMU] != 0.0:
+                    r0, r1, r2 = obs[OBS_IMU], obs[OBS_IMU + 1], obs[OBS_IMU + 2]
+                    al0 = _nu_dot_at(X, changed, dt, g, k, 3)
+                    al1 = _nu_dot_at(X, changed, dt, g, k, 4)
+                    al2 = _nu_dot_at(X, changed, dt, g, k, 5)
+                    wr0, wr1, wr2 = q * r2 - r * r1, r * r0 - p * r2, p * r1 - q * r0
+                    if j == 0:
+                        a = a + (al1 * r2 - al2 * r1) + (q * wr2 - r * wr1)
+                    elif j == 1:
+                        a = a + (al2 * r0 - al0 * r2) + (r * wr0 - p * wr2)
+                    else:
+                        a = a + (al0 * r1 - al1 * r0) + (p * wr1 - q * wr0)
+                f = a + obs[OBS_G] * up
+                out[n] = (1.0 + obs[OBS_AS]) * f + obs[OBS_AB + j]

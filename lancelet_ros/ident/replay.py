@@ -25,7 +25,14 @@ import numba as nb
 import numpy as np
 
 from lancelet_ros.errors import InputError
-from lancelet_ros.ident.observe import ACCEL, FITTED_CHANNELS, STATE_KEYS, WRAPPED, Observer
+from lancelet_ros.ident.observe import (
+    ACCEL,
+    FITTED_CHANNELS,
+    STATE_KEYS,
+    WRAPPED,
+    Observer,
+    channels_at_nb,
+)
 from lancelet_ros.model.batch import Batch
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, TrialLog
@@ -310,6 +317,17 @@ class Replay:
         self._changed = np.zeros((self.n_seg, self.steps + 1), dtype=bool)
         self._changed[:, 1:self.steps] = np.any(np.diff(self.U, axis=1) != 0.0, axis=2)
         self._levels: dict[tuple, np.ndarray] = {}
+        # the compiled observation's layout: (segment, step) of every flat sample, and per
+        # channel its code (index in FITTED_CHANNELS) and [start, stop) in the flat vector
+        self._gi = np.concatenate([self.index[c][0] for c in self.channels]).astype(np.int64)
+        self._ki = np.concatenate([self.index[c][1] for c in self.channels]).astype(np.int64)
+        self._layout = {}
+        for fit_only, names in ((False, self.channels), (True, self.fit_channels)):
+            self._layout[fit_only] = (
+                np.array([FITTED_CHANNELS.index(c) for c in names], dtype=np.int64),
+                np.array([[self.slices[c].start, self.slices[c].stop] for c in names],
+                         dtype=np.int64).reshape(-1, 2))
+        self._observers: dict[int, tuple[VehicleParams, Observer, np.ndarray]] = {}
         self.samples_simulated = 0        # log intervals replayed, all calls (work counter)
         # segments that stay far below the surface: there the initial depth only offsets the
         # depth channel (d depth_k / d depth_0 = 1), no other channel
@@ -328,7 +346,7 @@ class Replay:
 
     def x0(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
         """(n_seg, n_state) initial states for one parameter set and the free values."""
-        obs = Observer.from_params(params, self.depth_at)
+        obs = self.observer(params)[0]
         values = self.initial.copy()
         for j, k in enumerate(self.free_states):
             values[:, STATE_KEYS.index(k)] = free[:, j]
@@ -402,9 +420,8 @@ class Replay:
             X = X[:, ::self.substeps]
         X = X.reshape((n, self.n_seg) + X.shape[1:])
         out = np.empty((n, len(self.y)))
-        names = self.fit_channels if fit_only else self.channels
         for i, p in enumerate(params):
-            out[i] = self._observe(p, X[i], names)
+            out[i] = self._observe_fast(p, X[i], fit_only)
         return out
 
     def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
@@ -414,8 +431,32 @@ class Replay:
                           self.U_sim, self.dt / self.substeps)
         return X[:, ::self.substeps] if self.substeps > 1 else X
 
+    def observer(self, params: VehicleParams) -> tuple[Observer, np.ndarray]:
+        """(Observer, Observer.packed()) of a parameter set, kept while it is (a fit
+        observes its current parameters at every iteration)."""
+        hit = self._observers.get(id(params))
+        if hit is None or hit[0] is not params:
+            if len(self._observers) > 256:
+                self._observers.clear()
+            obs = Observer.from_params(params, self.depth_at)
+            hit = (params, obs, obs.packed())
+            self._observers[id(params)] = hit
+        return hit[1], hit[2]
+
+    def _observe_fast(self, params: VehicleParams, X: np.ndarray, fit_only: bool
+                      ) -> np.ndarray:
+        """_observe of all channels or the fitted ones, compiled (ident.observe.channels_at_nb):
+        the same numbers to rounding."""
+        out = self.y.copy()
+        codes, bounds = self._layout[fit_only]
+        channels_at_nb(X, self._changed, self.dt, self.observer(params)[1], codes, bounds,
+                       self._gi, self._ki, out)
+        return out
+
     def _observe(self, params: VehicleParams, X: np.ndarray, names) -> np.ndarray:
-        obs = Observer.from_params(params, self.depth_at)
+        """The flat vector of channels `names` from replayed states X (n_seg, steps + 1,
+        n_state), the others as measured (the numpy reference of _observe_fast)."""
+        obs = self.observer(params)[0]
         nu_dot = self._nu_dot(X[..., 7:13]) if any(c in ACCEL for c in names) else None
         ch = obs.channels(X, nu_dot, names)
         out = self.y.copy()

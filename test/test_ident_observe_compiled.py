@@ -1,0 +1,27 @@
+"""The compiled observation of the batch replay against the numpy Observer it mirrors."""
+import numpy as np
+import pytest
+from _ident_fixtures import lancelet_doc, synthetic_log, zigzag_commands
+
+from lancelet_ros.ident.parameters import vehicle_with
+from lancelet_ros.ident.replay import Replay, prepare_trial
+
+
+@pytest.mark.parametrize('offsets', [False, True])
+def test_compiled_channels_match_the_numpy_observer_to_1e_12(offsets):
+    doc = lancelet_doc()
+    truth = {'environment.current.0': 0.2, 'environment.current.1': -0.1} if offsets else {}
+    if offsets:
+        # an IMU off the CB (the alpha x r and omega x (omega x r) terms) and a current
+        doc['sensors']['accelerometer']['position'] = [0.1, -0.02, 0.03]
+    params = vehicle_with(doc, truth)
+    U = zigzag_commands(12.0, 50.0)
+    log = synthetic_log(doc, truth, U, 0.02)
+    tr = prepare_trial(log, list(params.actuators))
+    rep = Replay([tr], 2.0)
+    X = rep.states(params, rep.free_guess())
+    for fit_only in (False, True):
+        names = rep.fit_channels if fit_only else rep.channels
+        ref = rep._observe(params, X, names)
+        fast = rep._observe_fast(params, X, fit_only)
+        assert np.max(np.abs(fast - ref)) < 1e-12 * max(1.0, float(np.max(np.abs(ref))))
