@@ -25,3 +25,18 @@ def test_compiled_channels_match_the_numpy_observer_to_1e_12(offsets):
         ref = rep._observe(params, X, names)
         fast = rep._observe_fast(params, X, fit_only)
         assert np.max(np.abs(fast - ref)) < 1e-12 * max(1.0, float(np.max(np.abs(ref))))
+
+
+def test_a_replay_of_some_segments_matches_theirs_in_the_full_replay():
+    doc = lancelet_doc()
+    params = vehicle_with(doc, {})
+    log = synthetic_log(doc, {}, zigzag_commands(12.0, 50.0), 0.02)
+    rep = Replay([prepare_trial(log, list(params.actuators))], 2.0)
+    S = rep.free_guess()
+    full = rep.predict([params], [S], fit_only=True)[0]
+    segs = np.array([1, rep.n_seg - 1])
+    base = np.full(len(rep.y), 7.0)
+    part = rep.predict([params], [S], fit_only=True, segments=segs, base=base)[0]
+    mine = np.isin(rep._gi, segs) & rep.fit_mask
+    assert np.array_equal(part[mine], full[mine])
+    assert np.all(part[~mine] == 7.0)

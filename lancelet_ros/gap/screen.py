@@ -168,14 +168,44 @@ class LeastSquares:
 
     # ---- sensitivities -----------------------------------------------------------------------
 
-    def state_sensitivities(self, s: dict) -> None:
-        """Renew the free states' sensitivities (Jx) at a state dict's point."""
+    def state_sensitivities(self, s: dict, segments: np.ndarray | None = None) -> None:
+        """Renew the free states' sensitivities (Jx) at a state dict's point; given
+        `segments` (indices), only their rows (a segment's samples depend on its own initial
+        states alone: the same finite differences, on those segments' replays)."""
         sv = self.sv
+        if segments is not None and self.Jx is not None:
+            self._segment_sensitivities(s, np.asarray(segments))
+            return
         sv.fit_theta = False              # the solver's finite differences, states only
         try:
             self.Jx = sv.jacobian(self.full(s['cols'], s['theta']), s['S'], s['e'])[1]
         finally:
             sv.fit_theta = True
+
+    def _segment_sensitivities(self, s: dict, segments: np.ndarray) -> None:
+        """state_sensitivities of some segments (_Solver.jacobian's differences)."""
+        r, sv = self.replay, self.sv
+        if len(segments) == 0:
+            return
+        fd = [j for j, k in enumerate(r.free_states)
+              if not (k == 'depth' and sv.analytic_depth)]
+        params = self.prob.params(self.full(s['cols'], s['theta']))
+        h = 1e-6
+        frees = []
+        for j in fd:
+            S2 = s['S'].copy()
+            S2[:, j] += h
+            frees.append(S2)
+        y0 = r.y - s['e']
+        pred = r.predict([params] * len(fd), frees, fit_only=True, segments=segments, base=y0)
+        dY = pred - y0[None, :]
+        dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
+        dY = dY[:, sv.mask]
+        rows = np.isin(self.seg_of[sv.mask], segments)
+        Jx = self.Jx.copy()
+        for i, j in enumerate(fd):
+            Jx[rows, j] = dY[i, rows] / h
+        self.Jx = Jx
 
     def parameter_sensitivities(self, cols: Sequence[int], s: dict) -> tuple:
         """(J (fitted samples, len(cols)), moves (bool per column)) by forward differences
@@ -363,14 +393,21 @@ class LeastSquares:
     def fit_states(self, s: dict, iterations: int = STATE_ITERATIONS) -> None:
         """Gauss-Newton on the free states of one state dict with fresh sensitivities at
         every iteration, to convergence (from the measured guess the problem is far from
-        linear); the last sensitivities stay for the chord steps that follow."""
+        linear); the last sensitivities stay for the chord steps that follow. A segment
+        whose cost fell by less than its share of the tolerance in an iteration keeps its
+        sensitivities for the next (renewing them would hardly move it; most segments
+        converge in a few iterations, one slow segment can take a dozen)."""
+        live = None
         for _ in range(iterations):
             before = s['cost']
-            self.state_sensitivities(s)
+            seg_before = self.segment_costs(s['e'], s['S'])
+            self.state_sensitivities(s, live)
             s['done'] = False
             self.iterate_states([s], iterations=2)
             if (before - s['cost']) < TOL * max(abs(before), 1e-12):
                 break
+            drop = seg_before - self.segment_costs(s['e'], s['S'])
+            live = np.flatnonzero(drop >= TOL * max(abs(s['cost']), 1e-12) / self.sv.n_seg)
         s['done'] = False
         s.pop('lam_seg', None)
         s.pop('seg_cost', None)
@@ -475,7 +512,7 @@ class Screen(LeastSquares):
         try:
             res = identify(start, self.train, names, source=self.source,
                            segment_length=self.segment, channels=self.channels,
-                           max_iterations=REFINE_ITERATIONS)
+                           max_iterations=REFINE_ITERATIONS, initial_states=s['S'])
         except IdentificationError as err:
             return str(err)
         t = self.start(s['cols'], res.estimate, S=s['S'], strict=False)

@@ -249,16 +249,16 @@ def _nu_dot_at(X, changed, dt, g, k, j):
 
 
 @nb.njit(cache=True, error_model='numpy')
-def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, out):
+def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, pos, out):
     """Observer.channels at samples (gi[n], ki[n]) of replayed segments X (n_seg, steps + 1,
-    n_state) into out[n]: channel FITTED_CHANNELS[codes[i]] for n in bounds[i, 0] ..
+    n_state) into out[pos[n]]: channel FITTED_CHANNELS[codes[i]] for n in bounds[i, 0] ..
     bounds[i, 1] - 1; obs: Observer.packed(); nu_dot as Replay._nu_dot (changed: (n_seg,
     steps + 1), where the command changes at the sample)."""
     rg = obs[OBS_RHO] * obs[OBS_G]
     for i in range(codes.shape[0]):
         code = codes[i]
         for n in range(bounds[i, 0], bounds[i, 1]):
-            g, k = gi[n], ki[n]
+            g, k, m = gi[n], ki[n], pos[n]
             x = X[g, k]
             qw, qx, qy, qz = x[3], x[4], x[5], x[6]
             if code <= 3:
@@ -275,19 +275,19 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, out):
                     d = (p - obs[OBS_PATM]) / rg
                     if obs[OBS_CB] != 0.0:
                         d = d - (d_port + x[2])
-                    out[n] = d
+                    out[m] = d
                     continue
                 qn = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
                 w, a, b, c = qw / qn, qx / qn, qy / qn, qz / qn
                 if code == 1:
-                    out[n] = np.arctan2(2 * (w * a + b * c), 1 - 2 * (a * a + b * b))
+                    out[m] = np.arctan2(2 * (w * a + b * c), 1 - 2 * (a * a + b * b))
                 elif code == 2:
-                    out[n] = np.arcsin(min(max(2 * (w * b - a * c), -1.0), 1.0))
+                    out[m] = np.arcsin(min(max(2 * (w * b - a * c), -1.0), 1.0))
                 else:
-                    out[n] = np.arctan2(2 * (w * c + a * b), 1 - 2 * (b * b + c * c))
+                    out[m] = np.arctan2(2 * (w * c + a * b), 1 - 2 * (b * b + c * c))
             elif code <= 6:
                 j = code - 4
-                out[n] = (1.0 + obs[OBS_GS]) * x[10 + j] + obs[OBS_GB + j]
+                out[m] = (1.0 + obs[OBS_GS]) * x[10 + j] + obs[OBS_GB + j]
             elif code == 7:
                 # pitot: forward flow (v_r + omega x r_p)_x, v_r = v - R^T v_c
                 ur = x[7]
@@ -298,7 +298,7 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, out):
                     ur = x[7] - (R00 * obs[OBS_CUR] + R10 * obs[OBS_CUR + 1]
                                  + R20 * obs[OBS_CUR + 2])
                 rp1, rp2 = obs[OBS_PITOT + 1], obs[OBS_PITOT + 2]
-                out[n] = max(ur + (x[11] * rp2 - x[12] * rp1), 0.0)
+                out[m] = max(ur + (x[11] * rp2 - x[12] * rp1), 0.0)
             else:
                 # accelerometer: f = v_dot + omega x v (+ alpha x r + omega x (omega x r))
                 # + g R^T e_z, then its scale and bias
@@ -327,4 +327,4 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, out):
                     else:
                         a = a + (al0 * r1 - al1 * r0) + (p * wr1 - q * wr0)
                 f = a + obs[OBS_G] * up
-                out[n] = (1.0 + obs[OBS_AS]) * f + obs[OBS_AB + j]
+                out[m] = (1.0 + obs[OBS_AS]) * f + obs[OBS_AB + j]

@@ -321,12 +321,7 @@ class Replay:
         # channel its code (index in FITTED_CHANNELS) and [start, stop) in the flat vector
         self._gi = np.concatenate([self.index[c][0] for c in self.channels]).astype(np.int64)
         self._ki = np.concatenate([self.index[c][1] for c in self.channels]).astype(np.int64)
-        self._layout = {}
-        for fit_only, names in ((False, self.channels), (True, self.fit_channels)):
-            self._layout[fit_only] = (
-                np.array([FITTED_CHANNELS.index(c) for c in names], dtype=np.int64),
-                np.array([[self.slices[c].start, self.slices[c].stop] for c in names],
-                         dtype=np.int64).reshape(-1, 2))
+        self._layouts: dict[tuple, tuple] = {}
         self._observers: dict[int, tuple[VehicleParams, Observer, np.ndarray]] = {}
         self.samples_simulated = 0        # log intervals replayed, all calls (work counter)
         # segments that stay far below the surface: there the initial depth only offsets the
@@ -399,10 +394,16 @@ class Replay:
     # ---- the batch run -----------------------------------------------------------------------
 
     def predict(self, params: list[VehicleParams], free: list[np.ndarray],
-                fit_only: bool = False) -> np.ndarray:
+                fit_only: bool = False, segments: np.ndarray | None = None,
+                base: np.ndarray | None = None) -> np.ndarray:
         """(n_sets, M) predicted samples for parameter sets params[i] with free initial
         values free[i] (n_seg, n_free); one Batch.simulate call over all their segments.
-        fit_only: compute the fitted channels only (the others read as measured)."""
+        fit_only: compute the fitted channels only (the others read as measured).
+        segments: replay only these (sorted indices), the other samples read as `base`
+        (default the measurement): a segment's samples depend on its own states alone."""
+        if segments is not None:
+            return self._predict_segments(params, free, fit_only, np.asarray(segments),
+                                          self.y if base is None else base)
         n = len(params)
         distinct: dict[int, int] = {}
         uniq: list[VehicleParams] = []
@@ -424,6 +425,28 @@ class Replay:
             out[i] = self._observe_fast(p, X[i], fit_only)
         return out
 
+    def _predict_segments(self, params, free, fit_only, segs, base) -> np.ndarray:
+        n, m = len(params), len(segs)
+        distinct: dict[int, int] = {}
+        uniq: list[VehicleParams] = []
+        for p in params:
+            if id(p) not in distinct:
+                distinct[id(p)] = len(uniq)
+                uniq.append(p)
+        which = np.repeat([distinct[id(p)] for p in params], m)
+        X0 = np.concatenate([self.x0(p, f)[segs] for p, f in zip(params, free)])
+        U_seg = self.U_sim[segs]
+        U = np.broadcast_to(U_seg[None], (n,) + U_seg.shape).reshape((n * m,) + U_seg.shape[1:])
+        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
+        self.samples_simulated += n * sum(self.segs[g].k1 - self.segs[g].k0 for g in segs)
+        if self.substeps > 1:
+            X = X[:, ::self.substeps]
+        X = X.reshape((n, m) + X.shape[1:])
+        out = np.empty((n, len(self.y)))
+        for i, p in enumerate(params):
+            out[i] = self._observe_fast(p, X[i], fit_only, segs, base)
+        return out
+
     def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
         """(n_seg, steps + 1, n_state) replayed states of one parameter set, at the log's
         samples."""
@@ -443,15 +466,45 @@ class Replay:
             self._observers[id(params)] = hit
         return hit[1], hit[2]
 
-    def _observe_fast(self, params: VehicleParams, X: np.ndarray, fit_only: bool
+    def _observe_fast(self, params: VehicleParams, X: np.ndarray, fit_only: bool,
+                      segments: np.ndarray | None = None, base: np.ndarray | None = None
                       ) -> np.ndarray:
         """_observe of all channels or the fitted ones, compiled (ident.observe.channels_at_nb):
-        the same numbers to rounding."""
-        out = self.y.copy()
-        codes, bounds = self._layout[fit_only]
-        channels_at_nb(X, self._changed, self.dt, self.observer(params)[1], codes, bounds,
-                       self._gi, self._ki, out)
+        the same numbers to rounding. With `segments`, X holds those segments only and the
+        other samples read as `base`."""
+        out = (self.y if base is None else base).copy()
+        codes, bounds, gi, ki, pos, changed = self._layout(fit_only, segments)
+        channels_at_nb(X, changed, self.dt, self.observer(params)[1], codes, bounds, gi, ki,
+                       pos, out)
         return out
+
+    def _layout(self, fit_only: bool, segments: np.ndarray | None) -> tuple:
+        """The compiled observation's layout: per channel its code (index in
+        FITTED_CHANNELS) and [start, stop) in the sample lists, each sample's segment (among
+        `segments`), step and place in the flat vector, and the command changes."""
+        key = (fit_only, None if segments is None else segments.tobytes())
+        hit = self._layouts.get(key)
+        if hit is not None:
+            return hit
+        names = self.fit_channels if fit_only else self.channels
+        codes = np.array([FITTED_CHANNELS.index(c) for c in names], dtype=np.int64)
+        pos = [np.arange(self.slices[c].start, self.slices[c].stop) for c in names]
+        changed = self._changed
+        gi = self._gi
+        if segments is not None:
+            keep = np.isin(self._gi, segments)
+            pos = [p[keep[p]] for p in pos]
+            gi = np.searchsorted(segments, self._gi)
+            changed = np.ascontiguousarray(self._changed[segments])
+        ends = np.cumsum([len(p) for p in pos])
+        bounds = np.column_stack([ends - [len(p) for p in pos], ends]).astype(np.int64)
+        pos = np.concatenate(pos).astype(np.int64) if pos else np.zeros(0, np.int64)
+        hit = (codes, bounds.reshape(-1, 2), np.ascontiguousarray(gi[pos]),
+               np.ascontiguousarray(self._ki[pos]), pos, changed)
+        if len(self._layouts) > 64:
+            self._layouts.clear()
+        self._layouts[key] = hit
+        return hit
 
     def _observe(self, params: VehicleParams, X: np.ndarray, names) -> np.ndarray:
         """The flat vector of channels `names` from replayed states X (n_seg, steps + 1,
