@@ -28,17 +28,33 @@ def vehicle_path(name_or_path: str) -> str:
     return config_path('vehicles', name)
 
 
+_PARSED: dict[str, tuple[tuple, object]] = {}
+
+
 def read_yaml(path: str, kind: str, error: type[Exception] = ValueError):
     """The parsed YAML document at `path`; a missing file or bad YAML raises with the path.
 
     `kind` names the file in the message ('vehicle file', 'mission file', ...); `error` is the
-    caller's error type for bad YAML (a ValueError subclass).
+    caller's error type for bad YAML (a ValueError subclass). A file read before and not
+    changed since (same size and modification time) is not parsed again: a batch diagnosis
+    reads the same vehicle file for every trial, and parsing it takes tens of milliseconds.
     """
+    import copy
+
     import yaml
     try:
+        st = os.stat(path)
+        stamp = (st.st_mtime_ns, st.st_size)
+        hit = _PARSED.get(path)
+        if hit is not None and hit[0] == stamp:
+            return copy.deepcopy(hit[1])
         with open(path) as f:
-            return yaml.safe_load(f)
+            doc = yaml.safe_load(f)
     except FileNotFoundError:
         raise FileNotFoundError(f'{kind} not found: {path}') from None
     except yaml.YAMLError as e:
         raise error(f'{path}: not valid YAML: {e}') from None
+    if len(_PARSED) > 32:
+        _PARSED.clear()
+    _PARSED[path] = (stamp, doc)
+    return copy.deepcopy(doc)

@@ -107,6 +107,7 @@ class LeastSquares:
         # the identification's weak prior on every free initial state
         self.prior = np.full(len(replay.free_states), 1.0 / STATE_PRIOR_STD ** 2)
         self.Jx: np.ndarray | None = None
+        self._Jx_at: tuple | None = None          # (theta, S) where Jx was computed
 
     def set_weights(self, weights: dict[str, float]) -> None:
         """Weights of the channels' squared residuals (others 0)."""
@@ -168,19 +169,26 @@ class LeastSquares:
 
     # ---- sensitivities -----------------------------------------------------------------------
 
-    def state_sensitivities(self, s: dict, segments: np.ndarray | None = None) -> None:
-        """Renew the free states' sensitivities (Jx) at a state dict's point; given
-        `segments` (indices), only their rows (a segment's samples depend on its own initial
-        states alone: the same finite differences, on those segments' replays)."""
+    def state_sensitivities(self, s: dict) -> None:
+        """Renew the free states' sensitivities (Jx) at a state dict's point. A segment's
+        samples depend on its own initial states alone: the rows of the segments whose
+        states have not moved since the last renewal (at the same parameters) are kept as
+        they are, the others come from those segments' replays (the same numbers)."""
         sv = self.sv
-        if segments is not None and self.Jx is not None:
-            self._segment_sensitivities(s, np.asarray(segments))
-            return
+        theta = self.full(s['cols'], s['theta'])
+        at = self._Jx_at
+        if self.Jx is not None and at is not None and np.array_equal(at[0], theta):
+            moved = np.flatnonzero(np.any(s['S'] != at[1], axis=1))
+            if len(moved) < sv.n_seg:
+                self._segment_sensitivities(s, moved)
+                self._Jx_at = (theta, s['S'].copy())
+                return
         sv.fit_theta = False              # the solver's finite differences, states only
         try:
-            self.Jx = sv.jacobian(self.full(s['cols'], s['theta']), s['S'], s['e'])[1]
+            self.Jx = sv.jacobian(theta, s['S'], s['e'])[1]
         finally:
             sv.fit_theta = True
+        self._Jx_at = (theta, s['S'].copy())
 
     def _segment_sensitivities(self, s: dict, segments: np.ndarray) -> None:
         """state_sensitivities of some segments (_Solver.jacobian's differences)."""
@@ -393,21 +401,14 @@ class LeastSquares:
     def fit_states(self, s: dict, iterations: int = STATE_ITERATIONS) -> None:
         """Gauss-Newton on the free states of one state dict with fresh sensitivities at
         every iteration, to convergence (from the measured guess the problem is far from
-        linear); the last sensitivities stay for the chord steps that follow. A segment
-        whose cost fell by less than its share of the tolerance in an iteration keeps its
-        sensitivities for the next (renewing them would hardly move it; most segments
-        converge in a few iterations, one slow segment can take a dozen)."""
-        live = None
+        linear); the last sensitivities stay for the chord steps that follow."""
         for _ in range(iterations):
             before = s['cost']
-            seg_before = self.segment_costs(s['e'], s['S'])
-            self.state_sensitivities(s, live)
+            self.state_sensitivities(s)
             s['done'] = False
             self.iterate_states([s], iterations=2)
             if (before - s['cost']) < TOL * max(abs(before), 1e-12):
                 break
-            drop = seg_before - self.segment_costs(s['e'], s['S'])
-            live = np.flatnonzero(drop >= TOL * max(abs(s['cost']), 1e-12) / self.sv.n_seg)
         s['done'] = False
         s.pop('lam_seg', None)
         s.pop('seg_cost', None)
