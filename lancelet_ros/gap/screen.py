@@ -107,7 +107,7 @@ class LeastSquares:
         # the identification's weak prior on every free initial state
         self.prior = np.full(len(replay.free_states), 1.0 / STATE_PRIOR_STD ** 2)
         self.Jx: np.ndarray | None = None
-        self._Jx_at: tuple | None = None          # (theta, S) where Jx was computed
+        self._Jx_at: tuple | None = None          # (theta, S, Jx) of the last renewal
 
     def set_weights(self, weights: dict[str, float]) -> None:
         """Weights of the channels' squared residuals (others 0)."""
@@ -177,18 +177,18 @@ class LeastSquares:
         sv = self.sv
         theta = self.full(s['cols'], s['theta'])
         at = self._Jx_at
-        if self.Jx is not None and at is not None and np.array_equal(at[0], theta):
+        if at is not None and at[2] is self.Jx and np.array_equal(at[0], theta):
             moved = np.flatnonzero(np.any(s['S'] != at[1], axis=1))
             if len(moved) < sv.n_seg:
                 self._segment_sensitivities(s, moved)
-                self._Jx_at = (theta, s['S'].copy())
+                self._Jx_at = (theta, s['S'].copy(), self.Jx)
                 return
         sv.fit_theta = False              # the solver's finite differences, states only
         try:
             self.Jx = sv.jacobian(theta, s['S'], s['e'])[1]
         finally:
             sv.fit_theta = True
-        self._Jx_at = (theta, s['S'].copy())
+        self._Jx_at = (theta, s['S'].copy(), self.Jx)
 
     def _segment_sensitivities(self, s: dict, segments: np.ndarray) -> None:
         """state_sensitivities of some segments (_Solver.jacobian's differences)."""
