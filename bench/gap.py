@@ -5,7 +5,10 @@
 1. A 60 s zigzag of lancelet_4jet with a hidden `drag_scale=1.5` (trials.runner.run_trial) is
    diagnosed in this process. `seconds_per_trial` is its wall time, `replay_seconds` one plain
    replay of the same trial (Vehicle.simulate of its commands, best of 5, measured in the
-   same run), `replay_equivalents_per_trial` their ratio (machine-free; target <= 300).
+   same run), `replay_equivalents_per_trial` their ratio (machine-free; target <= 300);
+   `cpu_seconds_per_trial` the process's CPU time in it (numba's threads summed), and
+   `warm_seconds_per_trial` (`warm_replay_equivalents_per_trial`) a second diagnosis of the
+   same trial, without the first call's one-time costs.
 2. The Haizhe vehicle is calibrated on `reference/` (`calibration_seconds`, not cached here),
    then the `blind/` trials (all 245, or the first `--haizhe-trials`) are diagnosed with
    `--jobs` processes: `haizhe_seconds_per_trial` (wall time over trials: with 2 jobs, half
@@ -63,12 +66,19 @@ def run(args) -> dict:
     r = run_trial(vpath, 'zigzag', duration=args.duration, seed=1, inject=['drag_scale=1.5'])
     log = TrialLog(r.trial, source='zigzag drag_scale=1.5')
     rep0 = replay_seconds(doc, log)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     entry = diagnose([log], doc, DiagnoseOptions(), source=vpath)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    # the same diagnosis again: without the first call's one-time costs (numba's cache
+    # loaded, modules imported), as every trial after the first of a batch
+    t1 = time.perf_counter()
+    diagnose([log], doc, DiagnoseOptions(), source=vpath)
+    warm = time.perf_counter() - t1
     rep = min(rep0, replay_seconds(doc, log))
     out = {'seconds_per_trial': seconds, 'replay_seconds': rep,
            'replay_equivalents_per_trial': seconds / rep,
+           'cpu_seconds_per_trial': cpu, 'warm_seconds_per_trial': warm,
+           'warm_replay_equivalents_per_trial': warm / rep,
            'lancelet_verdict': {k: entry['verdict'][k] for k in ('effect', 'params', 'shrink')},
            'load_average_1min': os.getloadavg()[0],
            'targets': {'replay_equivalents_per_trial': '<= 300',
