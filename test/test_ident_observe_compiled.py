@@ -40,3 +40,21 @@ def test_a_replay_of_some_segments_matches_theirs_in_the_full_replay():
     mine = np.isin(rep._gi, segs) & rep.fit_mask
     assert np.array_equal(part[mine], full[mine])
     assert np.all(part[~mine] == 7.0)
+
+
+@pytest.mark.parametrize('depth_at', ['cb', 'port'])
+def test_compiled_initial_states_match_the_numpy_observer_to_1e_12(depth_at):
+    from lancelet_ros.ident.observe import Observer, initial_state_nb
+    doc = lancelet_doc()
+    doc['sensors']['gyro']['bias'] = [0.01, -0.02, 0.003]
+    doc['sensors']['gyro']['scale_error'] = 0.01
+    doc['sensors']['static_port']['bias'] = 35.0
+    doc['sensors']['static_port']['scale_error'] = -0.002
+    obs = Observer.from_params(vehicle_with(doc, {}), depth_at)
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(7, 10)) * [1.0, 0.5, 0.4, 3.0, 1.0, 0.1, 0.1, 0.3, 0.3, 0.3]
+    levels = rng.uniform(-1.0, 1.0, size=(7, 4))
+    ref = obs.initial_state(values, levels)
+    fast = np.empty_like(ref)
+    initial_state_nb(values, levels, obs.packed(), fast)
+    assert np.max(np.abs(fast - ref)) < 1e-12

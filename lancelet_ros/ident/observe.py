@@ -328,3 +328,37 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, pos, out):
                         a = a + (al0 * r1 - al1 * r0) + (p * wr1 - q * wr0)
                 f = a + obs[OBS_G] * up
                 out[m] = (1.0 + obs[OBS_AS]) * f + obs[OBS_AB + j]
+
+
+@nb.njit(cache=True, error_model='numpy')
+def initial_state_nb(values, levels, obs, out):
+    """Observer.initial_state compiled: plant states out (n, 13 + n_thr) from rows of
+    STATE_KEYS values in measurement terms and thruster levels (n, n_thr); obs:
+    Observer.packed()."""
+    rg = obs[OBS_RHO] * obs[OBS_G]
+    for i in range(values.shape[0]):
+        v = values[i]
+        x = out[i]
+        x[:] = 0.0
+        # q = q_z(yaw) (x) q_y(pitch) (x) q_x(roll) (quaternion.from_euler)
+        cr, sr = np.cos(0.5 * v[1]), np.sin(0.5 * v[1])
+        cp, sp = np.cos(0.5 * v[2]), np.sin(0.5 * v[2])
+        cy, sy = np.cos(0.5 * v[3]), np.sin(0.5 * v[3])
+        qw = cy * cp * cr + sy * sp * sr
+        qx = cy * cp * sr - sy * sp * cr
+        qy = cy * sp * cr + sy * cp * sr
+        qz = sy * cp * cr - cy * sp * sr
+        x[3], x[4], x[5], x[6] = qw, qx, qy, qz
+        # the static port's height above the CB, (R r_p)_z
+        up = (2 * (qx * qz - qw * qy) * obs[OBS_STATIC]
+              + 2 * (qy * qz + qw * qx) * obs[OBS_STATIC + 1]
+              + (1 - 2 * (qx * qx + qy * qy)) * obs[OBS_STATIC + 2])
+        d = v[0] - up if obs[OBS_CB] != 0.0 else v[0] - 0.0
+        d_port = ((d * rg + obs[OBS_PATM] - obs[OBS_SB]) / (1.0 + obs[OBS_SS])
+                  - obs[OBS_PATM]) / rg
+        x[2] = -(d_port + up)
+        x[7], x[8], x[9] = v[4], v[5], v[6]
+        for j in range(3):
+            x[10 + j] = (v[7 + j] - obs[OBS_GB + j]) / (1.0 + obs[OBS_GS])
+        for j in range(levels.shape[1]):
+            x[13 + j] = levels[i, j]

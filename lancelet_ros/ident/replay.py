@@ -32,6 +32,7 @@ from lancelet_ros.ident.observe import (
     WRAPPED,
     Observer,
     channels_at_nb,
+    initial_state_nb,
 )
 from lancelet_ros.model.batch import Batch
 from lancelet_ros.model.params import VehicleParams
@@ -341,7 +342,7 @@ class Replay:
 
     def x0(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
         """(n_seg, n_state) initial states for one parameter set and the free values."""
-        obs = self.observer(params)[0]
+        packed = self.observer(params)[1]
         values = self.initial.copy()
         for j, k in enumerate(self.free_states):
             values[:, STATE_KEYS.index(k)] = free[:, j]
@@ -358,7 +359,10 @@ class Replay:
                 self._levels.clear()
             self._levels[key] = levels
         # the measured rates and depth are as read: the observer removes bias and scale
-        return obs.initial_state(values, levels)
+        # (Observer.initial_state, compiled)
+        x = np.empty((self.n_seg, 13 + n_thr))
+        initial_state_nb(values, np.ascontiguousarray(levels, dtype=float), packed, x)
+        return x
 
     def chain_guess(self, params: VehicleParams, S: np.ndarray,
                     known: np.ndarray | None = None) -> np.ndarray:
