@@ -513,7 +513,7 @@ class Screen(LeastSquares):
         try:
             res = identify(start, self.train, names, source=self.source,
                            segment_length=self.segment, channels=self.channels,
-                           max_iterations=REFINE_ITERATIONS, initial_states=s['S'])
+                           max_iterations=REFINE_ITERATIONS)
         except IdentificationError as err:
             return str(err)
         t = self.start(s['cols'], res.estimate, S=s['S'], strict=False)

@@ -536,8 +536,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
              segment_length: float = DEFAULT_SEGMENT, free_states=STATE_KEYS,
              channels: Sequence[str] | None = None, depth_at: str = 'cb',
              max_iterations: int = 30, tol_cost: float = 1e-3, tol_step: float = 0.05,
-             progress: Progress | None = None,
-             initial_states: np.ndarray | None = None) -> IdentResult:
+             progress: Progress | None = None) -> IdentResult:
     """Identify `params` (dotted paths) of the vehicle document `doc` from trial logs.
 
     trials / validate: TrialLog (any reader) or prepared Trial objects; validation trials
@@ -545,9 +544,6 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     prior: {path: (mean, std)} pseudo-measurements (see `empirical_prior`); std 0 fixes the
     parameter at the mean. Returns an IdentResult; IdentificationError when a parameter is
     not identifiable from the trials.
-    initial_states: (n_seg, n_free) the training segments' free initial states of a fit
-    nearby (the replay's layout: `segment_length` segments, the useful free states): the
-    fit starts there, with no warm start.
     """
     t_start = time.perf_counter()
     names = check_parameters(doc, params, source)
@@ -584,16 +580,9 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     # the nominal model's fit (its free initial states fitted), also the joint fit's start
     prob = _Problem(base_doc, source, free_names, replay, None)
     solver = _Solver(prob, True, theta_prior, progress, max_iterations, tol_cost, tol_step)
+    S0 = replay.chain_guess(prob.params(theta0), solver.guess)
     history: list[dict] = []
-    warm_start = initial_states is None and replay.n_seg >= 2 * WARM_SEGMENTS
-    if initial_states is not None:
-        S0 = np.array(initial_states, dtype=float)
-        if S0.shape != solver.guess.shape:
-            raise ValueError(f'initial_states: shape {S0.shape}, the replay has '
-                             f'{solver.guess.shape} (segments, free states)')
-    else:
-        S0 = replay.chain_guess(prob.params(theta0), solver.guess)
-    if warm_start:
+    if replay.n_seg >= 2 * WARM_SEGMENTS:
         # warm start on every k-th segment: far from the optimum the steps are short (the
         # model is far from linear there), and each costs a fraction of a full one
         stride = replay.n_seg // WARM_SEGMENTS
@@ -619,7 +608,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     history += hist
     iterations += len([h for h in history if h.get('stage')])
     e = prob.residual(prob.predict([theta], [S])[0])       # every channel, fitted or not
-    warm_work = sub.samples_simulated if warm_start else 0
+    warm_work = sub.samples_simulated if replay.n_seg >= 2 * WARM_SEGMENTS else 0
     # the nominal model's fit: its own free initial states, the same protocol
     e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
                        max_iterations=NOMINAL_ITERATIONS)[0]
