@@ -186,6 +186,7 @@ class Observer:
         c[OBS_CB] = self.depth_at == 'cb'
         c[OBS_HAS_CUR] = bool(np.any(self.current != 0.0))
         c[OBS_HAS_IMU] = bool(np.any(self.r_imu))
+        c[OBS_PITOT_NOISE] = self.pitot_noise
         return c
 
     def depth(self, eta: np.ndarray) -> np.ndarray:
@@ -231,8 +232,8 @@ class Observer:
 
 OBS_G, OBS_RHO, OBS_PATM, OBS_CUR, OBS_STATIC, OBS_PITOT, OBS_IMU = 0, 1, 2, 3, 6, 9, 12
 OBS_GB, OBS_GS, OBS_AB, OBS_AS, OBS_SB, OBS_SS = 15, 18, 19, 22, 23, 24
-OBS_CB, OBS_HAS_CUR, OBS_HAS_IMU = 25, 26, 27
-OBS_N = 28
+OBS_CB, OBS_HAS_CUR, OBS_HAS_IMU, OBS_PITOT_NOISE = 25, 26, 27, 28
+OBS_N = 29
 
 
 @nb.njit(cache=True, error_model='numpy')
@@ -298,7 +299,18 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, pos, out):
                     ur = x[7] - (R00 * obs[OBS_CUR] + R10 * obs[OBS_CUR + 1]
                                  + R20 * obs[OBS_CUR + 2])
                 rp1, rp2 = obs[OBS_PITOT + 1], obs[OBS_PITOT + 2]
-                out[m] = max(ur + (x[11] * rp2 - x[12] * rp1), 0.0)
+                uf = max(ur + (x[11] * rp2 - x[12] * rp1), 0.0)
+                sigma = obs[OBS_PITOT_NOISE]
+                if sigma <= 0.0:
+                    out[m] = uf
+                else:
+                    # read through the pressure noise (mean_pitot_speed, Gauss-Hermite)
+                    rho = obs[OBS_RHO]
+                    qd = 0.5 * rho * uf * uf
+                    acc = 0.0
+                    for j in range(_GH_X.shape[0]):
+                        acc += np.sqrt(2.0 / rho * max(qd + sigma * _GH_X[j], 0.0)) * _GH_W[j]
+                    out[m] = acc
             else:
                 # accelerometer: f = v_dot + omega x v (+ alpha x r + omega x (omega x r))
                 # + g R^T e_z, then its scale and bias
