@@ -107,6 +107,7 @@ class LeastSquares:
         # the identification's weak prior on every free initial state
         self.prior = np.full(len(replay.free_states), 1.0 / STATE_PRIOR_STD ** 2)
         self.Jx: np.ndarray | None = None
+        self._Jx_at: tuple | None = None          # (theta, S, Jx) of the last renewal
 
     def set_weights(self, weights: dict[str, float]) -> None:
         """Weights of the channels' squared residuals (others 0)."""
@@ -169,13 +170,50 @@ class LeastSquares:
     # ---- sensitivities -----------------------------------------------------------------------
 
     def state_sensitivities(self, s: dict) -> None:
-        """Renew the free states' sensitivities (Jx) at a state dict's point."""
+        """Renew the free states' sensitivities (Jx) at a state dict's point. A segment's
+        samples depend on its own initial states alone: the rows of the segments whose
+        states have not moved since the last renewal (at the same parameters) are kept as
+        they are, the others come from those segments' replays (the same numbers)."""
         sv = self.sv
+        theta = self.full(s['cols'], s['theta'])
+        at = self._Jx_at
+        if at is not None and at[2] is self.Jx and np.array_equal(at[0], theta):
+            moved = np.flatnonzero(np.any(s['S'] != at[1], axis=1))
+            if len(moved) < sv.n_seg:
+                self._segment_sensitivities(s, moved)
+                self._Jx_at = (theta, s['S'].copy(), self.Jx)
+                return
         sv.fit_theta = False              # the solver's finite differences, states only
         try:
-            self.Jx = sv.jacobian(self.full(s['cols'], s['theta']), s['S'], s['e'])[1]
+            self.Jx = sv.jacobian(theta, s['S'], s['e'])[1]
         finally:
             sv.fit_theta = True
+        self._Jx_at = (theta, s['S'].copy(), self.Jx)
+
+    def _segment_sensitivities(self, s: dict, segments: np.ndarray) -> None:
+        """state_sensitivities of some segments (_Solver.jacobian's differences)."""
+        r, sv = self.replay, self.sv
+        if len(segments) == 0:
+            return
+        fd = [j for j, k in enumerate(r.free_states)
+              if not (k == 'depth' and sv.analytic_depth)]
+        params = self.prob.params(self.full(s['cols'], s['theta']))
+        h = 1e-6
+        frees = []
+        for j in fd:
+            S2 = s['S'].copy()
+            S2[:, j] += h
+            frees.append(S2)
+        y0 = r.y - s['e']
+        pred = r.predict([params] * len(fd), frees, fit_only=True, segments=segments, base=y0)
+        dY = pred - y0[None, :]
+        dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
+        dY = dY[:, sv.mask]
+        rows = np.isin(self.seg_of[sv.mask], segments)
+        Jx = self.Jx.copy()
+        for i, j in enumerate(fd):
+            Jx[rows, j] = dY[i, rows] / h
+        self.Jx = Jx
 
     def parameter_sensitivities(self, cols: Sequence[int], s: dict) -> tuple:
         """(J (fitted samples, len(cols)), moves (bool per column)) by forward differences
@@ -209,40 +247,52 @@ class LeastSquares:
 
     # ---- Levenberg-Marquardt through the Schur complement -------------------------------------
 
-    def _step(self, Jt: np.ndarray, s: dict) -> tuple[np.ndarray, np.ndarray]:
+    def _linearise(self, Jt: np.ndarray, s: dict) -> tuple:
+        """The parts of a chord step's normal equations that stay while the sensitivities
+        do: (Bt, Bx, Att, Atx, Axx with the states' prior)."""
         sv = self.sv
         o, b = sv.order, sv.bounds
         Bx = s.get('Jx', self.Jx)[o] * self.sw[:, None]
         Bt = Jt[o] * self.sw[:, None]
-        ew = s['e'][sv.mask][o] * self.sw
         n_seg, n_free, n_t = sv.n_seg, Bx.shape[1], Bt.shape[1]
         Axx = np.empty((n_seg, n_free, n_free))
         Atx = np.empty((n_seg, n_t, n_free))
-        gx = np.empty((n_seg, n_free))
         for g in range(n_seg):
-            X, T, r = Bx[b[g]:b[g + 1]], Bt[b[g]:b[g + 1]], ew[b[g]:b[g + 1]]
+            X, T = Bx[b[g]:b[g + 1]], Bt[b[g]:b[g + 1]]
             Axx[g] = X.T @ X
             Atx[g] = T.T @ X
-            gx[g] = X.T @ r
         k = np.arange(n_free)
         Axx[:, k, k] += self.prior
+        return Bt, Bx, Bt.T @ Bt, Atx, Axx
+
+    def _step(self, lin: tuple, s: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The Levenberg-Marquardt step of a state dict on its linearisation (_linearise)."""
+        sv = self.sv
+        o, b = sv.order, sv.bounds
+        Bt, Bx, Att, Atx, Axx = lin
+        ew = s['e'][sv.mask][o] * self.sw
+        gx = np.empty((sv.n_seg, Bx.shape[1]))
+        for g in range(sv.n_seg):
+            gx[g] = Bx[b[g]:b[g + 1]].T @ ew[b[g]:b[g + 1]]
         gx -= self.prior * (s['S'] - self.guess)
-        blocks = (Bt.T @ Bt, Atx, Axx, Bt.T @ ew, gx)
-        return sv.step(blocks, s['lam'])
+        return sv.step((Att, Atx, Axx, Bt.T @ ew, gx), s['lam'])
 
     def iterate(self, states: list[dict], J: dict[int, np.ndarray] | None = None,
                 iterations: int = CHORD_ITERATIONS) -> None:
         """Chord Levenberg-Marquardt steps of each state dict on the current sensitivities
         (Jx, and J[id] columns for its cols; none: states only), a step kept only where it
         lowers the cost; the state dicts are updated."""
+        lin: dict[int, tuple] = {}          # the sensitivities stay: so do these parts
         for _ in range(iterations):
             tries = []
             for s in states:
                 if s['done']:
                     continue
-                Jt = J[id(s)] if J else np.zeros((self.sv.mask.sum(), 0))
+                if id(s) not in lin:
+                    Jt = J[id(s)] if J else np.zeros((self.sv.mask.sum(), 0))
+                    lin[id(s)] = self._linearise(Jt, s)
                 try:
-                    dt, dx = self._step(Jt, s)
+                    dt, dx = self._step(lin[id(s)], s)
                 except np.linalg.LinAlgError:
                     s['done'] = True
                     continue
