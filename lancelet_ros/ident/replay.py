@@ -200,6 +200,17 @@ def thruster_levels(U: np.ndarray, taus: np.ndarray, dt: float, substeps: int) -
     return out.T
 
 
+def _distinct(params: list[VehicleParams]) -> tuple[list[VehicleParams], list[int]]:
+    """(the distinct parameter sets, by identity; each set's index among them)."""
+    distinct: dict[int, int] = {}
+    uniq: list[VehicleParams] = []
+    for p in params:
+        if id(p) not in distinct:
+            distinct[id(p)] = len(uniq)
+            uniq.append(p)
+    return uniq, [distinct[id(p)] for p in params]
+
+
 def _levels_of(tr: Trial, taus: np.ndarray, dt: float, substeps: int) -> np.ndarray:
     """A trial's lag states at its samples (a piece's from its whole trial's commands)."""
     if tr.whole is None:
@@ -409,13 +420,8 @@ class Replay:
             return self._predict_segments(params, free, fit_only, np.asarray(segments),
                                           self.y if base is None else base)
         n = len(params)
-        distinct: dict[int, int] = {}
-        uniq: list[VehicleParams] = []
-        for p in params:
-            if id(p) not in distinct:
-                distinct[id(p)] = len(uniq)
-                uniq.append(p)
-        which = np.repeat([distinct[id(p)] for p in params], self.n_seg)
+        uniq, index = _distinct(params)
+        which = np.repeat(index, self.n_seg)
         X0 = np.concatenate([self.x0(p, f) for p, f in zip(params, free)])
         U = np.broadcast_to(self.U_sim[None], (n,) + self.U_sim.shape).reshape(
             (n * self.n_seg,) + self.U_sim.shape[1:])
@@ -431,13 +437,8 @@ class Replay:
 
     def _predict_segments(self, params, free, fit_only, segs, base) -> np.ndarray:
         n, m = len(params), len(segs)
-        distinct: dict[int, int] = {}
-        uniq: list[VehicleParams] = []
-        for p in params:
-            if id(p) not in distinct:
-                distinct[id(p)] = len(uniq)
-                uniq.append(p)
-        which = np.repeat([distinct[id(p)] for p in params], m)
+        uniq, index = _distinct(params)
+        which = np.repeat(index, m)
         X0 = np.concatenate([self.x0(p, f)[segs] for p, f in zip(params, free)])
         U_seg = self.U_sim[segs]
         U = np.broadcast_to(U_seg[None], (n,) + U_seg.shape).reshape((n * m,) + U_seg.shape[1:])
