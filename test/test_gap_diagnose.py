@@ -92,6 +92,18 @@ def test_a_drifting_depth_sensor_is_unexplained_not_a_plant_effect():
     assert 'depth disagrees' not in clean.get('why', '')
 
 
+def test_a_slow_depth_drift_that_a_bias_nearly_absorbs_is_still_unexplained():
+    # 1.3 cm/s over a minute of turning in place: a bias fitted on the training blocks takes
+    # the drift's mean and leaves a fifth of it held out, far more than a right sensor
+    # effect leaves of a simulated depth (its pressure agrees to rounding)
+    r = run_trial(VEHICLE, 'turn_in_place', seed=3)
+    trial = dict(r.trial)
+    trial['depth'] = np.asarray(trial['depth']) - 0.013 * np.asarray(trial['t'])
+    v = diagnose([TrialLog(trial, source='drift.csv')], read_yaml(VEHICLE, 'vehicle file'),
+                 DiagnoseOptions(disagreement_limits={'depth': 1e-9}))['verdict']
+    assert v['effect'] == 'unexplained' and 'depth disagrees' in v['why']
+
+
 def test_a_trial_too_short_to_hold_out_is_refused_by_name():
     r = run_trial(VEHICLE, 'turn_in_place', seed=1)
     short = TrialLog({k: np.asarray(v)[:12] for k, v in r.trial.items()}, source='short.csv')

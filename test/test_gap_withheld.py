@@ -31,7 +31,7 @@ def test_a_case_file_holds_the_trial_and_nothing_of_its_label(tmp_path):
     assert 'buoyancy' not in text and '-0.2' not in text.splitlines()[0]
 
 
-def test_a_thrust_loss_on_a_thruster_the_manoeuvre_never_runs_is_scored_as_none(tmp_path):
+def test_a_fault_of_a_thruster_the_manoeuvre_never_runs_is_scored_as_none(tmp_path):
     # a turn in place drives the side jets (jet2, jet4) only: a lost top jet cannot show
     idle = Case(0, 'turn_in_place', 'thrust_loss', 'jet1', {'fraction': 0.5}, seed=1)
     running = Case(1, 'turn_in_place', 'thrust_loss', 'jet2', {'fraction': 0.5}, seed=1)
@@ -39,6 +39,10 @@ def test_a_thrust_loss_on_a_thruster_the_manoeuvre_never_runs_is_scored_as_none(
     b = shown(running, write_case(running, str(tmp_path / 'b')))
     assert (a.expected, a.target, a.params) == ('none', None, {})
     assert b == running
+    # so does a top jet mounted askew: the diagnosis is not asked for what cannot show
+    askew = Case(2, 'turn_in_place', 'thruster_misalignment', 'jet1', {'angle': 0.3}, seed=1)
+    c = shown(askew, write_case(askew, str(tmp_path / 'c')))
+    assert (c.expected, c.target) == ('none', None)
 
 
 def test_scores_count_right_verdicts_confusions_and_false_alarms():

@@ -186,14 +186,17 @@ def _write_sim_case(case: Case, folder: str, vehicle: str) -> str:
 
 
 def shown(case: Case, path: str) -> Case:
-    """The case as its log can show it: a thrust loss on a thruster the manoeuvre never
-    runs changes nothing in the log (a turn in place drives the side jets only), so the
-    right verdict on it is `none`; every other case as drawn."""
-    if case.effect != 'thrust_loss' or not path.endswith('.csv'):
+    """The case as its log can show it: a fault of a thruster the manoeuvre never runs (a
+    thrust loss, a thruster mounted askew) changes nothing in the log (a turn in place
+    drives the side jets only), so the right verdict on it is `none`; every other case as
+    drawn."""
+    from lancelet_ros.trials.trial_csv import CMD_PREFIX
+    if not path.endswith('.csv') or case.target is None:
         return case
     from lancelet_ros.trials.reader import read_trial
-    from lancelet_ros.trials.trial_csv import CMD_PREFIX
-    if np.any(np.asarray(read_trial(path)[CMD_PREFIX + case.target]) != 0.0):
+    log = read_trial(path)
+    if CMD_PREFIX + case.target not in log or \
+            np.any(np.asarray(log[CMD_PREFIX + case.target]) != 0.0):
         return case
     import dataclasses
     return dataclasses.replace(case, effect='none', target=None, params={})
