@@ -17,6 +17,7 @@ BENCHMARKS = {
     'identify': 'identify',
     'gap': 'gap',
     'compose': 'compose',
+    'haizhe-spread': 'haizhe_spread',
 }
 
 
