@@ -104,7 +104,7 @@ class DiagnoseOptions:
     # started from that over `held_start` s (from the measured guess over 4 s the unstable
     # hull's state fit can land in a local optimum)
     held_segment: float = 4.0
-    held_start: tuple[float, ...] = (2.0,)
+    held_start: float = 2.0
     min_shrink: float = 0.15             # a verdict closes at least this of the held-out gap
     significance: float = 10.0           # a candidate's score must be below -significance
     # a sensor candidate's: not calibrated with the plant's (its size must also pass the
@@ -260,23 +260,25 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
                  channels: Sequence[str], scale: dict):
     """(LeastSquares of the held-out replay, the nominal model's fitted state dict). Over
     segments longer than `held_start` s the unstable hull's state fit from the measured
-    guess can land in a local optimum: the states are first fitted over the shorter
-    segments of `held_start` from the same starts, each rung's states the next one's
-    starting guess."""
-    fit, s = None, None
-    for h in [h for h in sorted(opt.held_start) if h < opt.held_segment] + [opt.held_segment]:
-        rep = Replay(held, h, FREE_STATES, fit_channels=channels)
-        guess = None
-        if s is not None:
-            starts = {(g.trial, g.k0): i for i, g in enumerate(fit.replay.segs)}
-            guess = rep.free_guess()
-            for i, g in enumerate(rep.segs):
-                j = starts.get((g.trial, g.k0))
-                if j is not None:
-                    guess[i] = s['S'][j]
-        fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
-        s = fit.start(S=guess)
-        fit.fit_states(s)
+    guess can land in a local optimum: the states are first fitted over `held_start` s
+    segments from the same starts, and those are the longer segments' starting guess."""
+    rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
+    guess = None
+    if opt.held_segment > opt.held_start:
+        short = screen.LeastSquares(Replay(held, opt.held_start, FREE_STATES,
+                                           fit_channels=channels), doc, source, [], channels,
+                                    scale)
+        s = short.start()
+        short.fit_states(s)
+        starts = {(g.trial, g.k0): i for i, g in enumerate(short.replay.segs)}
+        guess = rep.free_guess()
+        for i, g in enumerate(rep.segs):
+            j = starts.get((g.trial, g.k0))
+            if j is not None:
+                guess[i] = s['S'][j]
+    fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
+    s = fit.start(S=guess)
+    fit.fit_states(s)
     return fit, s
 
 
