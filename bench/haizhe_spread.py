@@ -55,18 +55,13 @@ def features(log) -> tuple[float, np.ndarray]:
     return float(np.mean(cmd[k:])), np.array(out)
 
 
-def _leave_one_out(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(Mahalanobis, nearest-neighbour) distance of each reference from the others."""
-    n = len(R)
-    maha = np.empty(n)
-    for i in range(n):
-        others = np.delete(R, i, 0)
-        d = R[i] - others.mean(0)
-        maha[i] = np.sqrt(d @ np.linalg.solve(np.cov(others.T), d))
-    s = R.std(0)
-    D = np.linalg.norm((R[None] - R[:, None]) / s, axis=2)
-    np.fill_diagonal(D, np.inf)
-    return maha, np.sort(D, 1)[:, :NEIGHBOURS].mean(1)
+def _distances(X: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Mahalanobis distance to the mean of R, mean distance to the NEIGHBOURS nearest rows
+    of R in R's standard deviations) of each row of X."""
+    d = X - R.mean(0)
+    maha = np.sqrt(np.sum(d * np.linalg.solve(np.cov(R.T), d.T).T, axis=1))
+    near = np.sort(np.linalg.norm((R[None] - X[:, None]) / R.std(0), axis=2), 1)
+    return maha, near[:, :NEIGHBOURS].mean(1)
 
 
 def run(args) -> dict:
@@ -91,10 +86,11 @@ def run(args) -> dict:
         return X - np.c_[np.ones(len(X)), level - ref_level.mean()] @ coef
 
     R = detrended(ref_level, R)
-    maha, knn = _leave_one_out(R)
+    # each reference against the others
+    maha, knn = np.array([[v[0] for v in _distances(R[i:i + 1], np.delete(R, i, 0))]
+                          for i in range(len(R))]).T
     limits = {'mahalanobis': float(np.percentile(maha, PERCENTILE)),
               'neighbours': float(np.percentile(knn, PERCENTILE))}
-    mean, cov_inv, s = R.mean(0), np.linalg.inv(np.cov(R.T)), R.std(0)
     out = {'references': len(R), 'features': int(R.shape[1]), 'limits': limits,
            'false_alarms': {'mahalanobis': float(np.mean(maha > limits['mahalanobis'])),
                             'neighbours': float(np.mean(knn > limits['neighbours']))},
@@ -103,12 +99,8 @@ def run(args) -> dict:
         paths = sorted(glob.glob(os.path.join(folder, '*.csv')))
         if not paths:
             continue
-        X = detrended(*load(paths))
-        d = X - mean
-        m = np.sqrt(np.einsum('ij,jk,ik->i', d, cov_inv, d))
-        D = np.sort(np.linalg.norm((R[None] - X[:, None]) / s, axis=2), 1)
-        k = D[:, :NEIGHBOURS].mean(1)
+        m, k = _distances(detrended(*load(paths)), R)
         out['detected'][os.path.basename(folder)] = {
-            'trials': len(X), 'mahalanobis': float(np.mean(m > limits['mahalanobis'])),
+            'trials': len(paths), 'mahalanobis': float(np.mean(m > limits['mahalanobis'])),
             'neighbours': float(np.mean(k > limits['neighbours']))}
     return out

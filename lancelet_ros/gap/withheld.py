@@ -190,19 +190,18 @@ def shown(case: Case, path: str) -> Case:
     thrust loss, a thruster mounted askew) changes nothing in the log (a turn in place
     drives the side jets only), so the right verdict on it is `none`; every other case as
     drawn."""
-    from lancelet_ros.trials.trial_csv import CMD_PREFIX
-    if not path.endswith('.csv') or case.target is None:
+    from lancelet_ros.gap.effects import KINDS
+    of_thruster = case.effect == 'thruster_misalignment' or \
+        (case.effect in KINDS and KINDS[case.effect].target == 'actuator')
+    if not of_thruster or not path.endswith('.csv'):
         return case
     from lancelet_ros.trials.reader import read_trial
-    log = read_trial(path)
-    if CMD_PREFIX + case.target not in log or \
-            np.any(np.asarray(log[CMD_PREFIX + case.target]) != 0.0):
+    from lancelet_ros.trials.trial_csv import CMD_PREFIX
+    if np.any(np.asarray(read_trial(path)[CMD_PREFIX + case.target]) != 0.0):
         return case
     import dataclasses
     return dataclasses.replace(case, effect='none', target=None, params={})
 
-
-# ---- scoring ---------------------------------------------------------------------------------
 
 def _label(effect: str, target: str | None) -> str:
     return f'{effect}:{target}' if target else effect
