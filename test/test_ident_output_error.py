@@ -128,3 +128,40 @@ def test_a_trial_that_does_not_fit_the_vehicle_is_refused_by_name():
         identify(doc, [TrialLog(cols, source='x.csv')], ['hydrodynamics.scales.drag'])
     with pytest.raises(ValueError, match='channel.*mx.*cannot fit|cannot fit channel'):
         identify(doc, [log], ['hydrodynamics.scales.drag'], channels=['mx'])
+
+
+@pytest.mark.parametrize('current', [0.0, 0.3])
+def test_the_state_sensitivities_taken_without_a_replay_are_the_finite_differences(current):
+    # deep and without a current, a segment's initial depth and yaw offset their own
+    # channel alone: the solver writes those columns down instead of replaying them. With
+    # a current the heading matters (the flow turns with the hull), and yaw is differenced
+    from lancelet_ros.ident.observe import STATE_KEYS
+    from lancelet_ros.ident.output_error import _Problem, _Solver
+    from lancelet_ros.ident.replay import Replay, prepare_trial
+    doc = lancelet_doc()
+    doc['environment']['current'] = [current, 0.0, 0.0]
+    log = synthetic_log(doc, {}, zigzag_commands(12.0, 50.0), 0.02, noise=0.0, depth=3.0)
+    params = vehicle_with(doc, {})
+    rep = Replay([prepare_trial(log, list(params.actuators))], 4.0, STATE_KEYS,
+                 fit_channels=['depth', 'yaw', 'p', 'q', 'r', 'u', 'ax', 'ay', 'az'])
+    solver = _Solver(_Problem(doc, LANCELET, ['hydrodynamics.scales.drag'], rep, None),
+                     False, {}, None, 1, 1e-3, 1e-2)
+    theta = np.array([1.0])
+    S = solver.guess
+    e0 = solver.prob.residual(solver.prob.predict([theta], [S], fit_only=True)[0])
+    exact = solver.exact_states(theta)
+    yaw, depth = STATE_KEYS.index('yaw'), STATE_KEYS.index('depth')
+    assert depth in exact and (yaw in exact) == (current == 0.0)
+    Jx = solver.jacobian(theta, S, e0)[1]
+    solver.exact_states = lambda theta: {}          # every column by finite differences
+    Jx_fd = solver.jacobian(theta, S, e0)[1]
+    for j in (yaw, depth):
+        scale = float(np.max(np.abs(Jx_fd[:, j])))
+        assert np.max(np.abs(Jx[:, j] - Jx_fd[:, j])) < 1e-4 * scale
+    # the other columns are the same differences either way
+    others = [j for j in range(len(STATE_KEYS)) if j not in (yaw, depth)]
+    assert np.array_equal(Jx[:, others], Jx_fd[:, others])
+    if current:
+        # the premise fails in a current: yaw moves channels other than its own
+        rows = solver.yaw_rows == 0.0
+        assert np.max(np.abs(Jx_fd[rows, yaw])) > 1e-3

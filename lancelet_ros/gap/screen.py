@@ -53,7 +53,7 @@ from lancelet_ros.model.vehicle import SimulationError
 STATE_ITERATIONS = 20           # at most, Gauss-Newton iterations of a model's states
 CHORD_ITERATIONS = 8            # chord steps of every candidate (one replay each)
 REFINE = 2                      # best candidates identified (ident.identify) from there
-REFINE_ITERATIONS = 10
+REFINE_ITERATIONS = 4           # from a chord estimate (10 gave the same verdicts on 60 cases)
 TOL = 1e-4                      # relative cost drop below which an iteration has converged
 _LAMBDA0 = 1e-3
 # every trial's gyro has a turn-on bias of its own (a file gives a typical one): fitted with
@@ -195,9 +195,10 @@ class LeastSquares:
         r, sv = self.replay, self.sv
         if len(segments) == 0:
             return
-        fd = [j for j, k in enumerate(r.free_states)
-              if not (k == 'depth' and sv.analytic_depth)]
-        params = self.prob.params(self.full(s['cols'], s['theta']))
+        theta = self.full(s['cols'], s['theta'])
+        exact = sv.exact_states(theta)
+        fd = [j for j in range(sv.n_free) if j not in exact]
+        params = self.prob.params(theta)
         h = 1e-6
         frees = []
         for j in fd:

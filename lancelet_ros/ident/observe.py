@@ -342,6 +342,14 @@ def channels_at_nb(X, changed, dt, obs, codes, bounds, gi, ki, pos, out):
                 out[m] = (1.0 + obs[OBS_AS]) * f + obs[OBS_AB + j]
 
 
+@nb.njit(cache=True, parallel=True, error_model='numpy')
+def channels_rows_nb(X, changed, dt, obs, codes, bounds, gi, ki, pos, out):
+    """channels_at_nb of many replays at once, in parallel: X[i] (n_seg, steps + 1,
+    n_state) observed with obs[i] into out[i] (the same layout for every row)."""
+    for i in nb.prange(X.shape[0]):
+        channels_at_nb(X[i], changed, dt, obs[i], codes, bounds, gi, ki, pos, out[i])
+
+
 @nb.njit(cache=True, error_model='numpy')
 def initial_state_nb(values, levels, obs, out):
     """Observer.initial_state compiled: plant states out (n, 13 + n_thr) from rows of

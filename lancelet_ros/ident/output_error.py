@@ -179,8 +179,27 @@ class _Solver:
                                                                  minlength=self.n_seg))])
         # a deep segment's initial depth offsets its depth samples and nothing else
         self.analytic_depth = 'depth' in r.free_states and bool(np.all(r.deep))
-        self.depth_rows = (self.ch_fit == r.channels.index('depth')).astype(float) \
-            if 'depth' in r.channels else np.zeros(len(self.ch_fit))
+        self.depth_rows = self._rows_of('depth')
+        self.yaw_rows = self._rows_of('yaw')
+
+    def _rows_of(self, channel: str) -> np.ndarray:
+        r = self.prob.replay
+        return (self.ch_fit == r.channels.index(channel)).astype(float) \
+            if channel in r.channels else np.zeros(len(self.ch_fit))
+
+    def exact_states(self, theta) -> dict[int, np.ndarray]:
+        """{free state index: its sensitivity column} where it is known without a replay:
+        a deep segment's initial depth offsets its depth samples alone, and with no water
+        current the dynamics are the same in every heading, so a segment's initial yaw
+        offsets its yaw samples alone (a turn about the vertical: the other channels, body
+        rates and accelerations, depth and tilt, do not see it)."""
+        free = self.prob.replay.free_states
+        out = {}
+        if self.analytic_depth:
+            out[free.index('depth')] = self.depth_rows
+        if 'yaw' in free and not np.any(self.prob.params(theta).environment.current):
+            out[free.index('yaw')] = self.yaw_rows
+        return out
 
     # ---- cost -------------------------------------------------------------------------------
 
@@ -230,32 +249,32 @@ class _Solver:
             thetas.append(t)
             frees.append(S)
         h_s = 1e-6
-        fd_states = [j for j, k in enumerate(r.free_states)
-                     if not (k == 'depth' and self.analytic_depth)] if states else []
-        if not thetas and not fd_states:
-            return np.zeros((int(self.mask.sum()), 0)), None, np.zeros((0, 0))
+        exact = self.exact_states(theta) if states else {}
+        fd_states = [j for j in range(self.n_free) if j not in exact] if states else []
         for j in fd_states:
             S2 = S.copy()
             S2[:, j] += h_s
             thetas.append(theta)
             frees.append(S2)
-        try:
-            pred = self.prob.predict(thetas, frees, fit_only=True)
-        except SimulationError as err:
-            raise IdentificationError(f'a finite-difference copy of the model diverged: {err}'
-                                      ) from None
-        y0 = r.y - e0               # residuals e = y - y_model: the model's output
-        dY = pred - y0[None, :]
-        dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
-        dY = dY[:, self.mask]
+        dY = np.zeros((0, int(self.mask.sum())))
+        if thetas:
+            try:
+                pred = self.prob.predict(thetas, frees, fit_only=True)
+            except SimulationError as err:
+                raise IdentificationError('a finite-difference copy of the model diverged: '
+                                          f'{err}') from None
+            y0 = r.y - e0               # residuals e = y - y_model: the model's output
+            dY = pred - y0[None, :]
+            dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
+            dY = dY[:, self.mask]
         Jt = (dY[:n_t] / h_t[:n_t, None]).T
         if not states:
             return Jt, None, dY[:n_t]
         Jx = np.zeros((dY.shape[1], self.n_free))
         for i, j in enumerate(fd_states):
             Jx[:, j] = dY[n_t + i] / h_s
-        if self.analytic_depth:
-            Jx[:, r.free_states.index('depth')] = self.depth_rows
+        for j, column in exact.items():
+            Jx[:, j] = column
         return Jt, Jx, dY[:n_t]
 
     def normal_equations(self, Jt, Jx, e, var, theta, S):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -31,7 +32,7 @@ from lancelet_ros.ident.observe import (
     STATE_KEYS,
     WRAPPED,
     Observer,
-    channels_at_nb,
+    channels_rows_nb,
     initial_state_nb,
 )
 from lancelet_ros.model.batch import Batch
@@ -430,10 +431,7 @@ class Replay:
         if self.substeps > 1:
             X = X[:, ::self.substeps]
         X = X.reshape((n, self.n_seg) + X.shape[1:])
-        out = np.empty((n, len(self.y)))
-        for i, p in enumerate(params):
-            out[i] = self._observe_fast(p, X[i], fit_only)
-        return out
+        return self._observe_rows(params, X, fit_only)
 
     def _predict_segments(self, params, free, fit_only, segs, base) -> np.ndarray:
         n, m = len(params), len(segs)
@@ -447,10 +445,7 @@ class Replay:
         if self.substeps > 1:
             X = X[:, ::self.substeps]
         X = X.reshape((n, m) + X.shape[1:])
-        out = np.empty((n, len(self.y)))
-        for i, p in enumerate(params):
-            out[i] = self._observe_fast(p, X[i], fit_only, segs, base)
-        return out
+        return self._observe_rows(params, X, fit_only, segs, base)
 
     def states(self, params: VehicleParams, free: np.ndarray) -> np.ndarray:
         """(n_seg, steps + 1, n_state) replayed states of one parameter set, at the log's
@@ -477,10 +472,17 @@ class Replay:
         """_observe of all channels or the fitted ones, compiled (ident.observe.channels_at_nb):
         the same numbers to rounding. With `segments`, X holds those segments only and the
         other samples read as `base`."""
-        out = (self.y if base is None else base).copy()
+        return self._observe_rows([params], X[None], fit_only, segments, base)[0]
+
+    def _observe_rows(self, params: Sequence[VehicleParams], X: np.ndarray, fit_only: bool,
+                      segments: np.ndarray | None = None, base: np.ndarray | None = None
+                      ) -> np.ndarray:
+        """_observe_fast of many replays, X (n, segments, steps + 1, n_state) with params[i]
+        for row i, in one parallel call -> (n, samples)."""
+        out = np.tile(self.y if base is None else base, (len(params), 1))
         codes, bounds, gi, ki, pos, changed = self._layout(fit_only, segments)
-        channels_at_nb(X, changed, self.dt, self.observer(params)[1], codes, bounds, gi, ki,
-                       pos, out)
+        obs = np.stack([self.observer(p)[1] for p in params])
+        channels_rows_nb(X, changed, self.dt, obs, codes, bounds, gi, ki, pos, out)
         return out
 
     def _layout(self, fit_only: bool, segments: np.ndarray | None) -> tuple:
