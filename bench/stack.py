@@ -55,7 +55,9 @@ Figures that mean the same on any machine are ratios measured in the same run:
   probe in this process: jitter from the arrivals of motor/duty, latency from the IMU stamp
   (control/wrench carries the estimate's stamp) to the arrival of the MOTOR_COMMAND frame
   with that step's duties at the probe's own client of the CAN server (`match_latencies`;
-  a step with the previous step's duties is ambiguous and left out). Both include one
+  a step with the previous step's duties is ambiguous and left out; `steps_with_thrust`
+  counts the steps with a duty other than 0, and a `warning` says when there is none: the
+  mission did not fly, e.g. a failsafe from the start). Both include one
   delivery to the probe more than one_process's in-process hooks (~0.1 ms each on an idle
   machine). `stack_cpus`: the CPU the stack's processes used; `other_processes_cpus` here
   excludes them. `without_recorder`: the same without the recorder's process.
@@ -650,18 +652,27 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
     jitter = np.abs(np.diff(arrivals) - control_period_ns) * 1e-6
     machine['other_processes_cpus'] = round(max(0.0, machine['other_processes_cpus']
                                                 - stack_cpus), 2)
-    return {'jitter_p50_ms': _pct(jitter, 50), 'jitter_p99_ms': _pct(jitter, 99),
-            'jitter_max_ms': round(float(jitter.max()), 3) if jitter.size else None,
-            'control_steps': len(duties), 'control_rate_hz': round(len(duties) / wall, 2),
-            'latency_p50_ms': _pct(lat, 50), 'latency_p99_ms': _pct(lat, 99),
-            'latency_max_ms': round(float(lat.max()), 3) if lat.size else None,
-            'latency_samples': int(lat.size), 'ambiguous_steps': ambiguous,
-            'unmatched_steps': len(steps) - ambiguous - int(lat.size),
-            'realtime_wall_s': round(wall, 2), 'processes': len(pids),
-            'stack_cpus': round(stack_cpus, 2), **machine,
-            'method': f'lancelet launch --realtime{" --record" if record else ""} (CAN: '
-                      'python-can-remote server); arrivals at a probe process: motor/duty for '
-                      'jitter, MOTOR_COMMAND frames on the CAN server for latency'}
+    thrust = sum(1 for _, d in duties if any(d))
+    out = {'jitter_p50_ms': _pct(jitter, 50), 'jitter_p99_ms': _pct(jitter, 99),
+           'jitter_max_ms': round(float(jitter.max()), 3) if jitter.size else None,
+           'control_steps': len(duties), 'control_rate_hz': round(len(duties) / wall, 2),
+           'latency_p50_ms': _pct(lat, 50), 'latency_p99_ms': _pct(lat, 99),
+           'latency_max_ms': round(float(lat.max()), 3) if lat.size else None,
+           'latency_samples': int(lat.size), 'ambiguous_steps': ambiguous,
+           'unmatched_steps': len(steps) - ambiguous - int(lat.size),
+           'realtime_wall_s': round(wall, 2), 'processes': len(pids),
+           'stack_cpus': round(stack_cpus, 2), **machine,
+           'method': f'lancelet launch --realtime{" --record" if record else ""} (CAN: '
+                     'python-can-remote server); arrivals at a probe process: motor/duty for '
+                     'jitter, MOTOR_COMMAND frames on the CAN server for latency'}
+    out['steps_with_thrust'] = thrust
+    if not thrust:
+        # a failsafe from the start (a plant stall that tripped STATUS_LOST, say): every
+        # duty is 0, no step can be told from the one before, the figures are of a vehicle
+        # at rest
+        out['warning'] = ('no control step commanded any thrust: the mission did not fly '
+                          '(see main_control_node: status in /diagnostics)')
+    return out
 
 
 def postprocess_run(vehicle: str, tmp: str, domain: int | None = None) -> dict:
