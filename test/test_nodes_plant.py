@@ -220,6 +220,52 @@ def test_sim_drive_holds_sim_time_until_its_clock_subscribers_follow(channel):
         rclpy.try_shutdown(context=ctx)
 
 
+def test_clock_drive_holds_the_plant_until_its_truth_subscribers_have_matched(channel):
+    """truth_subscribers: on the wall clock the plant does not step until that many
+    subscriptions to truth/odom have matched and the matching has been quiet for
+    START_SETTLE s (a DDS publish blocks while new readers are matched: a plant blocked
+    ~0.35 s at its start missed the driver's status timeout and stopped the mission), then
+    its truth starts at once."""
+    from lancelet_ros.nodes.plant_node import START_SETTLE
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    plant = probe = None
+    try:
+        plant = PlantNode(context=ctx, parameter_overrides=can_params(channel) + [
+            P('drive', 'clock'), P('truth_subscribers', 1)])
+        ex.add_node(plant)
+        wall0 = time.monotonic()
+        while time.monotonic() < wall0 + 0.5:
+            ex.spin_once(timeout_sec=0.05)
+        assert plant.steps == 0                                 # nobody listens yet
+        probe = TruthProbe(context=ctx)
+        ex.add_node(probe)
+        matched = None
+        deadline = time.monotonic() + 20.0
+        while not probe.odom and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+            if matched is None and plant.odom_pub.get_subscription_count() >= 1:
+                matched = time.monotonic()
+            if matched is not None and plant.steps == 0:
+                started = time.monotonic()
+        assert probe.odom, 'the plant did not start with its truth subscriber there'
+        assert started - matched >= START_SETTLE - 0.05
+        # and then it runs on the wall clock: truth at its rate from there
+        t_end = time.monotonic() + 0.5
+        n0 = len(probe.odom)
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.01)
+        assert len(probe.odom) - n0 >= 0.5 * 0.5 * plant.p['truth_rate']
+    finally:
+        for n in (plant, probe):
+            if n is not None:
+                ex.remove_node(n)
+                n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_board_watchdog_zeroes_the_jets_when_the_main_board_falls_silent(channel):
     with Graph() as g:
         plant = add_to_graph(g, parameter_overrides=can_params(channel))

@@ -66,6 +66,7 @@ PROCESSES = (
             ('vehicle', 'can', 'truth_rate', 'plant_clock')),
 )
 NODES = tuple(p.name for p in PROCESSES if p.name != 'recorder')
+TRUTH_FOLLOWERS = ('recorder', 'sensor_board_node')     # the processes subscribing truth/odom
 SERVER = 'can_server'
 STOP_TIMEOUT = 10.0      # s a process has after SIGINT before it is killed
 READY_TIMEOUT = 60.0     # s a process with `ready` has to show it
@@ -139,6 +140,7 @@ def parameters(proc: Process, s: Settings, can_channel: str) -> list[tuple[str, 
     """(name, value) of `-p name:=value` for `proc` under `s` (values as rcl reads them)."""
     sim = 'false' if s.realtime else 'true'
     followers = sum('clock' in p.takes for p in s.processes())
+    truth_followers = sum(p.name in TRUTH_FOLLOWERS for p in s.processes())
     shared = {
         'vehicle': [('vehicle', s.vehicle)],
         'mission': [('mission', s.mission if s.mission else "''")],
@@ -148,8 +150,10 @@ def parameters(proc: Process, s: Settings, can_channel: str) -> list[tuple[str, 
         'truth_rate': [('truth_rate', repr(float(s.truth_rate)))] if s.truth_rate else [],
         'clock': [('use_sim_time', sim)],
         # the plant owns sim time (and publishes /clock), or follows the wall clock
-        # owning it, it holds sim time at 0 until every process on sim time follows /clock
-        'plant_clock': [('drive', 'clock'), ('use_sim_time', 'false')] if s.realtime
+        # owning it, it holds sim time at 0 until every process on sim time follows /clock;
+        # following it, it starts once the truth's subscribers have matched (plant_node)
+        'plant_clock': [('drive', 'clock'), ('use_sim_time', 'false'),
+                        ('truth_subscribers', str(truth_followers))] if s.realtime
         else [('drive', 'sim'), ('clock_subscribers', str(followers))],
     }
     out = [kv for key in proc.takes for kv in shared[key]]

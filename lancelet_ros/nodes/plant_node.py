@@ -34,7 +34,13 @@ Topics (truth, sensor QoS, stamped with the plant time t of the state they descr
             find a second or more of the run gone by at its first tick (`lancelet launch`
             sets N to the processes on sim time).
   clock     a timer on the node's clock (wall time, or someone else's /clock) steps the plant
-            up to the clock's time.
+            up to the clock's time. With `truth_subscribers` N its time starts only once N
+            subscriptions to truth/odom have matched and no new subscription has matched its
+            truth topics for START_SETTLE s (at most CLOCK_WAIT_TIMEOUT): while DDS matches
+            new readers a publish can block for ~0.35 s (measured with the stack as
+            processes), and a plant blocked that long misses the motor driver's status
+            timeout, whose motor fault stops the mission (`lancelet launch --realtime` sets
+            N to the processes that subscribe to the truth).
   external  nothing here: the owner calls `step(t_ns)`; `add_to_graph` does this for the
             in-process graph of `lancelet sim` (graph.py drives sim time and /clock).
 """
@@ -78,6 +84,7 @@ WATER_TOPIC = 'truth/water_velocity'
 JETS_TOPIC = 'truth/jets'
 DRIVES = ('sim', 'clock', 'external')
 CLOCK_WAIT_TIMEOUT = 30.0     # s of wall time drive sim waits for its clock_subscribers
+START_SETTLE = 1.0            # s drive clock waits after the last new truth subscription
 # Driven by a clock (drive clock or external), a plant further behind it than this jumps
 # ahead instead of integrating the whole gap in one callback (a stalled process must not
 # freeze the graph).
@@ -108,6 +115,10 @@ PARAMS = [
               'subscribe to /clock (the nodes that follow it; at most '
               f'{CLOCK_WAIT_TIMEOUT:g} s of wall time); 0 = start at once',
               range=(0, 10000), read_only=True),
+    ParamSpec('truth_subscribers', 0, 'drive clock: hold the plant until this many '
+              'subscriptions to truth/odom have matched and the truth topics have matched no '
+              f'new one for {START_SETTLE:g} s (at most {CLOCK_WAIT_TIMEOUT:g} s); 0 = start '
+              'at once', range=(0, 10000), read_only=True),
     ParamSpec('board_watchdog_timeout', 0.2, "emulated board's own watchdog: zero duty when "
               'no valid MOTOR_COMMAND arrived for this long (s)', range=(0.01, 60.0)),
     ParamSpec('pump_max_speed', 10000.0, 'pump speed at full duty and nominal voltage (rpm)',
@@ -205,6 +216,9 @@ class PlantNode(Node):
         elif p['drive'] == 'clock':
             self._clock_timer = self.create_timer(self.dt, self.clock_callback)
             self._anchor_ns: int | None = None
+            self._start_wait_until = \
+                time.monotonic() + CLOCK_WAIT_TIMEOUT if p['truth_subscribers'] else None
+            self._matched, self._matched_since = -1, time.monotonic()
 
         self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='plant')
         self._truth_rate = self.diag.add_frequency(ODOM_TOPIC, p['truth_rate'])
@@ -345,11 +359,33 @@ class PlantNode(Node):
         self._clock_wait_until = None
         return True
 
+    def _truth_followers_ready(self) -> bool:
+        """drive clock: whether the plant's time may start (truth_subscribers matched and
+        settled, or the wait timed out)."""
+        now = time.monotonic()
+        pubs = (self.odom_pub, self.accel_pub, self.water_pub, self.jets_pub)
+        matched = sum(pub.get_subscription_count() for pub in pubs)
+        if matched != self._matched:
+            self._matched, self._matched_since = matched, now
+        n, want = self.odom_pub.get_subscription_count(), self.p['truth_subscribers']
+        if n >= want and now - self._matched_since >= START_SETTLE:
+            self.get_logger().info(f'plant time starts: {n} subscriptions to truth/odom')
+        elif now > self._start_wait_until:
+            self.get_logger().warning(
+                f'plant time starts with {n} of truth_subscribers {want} subscriptions to '
+                f'truth/odom after {CLOCK_WAIT_TIMEOUT:g} s')
+        else:
+            return False
+        self._start_wait_until = None
+        return True
+
     def clock_callback(self) -> None:
         """drive clock: catch up with the node clock, to the latest time on the timer's
         schedule (as graph.py's driver): stepping to the moment the tick got the CPU would
         keep the phase of the first, late tick, and the truth of time t would go out up to a
         step after t (5.2 ms median measured with the stack as processes)."""
+        if self._start_wait_until is not None and not self._truth_followers_ready():
+            return
         now = self.get_clock().now().nanoseconds
         if self._anchor_ns is None or now < self._anchor_ns:
             until = self._clock_timer.time_until_next_call()
