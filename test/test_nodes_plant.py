@@ -4,6 +4,7 @@ emulated motor board's own watchdog, injected effects, start-up refusal, signals
 The main board is the ROS-free MotorDriver core on a tap bus of the test's own virtual channel,
 so these tests do not depend on motor_driver_node.
 """
+import contextlib
 import math
 import os
 import signal
@@ -187,37 +188,52 @@ def test_standalone_sim_drive_publishes_clock_and_truth_at_their_rates(channel):
         rclpy.try_shutdown(context=ctx)
 
 
+@contextlib.contextmanager
+def _spinning():
+    """(executor, add) on a context of their own: add(node) puts a node on the executor;
+    every added node is removed and destroyed at the end."""
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def add(make, **kwargs):
+        node = make(context=ctx, **kwargs)
+        ex.add_node(node)
+        nodes.append(node)
+        return node
+    try:
+        yield ex, add
+    finally:
+        for n in nodes:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _spin_for(ex, seconds: float) -> None:
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        ex.spin_once(timeout_sec=0.01)
+
+
 def test_sim_drive_holds_sim_time_until_its_clock_subscribers_follow(channel):
     """clock_subscribers: sim time stays at 0 until that many nodes subscribe to /clock, so a
     node that joins late (DDS discovery takes a second or more between processes) still sees
     the run from its start."""
-    ctx = Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    plant = probe = None
-    try:
-        plant = PlantNode(context=ctx, parameter_overrides=can_params(channel) + [
+    with _spinning() as (ex, add):
+        plant = add(PlantNode, parameter_overrides=can_params(channel) + [
             P('drive', 'sim'), P('real_time_factor', 5.0), P('clock_subscribers', 1)])
-        ex.add_node(plant)
-        wall0 = time.monotonic()
-        while time.monotonic() < wall0 + 0.5:
-            ex.spin_once(timeout_sec=0.05)
+        _spin_for(ex, 0.5)
         assert plant.steps == 0 and plant.clock.now_ns == 0     # nobody follows yet
-        probe = TruthProbe(context=ctx, parameter_overrides=[P('use_sim_time', True)])
-        ex.add_node(probe)
+        probe = add(TruthProbe, parameter_overrides=[P('use_sim_time', True)])
         deadline = time.monotonic() + 20.0
         while not probe.clock and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         assert probe.clock, 'sim time did not start with its follower there'
         # the follower's first /clock is from the first steps: it missed nothing
         assert ns_from_stamp(probe.clock[0].clock) <= 10 * STEP_NS
-    finally:
-        for n in (plant, probe):
-            if n is not None:
-                ex.remove_node(n)
-                n.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_clock_drive_holds_the_plant_until_its_truth_subscribers_have_matched(channel):
@@ -227,21 +243,13 @@ def test_clock_drive_holds_the_plant_until_its_truth_subscribers_have_matched(ch
     ~0.35 s at its start missed the driver's status timeout and stopped the mission), then
     its truth starts at once."""
     from lancelet_ros.nodes.plant_node import START_SETTLE
-    ctx = Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    plant = probe = None
-    try:
-        plant = PlantNode(context=ctx, parameter_overrides=can_params(channel) + [
+    with _spinning() as (ex, add):
+        plant = add(PlantNode, parameter_overrides=can_params(channel) + [
             P('drive', 'clock'), P('truth_subscribers', 1)])
-        ex.add_node(plant)
-        wall0 = time.monotonic()
-        while time.monotonic() < wall0 + 0.5:
-            ex.spin_once(timeout_sec=0.05)
+        _spin_for(ex, 0.5)
         assert plant.steps == 0                                 # nobody listens yet
-        probe = TruthProbe(context=ctx)
-        ex.add_node(probe)
-        matched = None
+        probe = add(TruthProbe)
+        matched = started = None
         deadline = time.monotonic() + 20.0
         while not probe.odom and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
@@ -252,18 +260,9 @@ def test_clock_drive_holds_the_plant_until_its_truth_subscribers_have_matched(ch
         assert probe.odom, 'the plant did not start with its truth subscriber there'
         assert started - matched >= START_SETTLE - 0.05
         # and then it runs on the wall clock: truth at its rate from there
-        t_end = time.monotonic() + 0.5
         n0 = len(probe.odom)
-        while time.monotonic() < t_end:
-            ex.spin_once(timeout_sec=0.01)
+        _spin_for(ex, 0.5)
         assert len(probe.odom) - n0 >= 0.5 * 0.5 * plant.p['truth_rate']
-    finally:
-        for n in (plant, probe):
-            if n is not None:
-                ex.remove_node(n)
-                n.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_board_watchdog_zeroes_the_jets_when_the_main_board_falls_silent(channel):
