@@ -652,7 +652,6 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
     jitter = np.abs(np.diff(arrivals) - control_period_ns) * 1e-6
     machine['other_processes_cpus'] = round(max(0.0, machine['other_processes_cpus']
                                                 - stack_cpus), 2)
-    thrust = sum(1 for _, d in duties if any(d))
     out = {'jitter_p50_ms': _pct(jitter, 50), 'jitter_p99_ms': _pct(jitter, 99),
            'jitter_max_ms': round(float(jitter.max()), 3) if jitter.size else None,
            'control_steps': len(duties), 'control_rate_hz': round(len(duties) / wall, 2),
@@ -660,13 +659,13 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
            'latency_max_ms': round(float(lat.max()), 3) if lat.size else None,
            'latency_samples': int(lat.size), 'ambiguous_steps': ambiguous,
            'unmatched_steps': len(steps) - ambiguous - int(lat.size),
+           'steps_with_thrust': sum(1 for _, d in duties if any(d)),
            'realtime_wall_s': round(wall, 2), 'processes': len(pids),
            'stack_cpus': round(stack_cpus, 2), **machine,
            'method': f'lancelet launch --realtime{" --record" if record else ""} (CAN: '
                      'python-can-remote server); arrivals at a probe process: motor/duty for '
                      'jitter, MOTOR_COMMAND frames on the CAN server for latency'}
-    out['steps_with_thrust'] = thrust
-    if not thrust:
+    if not out['steps_with_thrust']:
         # a failsafe from the start (a plant stall that tripped STATUS_LOST, say): every
         # duty is 0, no step can be told from the one before, the figures are of a vehicle
         # at rest

@@ -203,6 +203,8 @@ def shown(case: Case, path: str) -> Case:
     return dataclasses.replace(case, effect='none', target=None, params={})
 
 
+# ---- scoring ---------------------------------------------------------------------------------
+
 def _label(effect: str, target: str | None) -> str:
     return f'{effect}:{target}' if target else effect
 

@@ -83,7 +83,7 @@ ACCEL_TOPIC = 'truth/accel'
 WATER_TOPIC = 'truth/water_velocity'
 JETS_TOPIC = 'truth/jets'
 DRIVES = ('sim', 'clock', 'external')
-CLOCK_WAIT_TIMEOUT = 30.0     # s of wall time drive sim waits for its clock_subscribers
+CLOCK_WAIT_TIMEOUT = 30.0     # s of wall time the plant waits for its followers (either drive)
 START_SETTLE = 1.0            # s drive clock waits after the last new truth subscription
 # Driven by a clock (drive clock or external), a plant further behind it than this jumps
 # ahead instead of integrating the whole gap in one callback (a stalled process must not
@@ -207,17 +207,17 @@ class PlantNode(Node):
         self.jets_pub = self.create_publisher(JointState, JETS_TOPIC, qos.SENSOR_PUBLISHER)
 
         self.clock: ClockPublisher | None = None
+        # until when the plant's time may wait for its followers (None: it may start)
+        wait = {'sim': p['clock_subscribers'], 'clock': p['truth_subscribers']}.get(p['drive'])
+        self._start_wait_until: float | None = \
+            time.monotonic() + CLOCK_WAIT_TIMEOUT if wait else None
         if p['drive'] == 'sim':
             self.clock = ClockPublisher(self, start_ns=self._t_ns)
-            self._clock_wait_until: float | None = \
-                time.monotonic() + CLOCK_WAIT_TIMEOUT if p['clock_subscribers'] else None
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(self.dt / p['real_time_factor'], self.sim_callback, clock=wall)
         elif p['drive'] == 'clock':
             self._clock_timer = self.create_timer(self.dt, self.clock_callback)
             self._anchor_ns: int | None = None
-            self._start_wait_until = \
-                time.monotonic() + CLOCK_WAIT_TIMEOUT if p['truth_subscribers'] else None
             self._matched, self._matched_since = -1, time.monotonic()
 
         self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='plant')
@@ -339,41 +339,39 @@ class PlantNode(Node):
 
     def sim_callback(self) -> None:
         """drive sim: one step of sim time per wall timer tick, then /clock."""
-        if self._clock_wait_until is not None and not self._clock_followers_ready():
+        if self._start_wait_until is not None and not self._clock_followers_ready():
             return
         t = self.clock.now_ns + self.dt_ns
         self.step(t)
         self.clock.publish(t)
 
     def _clock_followers_ready(self) -> bool:
-        """Whether sim time may start: clock_subscribers matched, or the wait timed out."""
-        n, want = self.clock.follower_count(), self.p['clock_subscribers']
-        if n >= want:
-            self.get_logger().info(f'sim time starts: {n} nodes follow /clock')
-        elif time.monotonic() > self._clock_wait_until:
-            self.get_logger().warning(
-                f'sim time starts with {n} of clock_subscribers {want} nodes following /clock '
-                f'after {CLOCK_WAIT_TIMEOUT:g} s: the others will miss its beginning')
-        else:
-            return False
-        self._clock_wait_until = None
-        return True
+        """drive sim: whether sim time may start (clock_subscribers follow /clock)."""
+        return self._may_start(self.clock.follower_count(), self.p['clock_subscribers'], True,
+                               'clock_subscribers', 'nodes following /clock')
 
     def _truth_followers_ready(self) -> bool:
-        """drive clock: whether the plant's time may start (truth_subscribers matched and
-        settled, or the wait timed out)."""
+        """drive clock: whether the plant's time may start (truth_subscribers matched, and no
+        new subscription to the truth for START_SETTLE s)."""
         now = time.monotonic()
         pubs = (self.odom_pub, self.accel_pub, self.water_pub, self.jets_pub)
         matched = sum(pub.get_subscription_count() for pub in pubs)
         if matched != self._matched:
             self._matched, self._matched_since = matched, now
-        n, want = self.odom_pub.get_subscription_count(), self.p['truth_subscribers']
-        if n >= want and now - self._matched_since >= START_SETTLE:
-            self.get_logger().info(f'plant time starts: {n} subscriptions to truth/odom')
-        elif now > self._start_wait_until:
+        return self._may_start(self.odom_pub.get_subscription_count(),
+                               self.p['truth_subscribers'],
+                               now - self._matched_since >= START_SETTLE, 'truth_subscribers',
+                               'subscriptions to truth/odom')
+
+    def _may_start(self, n: int, want: int, settled: bool, param: str, what: str) -> bool:
+        """Whether the plant's time may start: `want` (the parameter `param`) of `what` are
+        there (n) and `settled`, or the wait has timed out (then with a warning)."""
+        if n >= want and settled:
+            self.get_logger().info(f'plant time starts: {n} {what}')
+        elif time.monotonic() > self._start_wait_until:
             self.get_logger().warning(
-                f'plant time starts with {n} of truth_subscribers {want} subscriptions to '
-                f'truth/odom after {CLOCK_WAIT_TIMEOUT:g} s')
+                f'plant time starts with {n} of {param} {want} {what} after '
+                f'{CLOCK_WAIT_TIMEOUT:g} s: the others will miss its beginning')
         else:
             return False
         self._start_wait_until = None
