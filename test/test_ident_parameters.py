@@ -6,6 +6,7 @@ from _ident_fixtures import LANCELET, lancelet_doc
 
 from lancelet_ros.ident.parameters import (
     ParameterError,
+    ValueSetter,
     check_parameters,
     default_parameters,
     get_value,
@@ -13,7 +14,7 @@ from lancelet_ros.ident.parameters import (
     vehicle_with,
 )
 from lancelet_ros.ident.vehicle_file import edit_vehicle_text, format_number, write_vehicle_file
-from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.model.params import load_vehicle, vehicle_from_dict
 
 
 def test_values_by_path_and_the_loaders_defaults():
@@ -46,6 +47,30 @@ def test_set_values_changes_a_copy_that_the_loader_reads():
     assert [t.time_constant for t in p.thrusters] == [0.3] * 4
     assert [t.gain for t in p.thrusters] == [1.0, 1.0, 0.7, 1.0]
     assert p.sensors['gyro']['bias'] == [0.002, 0.01, 0.0015]
+
+
+def test_a_value_setter_makes_what_set_values_makes_and_its_documents_stay_apart():
+    doc = lancelet_doc()
+    doc['sensors']['accelerometer']['bias'] = 0.01            # a scalar, widened
+    before = yaml.safe_dump(doc)
+    paths = ['mass.buoyancy_offset', 'thrusters.defaults.time_constant',
+             'thrusters.units.jet3.gain', 'mass.r_G.2', 'sensors.gyro.bias.1',
+             'sensors.accelerometer.bias.2']
+    setter = ValueSetter(doc, paths)
+    assert setter.values == [0.0, 0.15, 1.0, -0.002, -0.001, 0.01]
+    first = [-0.1, 0.3, 0.7, -0.004, 0.01, 0.05]
+    second = [0.2, 0.15, 1.0, -0.001, -0.001, 0.02]           # some at the file's values
+    a, b = setter(first), setter(second)
+    assert a == set_values(doc, dict(zip(paths, first)))
+    assert b == set_values(doc, dict(zip(paths, second)))
+    assert setter(setter.values) == set_values(doc, dict(zip(paths, setter.values)))
+    # each document has its own values: building the second left the first as it was
+    assert a['mass']['r_G'][2] == -0.004 and b['mass']['r_G'][2] == -0.001
+    assert a['sensors']['accelerometer']['bias'] == [0.01, 0.01, 0.05]
+    assert yaml.safe_dump(doc) == before                        # the input is not changed
+    p = vehicle_from_dict(a)
+    assert [t.gain for t in p.thrusters] == [1.0, 1.0, 0.7, 1.0]
+    assert [t.time_constant for t in p.thrusters] == [0.3] * 4
 
 
 def test_defaults_path_reaches_only_the_units_that_take_the_default():

@@ -32,6 +32,7 @@ from lancelet_ros.errors import InputError
 from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
 from lancelet_ros.ident.parameters import (
     ParameterError,
+    ValueSetter,
     check_parameters,
     get_value,
     set_values,
@@ -118,6 +119,7 @@ class _Problem:
     def __init__(self, doc: dict, source: str, names: list[str], replay: Replay,
                  prior: Mapping[str, tuple[float, float]] | None):
         self.doc, self.source, self.names, self.replay = doc, source, names, replay
+        self._setter = ValueSetter(doc, names, source)
         self._params: dict[tuple, VehicleParams] = {}
         self.prior = dict(prior or {})
         self.n_runs = 0
@@ -127,8 +129,7 @@ class _Problem:
         if key not in self._params:
             if len(self._params) > 256:
                 self._params.clear()
-            self._params[key] = vehicle_from_dict(
-                set_values(self.doc, dict(zip(self.names, key)), self.source), self.source)
+            self._params[key] = vehicle_from_dict(self._setter(key), self.source)
         return self._params[key]
 
     def predict(self, thetas: Sequence[np.ndarray], frees: Sequence[np.ndarray],

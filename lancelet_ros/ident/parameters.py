@@ -189,6 +189,12 @@ def _number_at(work: dict, path: str, source: str) -> tuple[Any, Any]:
 
 def get_value(doc: dict, path: str, source: str = '<dict>') -> float:
     """The number at `path` (the loader's default where the file leaves an optional key out)."""
+    try:
+        value = _leaf(doc, _resolve(doc, path))
+    except (KeyError, TypeError, ParameterError):
+        value = None
+    if _is_number(value) and math.isfinite(float(value)):
+        return float(value)             # there as it is: no copy to create keys in
     container, key = _number_at(copy.deepcopy(doc), path, source)
     return float(container[key])
 
@@ -200,6 +206,56 @@ def set_values(doc: dict, values: Mapping[str, float], source: str = '<dict>') -
         container, key = _number_at(work, path, source)
         container[key] = float(value)
     return work
+
+
+class ValueSetter:
+    """`set_values` of one document for many values of the same paths (an identification
+    builds a vehicle per finite difference and per step): the optional keys are created once,
+    in a private deep copy, and each call copies only the mappings and lists on the paths
+    whose value differs from that copy's. The documents returned share everything else with
+    it and with each other: read them (vehicle_from_dict does), do not change them."""
+
+    def __init__(self, doc: dict, paths: Sequence[str], source: str = '<dict>'):
+        self.base = copy.deepcopy(doc)
+        self.paths = list(paths)
+        for path in self.paths:         # create the optional keys, widen scalar biases
+            _number_at(self.base, path, source)
+        self._chains = [_resolve(self.base, path) for path in self.paths]
+        self.values = [float(_leaf(self.base, chain)) for chain in self._chains]
+
+    def __call__(self, values: Sequence[float]) -> dict:
+        out = dict(self.base)
+        copies = {id(self.base): out}           # base container -> its copy in `out`
+        for chain, value, base_value in zip(self._chains, values, self.values):
+            if float(value) == base_value:
+                continue
+            old, new = self.base, out
+            for key in chain[:-1]:
+                child = old[key]
+                mine = copies.get(id(child))
+                if mine is None:
+                    mine = copies[id(child)] = type(child)(child)
+                    new[key] = mine
+                old, new = child, mine
+            new[chain[-1]] = float(value)
+        return out
+
+
+def _resolve(doc: dict, path: str) -> list:
+    """The keys and list indices from the top of `doc` to the leaf at an existing path."""
+    keys, node, out = parse_path(path), doc, []
+    for i, key in enumerate(keys):
+        if isinstance(node, list):
+            key = _list_index(node, key, path, '.'.join(keys[:i]))
+        out.append(key)
+        node = node[key]
+    return out
+
+
+def _leaf(doc: dict, chain: list) -> Any:
+    for key in chain:
+        doc = doc[key]
+    return doc
 
 
 def set_subtree(doc: dict, path: str, value: Any, source: str = '<dict>') -> dict:

@@ -41,7 +41,11 @@ from lancelet_ros.trials.trial_csv import CMD_PREFIX, TrialLog
 
 DEFAULT_SEGMENT = 2.0        # s
 DEFAULT_SMOOTH = 0.1         # s, half-width of the local fit of a segment's initial state
-DEFAULT_MAX_DT = 0.02        # s, longest RK4 step
+# s, longest RK4 step. The fastest states of the vehicles here are thruster lags of 0.1 s or
+# more (RK4's lag factor at h / tau = 0.5 is within 4e-4 of exp(-0.5)); a 20 Hz Haizhe log
+# replayed at its own step departs from the same replay at a sixth of it by under 1e-3 of the
+# trial's residual on every channel (test_ident_replay_step.py). A finer step only costs.
+DEFAULT_MAX_DT = 0.05
 
 
 class ReplayError(InputError):

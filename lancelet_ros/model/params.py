@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -251,9 +252,12 @@ def _curve(sec: _Section, name: str) -> np.ndarray:
         raise sec.fail(name, f'must be a list of [duty, thrust_N] pairs, got {v!r}') from None
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2 or not np.all(np.isfinite(arr)):
         raise sec.fail(name, 'must be a list of at least two [duty, thrust_N] pairs')
-    if np.any(arr[:, 0] < 0) or np.any(arr[:, 0] > 1) or np.any(np.diff(arr[:, 0]) <= 0):
+    # a handful of points, checked as Python floats (numpy's per-call cost is most of a
+    # vehicle's loading, which identification repeats per parameter set)
+    duty, thrust = arr[:, 0].tolist(), arr[:, 1].tolist()
+    if duty[0] < 0 or duty[-1] > 1 or any(b <= a for a, b in pairwise(duty)):
         raise sec.fail(name, 'duty values must rise strictly within [0, 1]')
-    if np.any(arr[:, 1] < 0) or np.any(np.diff(arr[:, 1]) < 0):
+    if thrust[0] < 0 or any(b < a for a, b in pairwise(thrust)):
         raise sec.fail(name, 'thrust must be non-negative and never fall as duty rises')
     return arr
 

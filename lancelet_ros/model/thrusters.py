@@ -29,9 +29,10 @@ def allocation_matrix(thrusters: Sequence[Thruster]) -> np.ndarray:
     """B (6, n): tau = B T, columns [d_i; r_i x d_i + k_i d_i] (k_i reaction torque per N)."""
     B = np.zeros((6, len(thrusters)))
     for i, t in enumerate(thrusters):
-        d = np.asarray(t.direction, dtype=float)
-        B[:3, i] = d
-        B[3:, i] = np.cross(t.position, d) + t.reaction_torque * d
+        B[:3, i] = t.direction
+    r = np.array([t.position for t in thrusters], dtype=float).T
+    k = np.array([t.reaction_torque for t in thrusters], dtype=float)
+    B[3:] = np.cross(r, B[:3], axis=0) + k * B[:3]          # all columns in one call
     return B
 
 

@@ -1,0 +1,36 @@
+"""The replay's integration step (ident/replay.py DEFAULT_MAX_DT): a log is integrated at its own
+step when that is fine enough, and then its replay is what a much finer step gives, far inside
+the gap between model and data that identification and the diagnosis work on."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from lancelet_ros.ident.replay import Replay, prepare_trial
+from lancelet_ros.model.params import load_vehicle
+from lancelet_ros.paths import config_path
+from lancelet_ros.trials.reader import read_trial
+
+DATA = os.path.join(os.path.dirname(__file__), 'data', 'haizhe')
+
+
+@pytest.mark.parametrize('name', ['Normal_5.csv', 'PropellerDamage_bad_185.csv'])
+def test_a_20hz_log_replayed_at_its_own_step_matches_a_six_times_finer_replay(name):
+    params = load_vehicle('haizhe')
+    log = read_trial(os.path.join(DATA, name), config_path('trials', 'haizhe.yaml'))
+    trial = prepare_trial(log, [t.name for t in params.thrusters])
+    coarse = Replay([trial], free_states=('u', 'v', 'w'))
+    fine = Replay([trial], free_states=('u', 'v', 'w'), max_dt=trial.dt / 6)
+    assert (coarse.substeps, fine.substeps) == (1, 6)
+    # the same initial states (the free ones as guessed), so only the step differs
+    y_coarse = coarse.predict([params], [coarse.free_guess()])[0]
+    y_fine = fine.predict([params], [fine.free_guess()])[0]
+    step_error = coarse.split(y_coarse - y_fine)[0]
+    residual = fine.split(fine.y - y_fine)[0]
+    assert len(step_error) >= 8
+    for channel, (_, d) in step_error.items():
+        rms_step = np.sqrt(np.mean(d ** 2))
+        rms_gap = np.sqrt(np.mean(residual[channel][1] ** 2))
+        assert rms_step < 1e-3 * rms_gap, (channel, rms_step, rms_gap)
