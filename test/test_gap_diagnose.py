@@ -138,6 +138,30 @@ def test_a_held_out_block_replays_as_that_window_of_the_whole_trial():
     np.testing.assert_allclose(x_piece, x_whole, atol=1e-12)
 
 
+def test_a_replay_that_diverges_from_its_states_is_none_beside_the_others():
+    # the diagnosis replays a model from another model's fitted states; where that diverges
+    # (blind/case_069 of the Haizhe trials: the nominal model from a candidate's states) the
+    # pair is no alternative, not the end of the trial's diagnosis
+    from lancelet_ros.gap.diagnose import FREE_STATES
+    from lancelet_ros.gap.screen import LeastSquares
+    from lancelet_ros.ident.replay import Replay, prepare_trial
+    from lancelet_ros.model.params import vehicle_from_dict
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    params = vehicle_from_dict(doc)
+    tr = prepare_trial(TrialLog(run_trial(VEHICLE, 'surge', seed=1, duration=8.0).trial),
+                       list(params.actuators))
+    rep = Replay([tr], 4.0, FREE_STATES)
+    fit = LeastSquares(rep, doc, VEHICLE, [], rep.channels, {c: 1.0 for c in rep.channels})
+    good = rep.free_guess()
+    wild = good.copy()
+    wild[:, rep.free_states.index('u')] = 1e4            # 10 km/s: the hull's drag blows up
+    alone = fit.residuals([params], [good])[0]
+    both = fit.residuals([params, params], [good, wild])
+    assert both[1] is None
+    np.testing.assert_array_equal(both[0], alone)
+    assert np.all(np.isfinite(alone))
+
+
 def _sensor_checks(maneuver, inject=()):
     """{(effect, channel): (size, score, shrink, visible)} of a trial's consistency checks."""
     from lancelet_ros.gap import consistency

@@ -48,14 +48,12 @@ import numpy as np
 from lancelet_ros.errors import InputError
 from lancelet_ros.gap import consistency, screen, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
-from lancelet_ros.ident.observe import STATE_KEYS, WRAPPED, wrap
+from lancelet_ros.ident.observe import WRAPPED, wrap
 from lancelet_ros.ident.replay import Replay, Trial, prepare_trial
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError
 
-# every initial state of a segment is fitted (ident's default): a segment's start then
-# carries no sensor error, and what is left over the segment is the dynamics
-FREE_STATES = STATE_KEYS
+FREE_STATES = screen.FREE_STATES     # a segment's fitted initial states (see there)
 # the smallest scale a channel's residual is divided by: what a user would call a visible
 # difference (1 degree, 2 cm, 0.5 deg/s, ...), so a channel that hardly moves in the trial is
 # not ranked by the model's small wiggles in it
@@ -439,17 +437,21 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
                 pass
             s = min(tries, key=lambda t: t['cost'])
             if s['e'] is not None and s['cost'] < sf.cost(e_c[i], S_c[i]):
-                S_c[i] = s['S']
-                e_c[i] = own.residuals([fit.vehicle], [s['S']])[0]
+                e = own.residuals([fit.vehicle], [s['S']])[0]
+                if e is not None:
+                    S_c[i], e_c[i] = s['S'], e
+    # a replay that diverges from the other model's states (None) is no alternative
     e_nc = sf.residuals([ctx['nominal']] * len(kept), S_c)
     e_cn = sf.residuals(vehicles, [ctx['held_S']] * len(kept))
     w = ctx['weights']
     out = []
     for i, (fitted, fit) in enumerate(kept):
-        g_nc, _, raw_nc = _gap(rep, e_nc[i], ctx, w)
-        gap_before, raw_before = min(ctx['gap_before'], g_nc), min(ctx['raw_before'], raw_nc)
-        (gap_after, per, raw_after) = min((_gap(rep, e, ctx, w) for e in (e_c[i], e_cn[i])),
-                                          key=lambda g: g[2])
+        gap_before, raw_before = ctx['gap_before'], ctx['raw_before']
+        if e_nc[i] is not None:
+            g_nc, _, raw_nc = _gap(rep, e_nc[i], ctx, w)
+            gap_before, raw_before = min(gap_before, g_nc), min(raw_before, raw_nc)
+        (gap_after, per, raw_after) = min((_gap(rep, e, ctx, w) for e in (e_c[i], e_cn[i])
+                                           if e is not None), key=lambda g: g[2])
         out.append({'effects': fitted, 'gap_before': gap_before, 'gap_after': gap_after,
                     'shrink': 1.0 - gap_after / gap_before if gap_before > 0 else 0.0,
                     'score': _score(ctx['n_eff'], raw_after, raw_before, len(fit.paths)),

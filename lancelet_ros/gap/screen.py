@@ -56,6 +56,14 @@ REFINE = 2                      # best candidates identified (ident.identify) fr
 REFINE_ITERATIONS = 4           # from a chord estimate (10 gave the same verdicts on 60 cases)
 TOL = 1e-4                      # relative cost drop below which an iteration has converged
 _LAMBDA0 = 1e-3
+# A segment's initial states fitted with every model: all but the body rates, so a start
+# carries no depth, attitude or speed error and what is left over the segment is the dynamics.
+# The rates start where the gyro says (its local fit, less the trial's fitted bias: ~0.03
+# deg/s of noise with the Lancelet's gyro): freeing them too cost 3 more finite-difference replays
+# per state sensitivity (a sixth of a diagnosis's simulation) and named no more effects
+# right (withheld-effect bench, seeds 3, 5, 7, 11: 97 of 120 right and 2 false alarms of 19
+# freed, 99 and 1 not; Haizhe Normal trials held out of calibration 68 of 76 none, was 62)
+FREE_STATES = tuple(k for k in STATE_KEYS if k not in ('p', 'q', 'r'))
 # every trial's gyro has a turn-on bias of its own (a file gives a typical one): fitted with
 # every model, the nominal one included, on the rate channels the gap is over; a bias
 # enters its channel alone and linearly, so its sensitivity is exact and costs no replay. A
@@ -415,8 +423,16 @@ class LeastSquares:
         s.pop('seg_cost', None)
 
     def residuals(self, params: Sequence[VehicleParams], Ss: Sequence[np.ndarray]) -> list:
-        """Residuals of every channel of each vehicle at its initial states (one batch)."""
-        return [self.prob.residual(p) for p in self.replay.predict(list(params), list(Ss))]
+        """Residuals of every channel of each vehicle at its initial states (one batch);
+        None for a vehicle whose replay diverges from them (the others are then replayed
+        one by one)."""
+        try:
+            pred = self.replay.predict(list(params), list(Ss))
+        except SimulationError:
+            if len(params) == 1:
+                return [None]
+            return [self.residuals([p], [S])[0] for p, S in zip(params, Ss)]
+        return [self.prob.residual(p) for p in pred]
 
     def fit_vehicles(self, params: Sequence[VehicleParams], S0: np.ndarray,
                      iterations: int = CHORD_ITERATIONS) -> tuple[list, list]:
@@ -447,7 +463,7 @@ class Screen(LeastSquares):
                  params: VehicleParams):
         nuisance = [NUISANCE[c] for c in channels if c in NUISANCE]
         names = check_parameters(doc, nuisance + list(paths), source)
-        free = _useful_states(STATE_KEYS, params, names, channels)
+        free = _useful_states(FREE_STATES, params, names, channels)
         replay = Replay(list(train), segment, free, fit_channels=channels,
                         deep_below=deep_below(params))
         super().__init__(replay, doc, source, names, channels, scale)
@@ -514,7 +530,7 @@ class Screen(LeastSquares):
         try:
             res = identify(start, self.train, names, source=self.source,
                            segment_length=self.segment, channels=self.channels,
-                           max_iterations=REFINE_ITERATIONS)
+                           max_iterations=REFINE_ITERATIONS, free_states=FREE_STATES)
         except IdentificationError as err:
             return str(err)
         t = self.start(s['cols'], res.estimate, S=s['S'], strict=False)
