@@ -6,14 +6,17 @@
    diagnosed in this process. `seconds_per_trial` is its wall time, `replay_seconds` one plain
    replay of the same trial (Vehicle.simulate of its commands, best of 5, measured in the
    same run), `replay_equivalents_per_trial` their ratio (machine-free; target <= 300);
-   `cpu_seconds_per_trial` the process's CPU time in it (numba's threads summed), and
+   `cpu_seconds_per_trial` the process's CPU time in it (numba's threads summed),
    `warm_seconds_per_trial` (`warm_replay_equivalents_per_trial`) a second diagnosis of the
-   same trial, without the first call's one-time costs.
+   same trial, without the first call's one-time costs, and `simulated_replays_per_trial`
+   the diagnosis's simulation counted in replays of the trial (its `timing.replays`: the
+   kernel's share of the work, whatever the machine; the rest is Python around it).
 2. The Haizhe vehicle is calibrated on `reference/` (`calibration_seconds`, not cached here),
    then the `blind/` trials (all 245, or the first `--haizhe-trials`) are diagnosed with
    `--jobs` processes: `haizhe_seconds_per_trial` (wall time over trials: with 2 jobs, half
    the time one trial takes) and `haizhe_replay_equivalents_per_trial` against one plain
-   replay of a Haizhe trial. The verdicts are counted, never scored: blind/ has no labels.
+   replay of a Haizhe trial (`haizhe_simulated_replays_per_trial`: the mean simulation, as
+   above). The verdicts are counted, never scored: blind/ has no labels.
 Wall-clock figures: other work on the machine slows them (`load_average_1min`).
 """
 from __future__ import annotations
@@ -78,6 +81,7 @@ def run(args) -> dict:
     out = {'seconds_per_trial': seconds, 'replay_seconds': rep,
            'replay_equivalents_per_trial': seconds / rep,
            'cpu_seconds_per_trial': cpu, 'warm_seconds_per_trial': warm,
+           'simulated_replays_per_trial': entry['timing']['replays'],
            'warm_replay_equivalents_per_trial': warm / rep,
            'lancelet_verdict': {k: entry['verdict'][k] for k in ('effect', 'params', 'shrink')},
            'load_average_1min': os.getloadavg()[0],
@@ -106,10 +110,12 @@ def _haizhe(ref: list[str], blind: list[str], jobs: int) -> dict:
     per_trial = (time.perf_counter() - t1) / len(blind)
     rep = replay_seconds(doc, read_trial(blind[0], cmap))
     counts: dict[str, int] = {}
+    work = [e['timing']['replays'] for e in entries if 'timing' in e]
     for e in entries:
         key = e['verdict']['effect'] if 'verdict' in e else 'error'
         counts[key] = counts.get(key, 0) + 1
     return {'calibration_seconds': calibration, 'haizhe_trials': len(blind),
             'haizhe_seconds_per_trial': per_trial, 'haizhe_replay_seconds': rep,
             'haizhe_replay_equivalents_per_trial': per_trial / rep,
+            'haizhe_simulated_replays_per_trial': float(np.mean(work)) if work else None,
             'haizhe_verdict_counts': counts, 'haizhe_jobs': jobs}

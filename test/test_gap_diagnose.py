@@ -32,6 +32,10 @@ def test_doubled_drag_is_named_with_its_size_and_closes_the_gap(doubled_drag):
     # the sensors' noise, which no plant effect explains)
     assert v['shrink'] >= 0.6 and v['gap_after'] < v['gap_before']
     # the ranking puts it first, and the JSON carries the issue's keys
+    # the time it took, and its simulation in replays of the trial (machine-free): at least
+    # one for each effect it fitted
+    timing = doubled_drag['timing']
+    assert timing['seconds'] > 0 and timing['replays'] > len(doubled_drag['candidates'])
     first = doubled_drag['candidates'][0]
     assert first['effect'] == 'drag_scale'
     assert set(first) >= {'effect', 'target', 'params', 'gap_before', 'gap_after', 'shrink',

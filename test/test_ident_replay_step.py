@@ -1,6 +1,7 @@
 """The replay's integration step (ident/replay.py DEFAULT_MAX_DT): a log is integrated at its own
 step when that is fine enough, and then its replay is what a much finer step gives, far inside
-the gap between model and data that identification and the diagnosis work on."""
+the gap between model and data that identification and the diagnosis work on. And the work
+counter that says how many replays of a trial a call's simulation amounts to."""
 from __future__ import annotations
 
 import os
@@ -8,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from lancelet_ros.ident.replay import Replay, prepare_trial
+from lancelet_ros.ident.replay import Replay, intervals_replayed, prepare_trial
 from lancelet_ros.model.params import load_vehicle
 from lancelet_ros.paths import config_path
 from lancelet_ros.trials.reader import read_trial
@@ -34,3 +35,21 @@ def test_a_20hz_log_replayed_at_its_own_step_matches_a_six_times_finer_replay(na
         rms_step = np.sqrt(np.mean(d ** 2))
         rms_gap = np.sqrt(np.mean(residual[channel][1] ** 2))
         assert rms_step < 1e-3 * rms_gap, (channel, rms_step, rms_gap)
+
+
+def test_the_work_counter_counts_every_parameter_sets_intervals():
+    params = load_vehicle('haizhe')
+    log = read_trial(os.path.join(DATA, 'Normal_5.csv'), config_path('trials', 'haizhe.yaml'))
+    trial = prepare_trial(log, [t.name for t in params.thrusters])
+    rep = Replay([trial], 2.0, free_states=('u', 'v', 'w'))
+    whole = sum(s.k1 - s.k0 for s in rep.segs)
+    assert whole == len(trial.t) - 1                 # the segments tile the trial
+    S = rep.free_guess()
+    n0 = intervals_replayed()
+    rep.predict([params] * 3, [S] * 3)               # three parameter sets: three replays
+    assert intervals_replayed() - n0 == 3 * whole
+    n1 = intervals_replayed()
+    rep.predict([params] * 2, [S] * 2, segments=np.array([1]))    # one segment of each
+    rep.states(params, S)                                          # and one replay
+    first = rep.segs[1].k1 - rep.segs[1].k0
+    assert intervals_replayed() - n1 == 2 * first + whole

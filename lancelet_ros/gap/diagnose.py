@@ -49,7 +49,7 @@ from lancelet_ros.errors import InputError
 from lancelet_ros.gap import consistency, screen, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
 from lancelet_ros.ident.observe import WRAPPED, wrap
-from lancelet_ros.ident.replay import Replay, Trial, prepare_trial
+from lancelet_ros.ident.replay import Replay, Trial, intervals_replayed, prepare_trial
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError
 
@@ -466,7 +466,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
              source: str = '<dict>', names: Sequence[str] | None = None) -> dict:
     """The JSON entry (gap_plan / issue 9 shape) of one trial, or of one group of trials."""
     opt = options or DiagnoseOptions()
-    t0 = time.perf_counter()
+    t0, n0 = time.perf_counter(), intervals_replayed()
     doc = opt.calibration or doc
     nominal = vehicle_from_dict(doc, source)
     full = [prepare_trial(log, list(nominal.actuators)) for log in logs]
@@ -540,7 +540,9 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
         'gap_per_channel': per_before,
         'skipped': ctx['skipped'],
         'series': _series(fits, results, verdict, channels, len(full), parts[0][2]),
-        'timing': {'seconds': time.perf_counter() - t0},
+        # `replays`: the diagnosis's simulation in replays of the trial(s), machine-free
+        'timing': {'seconds': time.perf_counter() - t0,
+                   'replays': (intervals_replayed() - n0) / sum(len(tr.t) - 1 for tr in full)},
     }
     if names is not None:
         entry['trial'] = list(names) if opt.group else names[0]

@@ -406,8 +406,9 @@ def _trial_section(i: int, entry: Mapping, figures: Mapping[str, bytes | None]) 
               _num(c.get('score'))] for r, c in enumerate(candidates)]))
     timing = entry.get('timing') or {}
     if timing:
-        sec.blocks.append(('p', (f'Diagnosed in {_num(timing.get("seconds"))} s, '
-                                f'{_num(timing.get("replays"))} replay equivalents.')))
+        sec.blocks.append(('p', (f'Diagnosed in {_num(timing.get("seconds"))} s; its '
+                                f'simulation amounts to {_num(timing.get("replays"))} '
+                                'replays of the trial.')))
     return sec
 
 

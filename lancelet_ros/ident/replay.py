@@ -47,6 +47,15 @@ DEFAULT_SMOOTH = 0.1         # s, half-width of the local fit of a segment's ini
 # trial's residual on every channel (test_ident_replay_step.py). A finer step only costs.
 DEFAULT_MAX_DT = 0.05
 
+_INTERVALS = [0]           # log intervals replayed by every Replay of this process
+
+
+def intervals_replayed() -> int:
+    """Log intervals replayed so far by every Replay of this process, each parameter set's
+    segments counted (a work counter: its difference over a call, divided by the trials' own
+    intervals, is how many replays of them the call's simulation amounts to)."""
+    return _INTERVALS[0]
+
 
 class ReplayError(InputError):
     """A trial that cannot be replayed through this vehicle (names the trial and why)."""
@@ -405,6 +414,8 @@ class Replay:
                 tr = vehicle.simulate(x_all[g], self.U_sim[g, :n], self.dt / self.substeps)
             except ValueError:
                 continue                # diverged: keep the guess
+            finally:
+                self._count(seg.k1 - seg.k0)
             end = tr.x[-1, 7:10]
             for j, k in zip(carry, ('u', 'v', 'w')):
                 S[nxt, j] = end[('u', 'v', 'w').index(k)]
@@ -431,7 +442,7 @@ class Replay:
         U = np.broadcast_to(self.U_sim[None], (n,) + self.U_sim.shape).reshape(
             (n * self.n_seg,) + self.U_sim.shape[1:])
         X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
-        self.samples_simulated += n * sum(s.k1 - s.k0 for s in self.segs)
+        self._count(n * sum(s.k1 - s.k0 for s in self.segs))
         if self.substeps > 1:
             X = X[:, ::self.substeps]
         X = X.reshape((n, self.n_seg) + X.shape[1:])
@@ -445,7 +456,7 @@ class Replay:
         U_seg = self.U_sim[segs]
         U = np.broadcast_to(U_seg[None], (n,) + U_seg.shape).reshape((n * m,) + U_seg.shape[1:])
         X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
-        self.samples_simulated += n * sum(self.segs[g].k1 - self.segs[g].k0 for g in segs)
+        self._count(n * sum(self.segs[g].k1 - self.segs[g].k0 for g in segs))
         if self.substeps > 1:
             X = X[:, ::self.substeps]
         X = X.reshape((n, m) + X.shape[1:])
@@ -456,7 +467,12 @@ class Replay:
         samples."""
         X = simulate_rows([params], np.zeros(self.n_seg, dtype=int), self.x0(params, free),
                           self.U_sim, self.dt / self.substeps)
+        self._count(sum(s.k1 - s.k0 for s in self.segs))
         return X[:, ::self.substeps] if self.substeps > 1 else X
+
+    def _count(self, intervals: int) -> None:
+        self.samples_simulated += intervals
+        _INTERVALS[0] += intervals
 
     def observer(self, params: VehicleParams) -> tuple[Observer, np.ndarray]:
         """(Observer, Observer.packed()) of a parameter set, kept while it is (a fit
