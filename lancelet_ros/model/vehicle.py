@@ -216,7 +216,7 @@ def pack(vehicle: Vehicle) -> tuple:
             n = len(c)
             n_curve[i, side] = n
             curves[i, side, :n, :2] = c
-            step = c[1:] - c[:-1]
+            step = np.diff(c, axis=0)
             curves[i, side, :n - 1, 2] = step[:, 1] / step[:, 0]
             thr[i, fast.TH_KF + side] = (1.0 - c[0, 0]) / (1.0 - t.deadband)
     packed = tuple(np.ascontiguousarray(a, dtype=float) for a in vehicle.hydro.packed)
