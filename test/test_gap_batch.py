@@ -163,6 +163,34 @@ def test_a_pool_gives_the_in_process_entries_in_input_order(tmp_path):
     assert os.getpid() not in pids and 1 <= len(pids) <= 2
 
 
+WORKER_THREADS_SCRIPT = '''
+import json
+import numba                      # at the top, as a user's script would: the forkserver has it
+from lancelet_ros.gap import batch
+
+def threads(paths, vehicle, options):
+    return {'trial': paths[0], 'threads': numba.get_num_threads()}
+
+if __name__ == '__main__':
+    entries = batch.run([['a'], ['b'], ['c']], 'veh.yaml', None, jobs=2, fn=threads)
+    print(json.dumps([e['threads'] for e in entries]))
+'''
+
+
+def test_pool_workers_share_the_cores_when_the_caller_imported_numba_first(tmp_path):
+    # each of N workers runs its kernels on cpu_count / N threads, whatever the process that
+    # started the pool had imported (two workers on every core each ran 2.5 times slower)
+    import subprocess
+    script = tmp_path / 'user_script.py'
+    script.write_text(WORKER_THREADS_SCRIPT)
+    env = {k: v for k, v in os.environ.items() if k != 'NUMBA_NUM_THREADS'}
+    env['PYTHONPATH'] = os.pathsep.join(p for p in [os.getcwd(), env.get('PYTHONPATH')] if p)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, timeout=120, check=True)
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
+    assert counts == [max(1, (os.cpu_count() or 1) // 2)] * 3
+
+
 def test_a_worker_that_dies_is_one_error_entry_and_the_others_come_back(tmp_path):
     paths = _trials(tmp_path, ['none 0.2', 'crash', 'buoyancy_offset', 'none', 'crash'])
     lines = []

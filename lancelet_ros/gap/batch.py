@@ -30,6 +30,7 @@ import collections
 import multiprocessing
 import os
 import signal
+import sys
 import time
 import traceback
 import uuid
@@ -135,6 +136,14 @@ def diagnose_unit(fn: DiagnoseFn | None, unit: Sequence[str], vehicle: str,
 def _worker_init(threads: int) -> None:
     for var in _THREAD_VARS:
         os.environ.setdefault(var, str(threads))
+    # a worker forked from a server that had numba imported already (the forkserver imports
+    # the caller's __main__: a script that imports lancelet_ros.gap at its top) read its
+    # thread count there, before the variable above: its kernels then ran on every core in
+    # every worker, and two workers diagnosed a Haizhe trial 2.5 times slower than one
+    # process alone. Set the count for this thread, which runs every unit
+    numba = sys.modules.get('numba')
+    if numba is not None:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
 
 def _alone_main(conn, fn, unit, vehicle, options, threads) -> None:
