@@ -73,6 +73,48 @@ def test_a_value_setter_makes_what_set_values_makes_and_its_documents_stay_apart
     assert [t.time_constant for t in p.thrusters] == [0.3] * 4
 
 
+def _packed(params):
+    from lancelet_ros.model.vehicle import Vehicle, pack
+    arrays = pack(Vehicle(params))
+    return [a for a in arrays[:7]] + list(arrays[7])
+
+
+@pytest.mark.parametrize('vehicle, path, factor', [
+    ('lancelet_4jet', 'thrusters.units.jet3.gain', 0.7),
+    ('lancelet_4jet', 'thrusters.defaults.time_constant', 2.0),
+    ('lancelet_4jet', 'hydrodynamics.scales.drag', 1.5),
+    ('lancelet_4jet', 'mass.r_G.2', 3.0),
+    ('haizhe', 'lumped.linear_damping.5', 2.0),
+    ('haizhe', 'thrusters.units.thr2.gain', 0.5),
+    ('haizhe', 'mass.buoyancy_offset', 1.1),
+])
+def test_a_vehicle_loaded_like_another_is_the_one_loaded_afresh(vehicle, path, factor):
+    # what a parameter set leaves alone is taken from the loaded base, and the vehicle is
+    # the same as one loaded from its whole document: the kernel gets the same numbers
+    from lancelet_ros.paths import read_yaml, vehicle_path
+    doc = read_yaml(vehicle_path(vehicle), 'vehicle file')
+    paths = [path, 'sensors.gyro.bias.0']
+    setter = ValueSetter(doc, paths)
+    base = vehicle_from_dict(setter.base)
+    values = [setter.values[0] * factor + (0.01 if setter.values[0] == 0 else 0.0),
+              setter.values[1]]
+    changed = setter(values)
+    like = vehicle_from_dict(changed, like=(setter.base, base))
+    fresh = vehicle_from_dict(changed)
+    for a, b in zip(_packed(like), _packed(fresh)):
+        np.testing.assert_array_equal(a, b)
+    assert like.sensors == fresh.sensors and like.coefficients == fresh.coefficients
+    # not read again: the mass where the path is elsewhere, every thruster unit but one
+    # whose value changed (all of them for a default they take)
+    kept_units = sum(a is b for a, b in zip(like.thrusters, base.thrusters))
+    if path.startswith('thrusters.'):
+        assert like.mass is base.mass
+        assert kept_units == (len(base.thrusters) - 1 if '.units.' in path else 0)
+    else:
+        assert kept_units == len(base.thrusters)
+        assert (like.mass is base.mass) == (not path.startswith('mass.'))
+
+
 def test_defaults_path_reaches_only_the_units_that_take_the_default():
     doc = lancelet_doc()
     doc['thrusters']['units'][1]['time_constant'] = 0.05     # jet2 sets its own

@@ -120,6 +120,9 @@ class _Problem:
                  prior: Mapping[str, tuple[float, float]] | None):
         self.doc, self.source, self.names, self.replay = doc, source, names, replay
         self._setter = ValueSetter(doc, names, source)
+        # the document the setter's share their unchanged sections with, loaded: what a
+        # parameter set leaves alone is not loaded again (vehicle_from_dict's `like`)
+        self._like: tuple[dict, VehicleParams] | None = None
         self._params: dict[tuple, VehicleParams] = {}
         self.prior = dict(prior or {})
         self.n_runs = 0
@@ -129,7 +132,10 @@ class _Problem:
         if key not in self._params:
             if len(self._params) > 256:
                 self._params.clear()
-            self._params[key] = vehicle_from_dict(self._setter(key), self.source)
+            if self._like is None:
+                base = self._setter.base
+                self._like = (base, vehicle_from_dict(base, self.source))
+            self._params[key] = vehicle_from_dict(self._setter(key), self.source, self._like)
         return self._params[key]
 
     def predict(self, thetas: Sequence[np.ndarray], frees: Sequence[np.ndarray],

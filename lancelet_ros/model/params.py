@@ -418,13 +418,24 @@ def _hydro(hy: _Section, lumped: bool) -> Hydro:
     )
 
 
-def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
+def vehicle_from_dict(doc: dict, source: str = '<dict>',
+                      like: tuple[dict, VehicleParams] | None = None) -> VehicleParams:
     """Validate a parsed vehicle file; every error names the key and `source`.
 
     A vehicle has either a `hull:` (geometry-derived hydrodynamics) or a `lumped:` section
     (no hull: docs/model.md, "Vehicles without a hull"); `coefficients:` overrides terms of
     either by name.
+
+    like: (another document, its VehicleParams from here): a section of `doc` (a thruster
+    unit) that is the very object that document has is not read again, its part of those
+    params stands (ident.parameters.ValueSetter's documents share every section none of
+    their values is in; an identification loads one per parameter set).
     """
+    old_doc, old = like if like is not None else ({}, None)
+
+    def kept(key: str) -> bool:
+        return old is not None and doc.get(key) is not None and doc.get(key) is old_doc.get(key)
+
     top = _Section(doc, '', source)
     has_hull, has_lumped = doc.get('hull') is not None, doc.get('lumped') is not None
     if has_hull and has_lumped:
@@ -432,25 +443,39 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
                        'lumped hydrodynamics, not both')
     if not has_hull and not has_lumped:
         raise top.fail('hull', 'is missing (a vehicle without a hull gives `lumped` instead)')
-    fl, ma = top.section('fluid'), top.section('mass')
-    fluid = Fluid(density=fl.number('density', lo=1.0, hi=2000.0),
-                  gravity=fl.number('gravity', 9.81, lo=0.0, lo_open=True),
-                  kinematic_viscosity=fl.number('kinematic_viscosity', 1.0e-6, lo=0.0,
-                                                lo_open=True))
-    hull = _hull(top.section('hull')) if has_hull else None
-    lumped = _lumped(top.section('lumped')) if has_lumped else None
-    mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
-                r_G=ma.vector('r_G'),
-                inertia=_inertia(ma, 'inertia'),
-                buoyancy=ma.number('buoyancy', lo=0.0, optional=True),
-                buoyancy_offset=ma.number('buoyancy_offset', 0.0))
-    hydro = _hydro(top.section('hydrodynamics', {} if has_lumped else ...), has_lumped)
-    coefficients = _coefficients(top.section('coefficients', {}))
+    if old is not None and (old.lumped is not None) != has_lumped:
+        old_doc, old = {}, None           # another kind of vehicle: nothing carries over
+    if kept('fluid'):
+        fluid = old.fluid
+    else:
+        fl = top.section('fluid')
+        fluid = Fluid(density=fl.number('density', lo=1.0, hi=2000.0),
+                      gravity=fl.number('gravity', 9.81, lo=0.0, lo_open=True),
+                      kinematic_viscosity=fl.number('kinematic_viscosity', 1.0e-6, lo=0.0,
+                                                    lo_open=True))
+    hull = lumped = None
+    if has_hull:
+        hull = old.hull if kept('hull') else _hull(top.section('hull'))
+    else:
+        lumped = old.lumped if kept('lumped') else _lumped(top.section('lumped'))
+    if kept('mass'):
+        mass = old.mass
+    else:
+        ma = top.section('mass')
+        mass = Mass(m=ma.number('m', lo=0.0, lo_open=True),
+                    r_G=ma.vector('r_G'),
+                    inertia=_inertia(ma, 'inertia'),
+                    buoyancy=ma.number('buoyancy', lo=0.0, optional=True),
+                    buoyancy_offset=ma.number('buoyancy_offset', 0.0))
+    hydro = old.hydro if kept('hydrodynamics') else _hydro(
+        top.section('hydrodynamics', {} if has_lumped else ...), has_lumped)
+    coefficients = old.coefficients if kept('coefficients') else _coefficients(
+        top.section('coefficients', {}))
     apps = top.raw('appendages', [])
     if not isinstance(apps, list):
         raise top.fail('appendages', 'must be a list')
-    appendages = tuple(_appendage(_Section(a, f'appendages[{i}]', source))
-                       for i, a in enumerate(apps))
+    appendages = old.appendages if kept('appendages') else tuple(
+        _appendage(_Section(a, f'appendages[{i}]', source)) for i, a in enumerate(apps))
     if appendages and has_lumped:
         raise top.fail('appendages', 'need a hull (their added mass sits on its sections): a '
                        'lumped vehicle puts their effect into `lumped` and `coefficients`')
@@ -459,20 +484,29 @@ def vehicle_from_dict(doc: dict, source: str = '<dict>') -> VehicleParams:
     units = th.raw('units')
     if not isinstance(units, list) or not units:
         raise th.fail('units', 'must be a non-empty list of thrusters')
-    thrusters = tuple(_thruster(_Section(u, f'thrusters.units[{i}]', source), defaults)
-                      for i, u in enumerate(units))
+    old_th = old_doc.get('thrusters') if isinstance(old_doc.get('thrusters'), dict) else {}
+    old_units = old_th.get('units') if old is not None and \
+        th.data.get('defaults') is old_th.get('defaults') else None
+    thrusters = tuple(
+        old.thrusters[i] if old_units is not None and i < len(old_units) and u is old_units[i]
+        else _thruster(_Section(u, f'thrusters.units[{i}]', source), defaults)
+        for i, u in enumerate(units))
     names = [t.name for t in thrusters] + [a.name for a in appendages]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise th.fail('units', f'names must be unique, repeated: {dup}')
     en = top.section('environment', {})
-    environment = Environment(
-        current=en.vector('current', default=[0.0, 0.0, 0.0]),
-        supply_voltage=en.number('supply_voltage', thrusters[0].nominal_voltage, lo=0.0,
-                                 lo_open=True),
-        atmospheric_pressure=en.number('atmospheric_pressure', 101325.0, lo=0.0),
-        magnetic_field=en.vector('magnetic_field', default=[0.0, 2.0e-5, -4.0e-5]),
-    )
+    if kept('environment') and ('supply_voltage' in en.data
+                                or thrusters[0] is old.thrusters[0]):
+        environment = old.environment
+    else:
+        environment = Environment(
+            current=en.vector('current', default=[0.0, 0.0, 0.0]),
+            supply_voltage=en.number('supply_voltage', thrusters[0].nominal_voltage, lo=0.0,
+                                     lo_open=True),
+            atmospheric_pressure=en.number('atmospheric_pressure', 101325.0, lo=0.0),
+            magnetic_field=en.vector('magnetic_field', default=[0.0, 2.0e-5, -4.0e-5]),
+        )
     sensors = top.raw('sensors', {})
     if not isinstance(sensors, dict):
         raise top.fail('sensors', 'must be a mapping')
