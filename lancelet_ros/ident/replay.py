@@ -44,7 +44,9 @@ DEFAULT_SMOOTH = 0.1         # s, half-width of the local fit of a segment's ini
 # s, longest RK4 step. The fastest states of the vehicles here are thruster lags of 0.1 s or
 # more (RK4's lag factor at h / tau = 0.5 is within 4e-4 of exp(-0.5)); a 20 Hz Haizhe log
 # replayed at its own step departs from the same replay at a sixth of it by under 1e-3 of the
-# trial's residual on every channel (test_ident_replay_step.py). A finer step only costs.
+# trial's residual on every channel (test_ident_replay_step.py), a Lancelet log thinned to
+# 10 Hz (two 0.05 s steps) from one at a twelfth of it by 1.1e-3 at most (sway acceleration
+# in a zigzag; 2e-4 in a surge, dive or turn in place). A finer step only costs.
 DEFAULT_MAX_DT = 0.05
 
 _INTERVALS = [0]           # log intervals replayed by every Replay of this process
