@@ -122,7 +122,8 @@ def test_a_held_out_block_replays_as_that_window_of_the_whole_trial():
     sys.path.insert(0, str(__import__('pathlib').Path(__file__).parent))
     from _ident_fixtures import lancelet_doc, synthetic_log, zigzag_commands
 
-    from lancelet_ros.gap.diagnose import FREE_STATES, _blocks
+    from lancelet_ros.gap.diagnose import _blocks
+    from lancelet_ros.gap.screen import FREE_STATES
     from lancelet_ros.ident.parameters import vehicle_with
     from lancelet_ros.ident.replay import Replay, prepare_trial
     doc = lancelet_doc()
@@ -146,8 +147,7 @@ def test_a_replay_that_diverges_from_its_states_is_none_beside_the_others():
     # the diagnosis replays a model from another model's fitted states; where that diverges
     # (blind/case_069 of the Haizhe trials: the nominal model from a candidate's states) the
     # pair is no alternative, not the end of the trial's diagnosis
-    from lancelet_ros.gap.diagnose import FREE_STATES
-    from lancelet_ros.gap.screen import LeastSquares
+    from lancelet_ros.gap.screen import FREE_STATES, LeastSquares
     from lancelet_ros.ident.replay import Replay, prepare_trial
     from lancelet_ros.model.params import vehicle_from_dict
     doc = read_yaml(VEHICLE, 'vehicle file')

@@ -53,7 +53,6 @@ from lancelet_ros.ident.replay import Replay, Trial, intervals_replayed, prepare
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError
 
-FREE_STATES = screen.FREE_STATES     # a segment's fitted initial states (see there)
 # the smallest scale a channel's residual is divided by: what a user would call a visible
 # difference (1 degree, 2 cm, 0.5 deg/s, ...), so a channel that hardly moves in the trial is
 # not ranked by the model's small wiggles in it
@@ -260,10 +259,10 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
     segments longer than `held_start` s the unstable hull's state fit from the measured
     guess can land in a local optimum: the states are first fitted over `held_start` s
     segments from the same starts, and those are the longer segments' starting guess."""
-    rep = Replay(held, opt.held_segment, FREE_STATES, fit_channels=channels)
+    rep = Replay(held, opt.held_segment, screen.FREE_STATES, fit_channels=channels)
     guess = None
     if opt.held_segment > opt.held_start:
-        short = screen.LeastSquares(Replay(held, opt.held_start, FREE_STATES,
+        short = screen.LeastSquares(Replay(held, opt.held_start, screen.FREE_STATES,
                                            fit_channels=channels), doc, source, [], channels,
                                     scale)
         s = short.start()

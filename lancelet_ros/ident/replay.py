@@ -412,12 +412,11 @@ class Replay:
             if known is not None and known[nxt]:
                 continue
             n = (seg.k1 - seg.k0) * self.substeps
+            self._count(seg.k1 - seg.k0)
             try:
                 tr = vehicle.simulate(x_all[g], self.U_sim[g, :n], self.dt / self.substeps)
             except ValueError:
                 continue                # diverged: keep the guess
-            finally:
-                self._count(seg.k1 - seg.k0)
             end = tr.x[-1, 7:10]
             for j, k in zip(carry, ('u', 'v', 'w')):
                 S[nxt, j] = end[('u', 'v', 'w').index(k)]
