@@ -21,6 +21,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
+from lancelet_ros.nodes.executor import LeanExecutor
+
 
 def param_error(node: Node, name: str, value: Any, why: str) -> ValueError:
     """ValueError "parameter 'name' of node 'node': value why", for a value refused at start-up
@@ -80,13 +82,18 @@ class _SignalsWithoutRaising:
         self._previous.clear()
 
 
+_TAKE_FRAMES = ('_take_subscription', '_take_subscription_now')
+
+
 def taken_subscription(e: BaseException) -> tuple[str, str] | None:
-    """(topic, message type) of the subscription whose take raised `e`, where rclpy's executor
-    was taking a message (its `_take_subscription` frame in the traceback), else None."""
+    """(topic, message type) of the subscription whose take raised `e`, where an executor was
+    taking a message (rclpy's `_take_subscription` frame in the traceback, or LeanExecutor's
+    `_take_subscription_now`), else None."""
     tb: TracebackType | None = e.__traceback__
     while tb is not None:
         frame = tb.tb_frame
-        sub = frame.f_locals.get('sub') if frame.f_code.co_name == '_take_subscription' else None
+        sub = frame.f_locals.get('sub') if frame.f_code.co_name in _TAKE_FRAMES \
+            else None
         if sub is not None and hasattr(sub, 'topic_name'):
             t = sub.msg_type
             return sub.topic_name, f'{t.__module__.split(".")[0]}/msg/{t.__name__}'
@@ -128,7 +135,12 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
             print(f'{factory.__name__}: {e}', file=sys.stderr, flush=True)
             return 2
         warn_without_clock(node)
-        rclpy.spin(node)
+        executor = LeanExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            executor.shutdown(timeout_sec=0.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
