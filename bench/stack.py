@@ -268,13 +268,16 @@ def _nothing(*_args) -> None:
 class Floor:
     """The stack's mirror in `graph`: its entities with empty callbacks, the driver step
     publishing the captured messages of each tick again (deserialized once, serialized at
-    every publish as the nodes' are)."""
+    every publish as the nodes' are: nodes.cdr's packer, rclpy's serializer where it does not
+    apply)."""
 
     def __init__(self, graph, mix: dict):
         from rclpy.clock import Clock
         from rclpy.clock_type import ClockType
         from rclpy.node import Node
         from rclpy.serialization import deserialize_message
+
+        from lancelet_ros.nodes.cdr import fast_publish
 
         self.nodes = []
         pubs: dict[str, list] = collections.defaultdict(list)
@@ -283,7 +286,9 @@ class Floor:
             for topic, msg_type, qos in spec['publishers']:
                 if topic == '/clock' and i == 0:
                     continue          # the graph's ClockPublisher makes the driver's
-                pubs[topic].append(node.create_publisher(msg_type, topic, qos))
+                pub = node.create_publisher(msg_type, topic, qos)
+                fast_publish(pub)             # as graph.add does the stack nodes'
+                pubs[topic].append(pub)
             for topic, msg_type, qos, raw in spec['subscriptions']:
                 node.create_subscription(msg_type, topic, _nothing, qos, raw=raw)
             for period_ns, steady, canceled in spec['timers']:

@@ -69,6 +69,7 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 
 from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.cdr import fast_publishers
 from lancelet_ros.nodes.diagnostics import OK, WARN
 from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
 from lancelet_ros.nodes.timing import TimerLateness, node_report, summarise
@@ -461,6 +462,7 @@ class Graph:
                 raise ValueError(f'node {node.get_name()!r} belongs to another Context')
         else:
             node = node_or_factory(*args, **self.node_kwargs(**kwargs))
+        fast_publishers(node)
         self.executor.add_node(node)
         self.nodes.append(node)
         self._lockstep.stale = True

@@ -21,6 +21,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
+from lancelet_ros.nodes.cdr import fast_publishers
 from lancelet_ros.nodes.executor import LeanExecutor
 
 
@@ -135,6 +136,7 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
             print(f'{factory.__name__}: {e}', file=sys.stderr, flush=True)
             return 2
         warn_without_clock(node)
+        fast_publishers(node)
         executor = LeanExecutor()
         executor.add_node(node)
         try:

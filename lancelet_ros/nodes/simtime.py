@@ -20,6 +20,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from lancelet_ros.nodes import qos
+from lancelet_ros.nodes.cdr import fast_publish
 from lancelet_ros.nodes.conversions import stamp_from_ns
 
 CLOCK_TOPIC = '/clock'
@@ -57,6 +58,7 @@ class ClockPublisher:
         self._node = node
         self._t_ns = int(start_ns)
         self._pub = node.create_publisher(Clock, topic, qos.CLOCK_PUBLISHER)
+        fast_publish(self._pub)
         # one message, refilled for each tick (publish serializes it at once)
         self._msg = Clock(clock=stamp_from_ns(self._t_ns))
         if not uses_sim_time(node):
