@@ -1,7 +1,8 @@
 """The replay's integration step (ident/replay.py DEFAULT_MAX_DT): a log is integrated at its own
 step when that is fine enough, and then its replay is what a much finer step gives, far inside
-the gap between model and data that identification and the diagnosis work on. And the work
-counter that says how many replays of a trial a call's simulation amounts to."""
+the gap between model and data that identification and the diagnosis work on. The work counter
+that says how many replays of a trial a call's simulation amounts to. And the supply voltage
+a log carries, which the thrust follows."""
 from __future__ import annotations
 
 import os
@@ -53,3 +54,34 @@ def test_the_work_counter_counts_every_parameter_sets_intervals():
     rep.states(params, S)                                          # and one replay
     first = rep.segs[1].k1 - rep.segs[1].k0
     assert intervals_replayed() - n1 == 2 * first + whole
+
+
+def test_a_logged_supply_voltage_drives_the_thrust_as_the_vehicle_files_would():
+    # thrust scales with the square of the supply voltage (thrusters.static_thrust): a log
+    # taken at 0.9 of the file's voltage replays as the vehicle file set to that voltage
+    # does, and a log without the column as the file says
+    import copy
+
+    from lancelet_ros.model.params import vehicle_from_dict
+    from lancelet_ros.paths import read_yaml, vehicle_path
+    doc = read_yaml(vehicle_path('haizhe'), 'vehicle file')
+    params = vehicle_from_dict(doc, 'haizhe')
+    low = copy.deepcopy(doc)
+    low['environment']['supply_voltage'] = 0.9 * params.environment.supply_voltage
+    params_low = vehicle_from_dict(low, 'haizhe at 0.9 V')
+    log = read_trial(os.path.join(DATA, 'Normal_5.csv'), config_path('trials', 'haizhe.yaml'))
+    trial = prepare_trial(log, [t.name for t in params.thrusters])
+    assert trial.supply is not None and np.all(trial.supply > 11.0)     # the logged volts
+    trial.supply = np.full(len(trial.t), params_low.environment.supply_voltage)
+    logged = Replay([trial], free_states=('u', 'v', 'w'))
+    trial_unlogged = copy.copy(trial)
+    trial_unlogged.supply = None
+    unlogged = Replay([trial_unlogged], free_states=('u', 'v', 'w'))
+    S = logged.free_guess()
+    y_logged = logged.predict([params], [S])[0]
+    np.testing.assert_allclose(y_logged, unlogged.predict([params_low], [S])[0],
+                               rtol=1e-9, atol=1e-12)
+    # and the voltage matters: at the file's voltage the vehicle dives otherwise
+    y_file = unlogged.predict([params], [S])[0]
+    depth = logged.slices['depth']
+    assert np.max(np.abs(y_logged[depth] - y_file[depth])) > 0.01

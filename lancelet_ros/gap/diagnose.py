@@ -201,7 +201,8 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
     def part(k0: int, k1: int, name: str) -> Trial:
         return Trial(name=f'{tr.name} ({name} {tr.t[k0]:.1f}-{tr.t[k1 - 1]:.1f} s)',
                      t=tr.t[k0:k1], dt=tr.dt, U=tr.U[k0:k1],
-                     y={c: v[k0:k1] for c, v in tr.y.items()}, whole=tr, k_offset=k0)
+                     y={c: v[k0:k1] for c, v in tr.y.items()}, whole=tr, k_offset=k0,
+                     supply=None if tr.supply is None else tr.supply[k0:k1])
     train, held, intervals = [], [], []
     for i, (k0, k1) in enumerate(pieces):
         if i % every == 1:

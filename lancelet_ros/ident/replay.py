@@ -36,6 +36,7 @@ from lancelet_ros.ident.observe import (
     initial_state_nb,
 )
 from lancelet_ros.model.batch import Batch
+from lancelet_ros.model.fast import TH_VS
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, TrialLog
 
@@ -79,6 +80,8 @@ class Trial:
     # can settle in a far worse optimum)
     whole: Trial | None = None
     k_offset: int = 0
+    # (N,) V: the supply voltage the log has (thrust scales with its square), or None
+    supply: np.ndarray | None = None
 
     @property
     def channels(self) -> list[str]:
@@ -108,6 +111,7 @@ def prepare_trial(log: TrialLog, actuators: list[str]) -> Trial:
     if not np.all(np.isfinite(U)):
         raise ReplayError(f'{name}: non-finite commands')
     y = {c: np.asarray(log[c], dtype=float) for c in channels}
+    supply = np.asarray(log['voltage'], dtype=float) if 'voltage' in log else None
     notes = []
     steps = np.diff(t)
     dt = float(np.median(steps))
@@ -119,11 +123,14 @@ def prepare_trial(log: TrialLog, actuators: list[str]) -> Trial:
         idx = np.clip(np.searchsorted(t, tg + 1e-9 * dt, side='right') - 1, 0, len(t) - 1)
         U = U[idx]
         y = {c: _interp(tg, t, v, c in WRAPPED) for c, v in y.items()}
+        supply = None if supply is None else _interp(tg, t, supply, False)
         notes.append(f'{name}: time steps vary ({steps.min():.4g} to {steps.max():.4g} s); '
                      f'resampled onto a {dt:.4g} s grid')
         t = tg
+    if supply is not None and not np.any(np.isfinite(supply) & (supply > 0.0)):
+        supply = None
     return Trial(name=name, t=t - t[0], dt=dt, U=U, y=y,
-                 warnings=list(getattr(log, 'warnings', [])) + notes)
+                 warnings=list(getattr(log, 'warnings', [])) + notes, supply=supply)
 
 
 def fit_channel_choice(present: list[str], requested=None) -> list[str]:
@@ -294,6 +301,16 @@ class Replay:
             self.U[g, :len(Ui)] = Ui
             self.U[g, len(Ui):] = Ui[-1]
         self.U_sim = np.repeat(self.U, self.substeps, axis=1) if self.substeps > 1 else self.U
+        # each segment's supply voltage as logged (its median: a reading's spike stays out,
+        # a constant log is its value exactly; NaN: the vehicle file's)
+        self.supply = np.full(self.n_seg, np.nan)
+        for g, s in enumerate(self.segs):
+            v = trials[s.trial].supply
+            if v is not None:
+                v = v[s.k0:s.k1 + 1]
+                v = v[np.isfinite(v) & (v > 0.0)]
+                if len(v):
+                    self.supply[g] = float(np.median(v))
         # measured initial values (measurement terms) and the guesses of the free ones
         h = max(2, round(smooth_window / self.dt))
         self.initial = np.zeros((self.n_seg, len(STATE_KEYS)))
@@ -442,7 +459,8 @@ class Replay:
         X0 = np.concatenate([self.x0(p, f) for p, f in zip(params, free)])
         U = np.broadcast_to(self.U_sim[None], (n,) + self.U_sim.shape).reshape(
             (n * self.n_seg,) + self.U_sim.shape[1:])
-        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
+        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps,
+                          self._thrust_scale(params, np.arange(self.n_seg)))
         self._count(n * sum(s.k1 - s.k0 for s in self.segs))
         if self.substeps > 1:
             X = X[:, ::self.substeps]
@@ -456,7 +474,8 @@ class Replay:
         X0 = np.concatenate([self.x0(p, f)[segs] for p, f in zip(params, free)])
         U_seg = self.U_sim[segs]
         U = np.broadcast_to(U_seg[None], (n,) + U_seg.shape).reshape((n * m,) + U_seg.shape[1:])
-        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps)
+        X = simulate_rows(uniq, which, X0, U, self.dt / self.substeps,
+                          self._thrust_scale(params, segs))
         self._count(n * sum(self.segs[g].k1 - self.segs[g].k0 for g in segs))
         if self.substeps > 1:
             X = X[:, ::self.substeps]
@@ -467,9 +486,23 @@ class Replay:
         """(n_seg, steps + 1, n_state) replayed states of one parameter set, at the log's
         samples."""
         X = simulate_rows([params], np.zeros(self.n_seg, dtype=int), self.x0(params, free),
-                          self.U_sim, self.dt / self.substeps)
+                          self.U_sim, self.dt / self.substeps,
+                          self._thrust_scale([params], np.arange(self.n_seg)))
         self._count(sum(s.k1 - s.k0 for s in self.segs))
         return X[:, ::self.substeps] if self.substeps > 1 else X
+
+    def _thrust_scale(self, params: Sequence[VehicleParams], segs: np.ndarray
+                      ) -> np.ndarray | None:
+        """(len(params) * len(segs),) the factor on every thruster's thrust of each row:
+        (logged supply / the parameter set's supply_voltage)^2, 1 where nothing is logged;
+        None when it is 1 everywhere."""
+        v = self.supply[segs]
+        if not np.any(np.isfinite(v)):
+            return None
+        nominal = np.array([p.environment.supply_voltage for p in params])
+        scale = (v[None, :] / nominal[:, None]) ** 2
+        scale[:, ~np.isfinite(v)] = 1.0
+        return None if np.all(scale == 1.0) else scale.ravel()
 
     def _count(self, intervals: int) -> None:
         self.samples_simulated += intervals
@@ -605,11 +638,14 @@ def _single(p: VehicleParams) -> Batch:
 
 
 def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray,
-                  U: np.ndarray, dt: float) -> np.ndarray:
+                  U: np.ndarray, dt: float, thrust_scale: np.ndarray | None = None
+                  ) -> np.ndarray:
     """Batch.simulate of rows whose vehicle is params[which[row]], in one call: each
     distinct parameter set's vehicle is built once (and kept for the next call), and their
     per-vehicle arrays are stacked row by row. Vehicles whose hydrodynamic geometry differs
-    (which a batch cannot share, e.g. a changed C_dc) run one call per parameter set."""
+    (which a batch cannot share, e.g. a changed C_dc) run one call per parameter set.
+    thrust_scale (rows,): a factor on every thruster's thrust of each row (the supply
+    voltage's, (V / V_file)^2)."""
     singles = [_single(p) for p in params]
     X = np.empty((len(which), U.shape[1] + 1, X0.shape[1]))
     try:
@@ -619,8 +655,10 @@ def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray
     for batch, members in groups:
         rows = np.flatnonzero(np.isin(which, members))
         local = np.searchsorted(members, which[rows])
-        X[rows] = _rows_batch(batch, local).simulate(X0[rows], np.ascontiguousarray(U[rows]),
-                                                      dt)
+        b = _rows_batch(batch, local)
+        if thrust_scale is not None:            # b.thr is the rows' own copy
+            b.thr[:, :, TH_VS] *= thrust_scale[rows][:, None]
+        X[rows] = b.simulate(X0[rows], np.ascontiguousarray(U[rows]), dt)
     return X
 
 
