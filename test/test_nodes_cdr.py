@@ -107,7 +107,7 @@ def test_a_message_that_does_not_fit_the_template_is_refused():
 
 @pytest.fixture
 def loop():
-    """(node, spin(until)) on a context of their own."""
+    """(packed_pair(type, topic), spin(until)) on a context of their own."""
     ctx = Context()
     rclpy.init(context=ctx)
     node = Node('cdr_test', context=ctx)
@@ -120,19 +120,24 @@ def loop():
             ex.spin_once(timeout_sec=0.01)
         return until()
 
-    yield node, spin
+    def packed_pair(msg_type, topic):
+        """(received list, a fast_publish publisher) on `topic`, matched."""
+        got = []
+        node.create_subscription(msg_type, topic, got.append, RELIABLE)
+        pub = node.create_publisher(msg_type, topic, RELIABLE)
+        fast_publish(pub)
+        assert spin(lambda: pub.get_subscription_count() > 0)
+        return got, pub
+
+    yield packed_pair, spin
     ex.shutdown(timeout_sec=0.0)
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
 
 
 def test_a_changed_frame_id_and_length_go_out_as_published(loop):
-    node, spin = loop
-    got = []
-    node.create_subscription(JointState, 'cdr_test/jets', got.append, RELIABLE)
-    pub = node.create_publisher(JointState, 'cdr_test/jets', RELIABLE)
-    fast_publish(pub)
-    assert spin(lambda: pub.get_subscription_count() > 0)
+    packed_pair, spin = loop
+    got, pub = packed_pair(JointState, 'cdr_test/jets')
     sent = []
     for names, frame in ((['a', 'b'], 'f1'), (['a', 'b'], 'f1'), (['a', 'b', 'c'], 'f1'),
                          (['a', 'b', 'c'], 'f2'), (['a', 'b', 'c'], 'f2')):
@@ -145,12 +150,8 @@ def test_a_changed_frame_id_and_length_go_out_as_published(loop):
 
 
 def test_a_layout_that_keeps_changing_goes_back_to_rclpy_and_loses_nothing(loop):
-    node, spin = loop
-    got = []
-    node.create_subscription(DiagnosticArray, 'cdr_test/diag', got.append, RELIABLE)
-    pub = node.create_publisher(DiagnosticArray, 'cdr_test/diag', RELIABLE)
-    fast_publish(pub)
-    assert spin(lambda: pub.get_subscription_count() > 0)
+    packed_pair, spin = loop
+    got, pub = packed_pair(DiagnosticArray, 'cdr_test/diag')
     sent = []
     for i in range(REBUILDS + 4):
         status = DiagnosticStatus(name='x' * (i + 1), message=f'{i} ticks',
