@@ -10,6 +10,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     AccelStamped,
+    Point,
     TransformStamped,
     TwistStamped,
     TwistWithCovarianceStamped,
@@ -162,3 +163,19 @@ def test_a_layout_that_keeps_changing_goes_back_to_rclpy_and_loses_nothing(loop)
     assert spin(lambda: len(got) == len(sent))
     assert got == sent
     assert pub.publish.rebuilds == REBUILDS
+
+
+def test_a_message_with_more_or_fewer_elements_than_the_template_is_refused():
+    # sequences of strings and of messages, empty ones too: packing the template's count
+    # would drop the rest without a word
+    jets = JointState(name=['jet1', 'jet2'], velocity=[0.0, 0.0])
+    packer = Packer(jets)
+    assert packer(JointState(name=['jet1', 'jet2', 'jet3'], velocity=[0.0, 0.0])) is None
+    assert packer(JointState(name=['jet1'], velocity=[0.0, 0.0])) is None
+    tf = TFMessage(transforms=[TransformStamped()])
+    packer = Packer(tf)
+    assert packer(TFMessage(transforms=[TransformStamped(), TransformStamped()])) is None
+    marker = Marker()
+    packer = Packer(marker)
+    marker.points = [Point(x=1.0)]
+    assert packer(marker) is None

@@ -86,7 +86,8 @@ class Packer:
         for offset, dtype, count in layout.fields.values():
             if dtype == 'S':
                 kept[offset:offset + count] = data[offset:offset + count]
-        fmt, args, checks, consts = ['<'], [], [], {}
+        fmt, args, consts = ['<'], [], {}
+        checks = _shape_checks(template, 'm', consts)
         pos = 0
 
         def const(chunk: bytes) -> None:
@@ -102,9 +103,6 @@ class Packer:
                 raise Unsupported(f'{name}: field {path!r} is not a Python attribute path')
             value = _value(template, path)
             if dtype == 'S':                         # a string: part of the template
-                want = f'_s{len(consts)}'
-                consts[want] = value
-                checks.append(f'm.{path} != {want}')
                 continue
             if offset < pos:
                 raise Unsupported(f'{name}: fields overlap at {path}')
@@ -119,7 +117,6 @@ class Packer:
             else:
                 if not hasattr(value, 'tobytes') or _itemsize(value) != size:
                     raise Unsupported(f'{name}: {path} is not an array of {dtype}')
-                checks.append(f'len(m.{path}) != {count}')
                 fmt.append(f'{count * size}s')
                 args.append(f'm.{path}.tobytes()')
                 pos = offset + count * size
@@ -136,6 +133,33 @@ class Packer:
 
     def __call__(self, msg: Any) -> bytes | None:
         return self._pack(msg)
+
+
+def _shape_checks(msg: Any, path: str, consts: dict) -> list[str]:
+    """Conditions under which a message is not laid out as `msg` (a string or the length of a
+    sequence, empty ones included, that differs), as expressions on `path`; the strings'
+    values go into `consts`."""
+    out = []
+    for name, ftype in msg.get_fields_and_field_types().items():
+        value, here = getattr(msg, name), f'{path}.{name}'
+        if ftype.startswith(('string', 'wstring')):
+            key = f'_s{len(consts)}'
+            consts[key] = value
+            out.append(f'{here} != {key}')
+            continue
+        if ftype.startswith('sequence<'):
+            out.append(f'len({here}) != {len(value)}')
+        if isinstance(value, (list, tuple)):         # of strings or of messages
+            for i, item in enumerate(value):
+                if isinstance(item, str):
+                    key = f'_s{len(consts)}'
+                    consts[key] = item
+                    out.append(f'{here}[{i}] != {key}')
+                elif hasattr(item, 'get_fields_and_field_types'):
+                    out.extend(_shape_checks(item, f'{here}[{i}]', consts))
+        elif hasattr(value, 'get_fields_and_field_types'):
+            out.extend(_shape_checks(value, here, consts))
+    return out
 
 
 def _value(msg: Any, path: str) -> Any:

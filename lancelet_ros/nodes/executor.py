@@ -2,10 +2,11 @@
 
 rclpy's executor rebuilds its wait set in Python before every wait: it gathers every entity of
 every node, enters each handle's context, sizes and fills a new rcl wait set, then after the
-wait asks each QoS event handler whether it is ready and wraps each callback in a Task. With a
-node's parameter services and event handlers that is most of a millisecond on a slow machine,
-paid again after every message, so a message that arrives while the executor rebuilds waits for
-it: one such delay per node on the sensor-to-CAN path of the stack as processes.
+wait asks each QoS event handler whether it is ready and wraps each callback in a Task, whose
+end triggers the executor's guard condition, so the next wait returns at once for one more
+rebuild. With a node's parameter services and event handlers that is a good part of a node
+process's CPU: the stack as processes (`lancelet bench stack`, per_node_processes) used 0.84 to
+0.92 CPUs with this executor against 1.09 to 1.21 with rclpy's (back to back, same machine).
 
 `LeanExecutor` keeps the entity lists (and the rcl wait set sized for them) until a node
 creates or destroys an entity (rclpy then calls `wake`), refills the wait set from them and
