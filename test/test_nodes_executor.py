@@ -135,13 +135,16 @@ def test_an_async_callback_runs_to_its_end(pair):
     node, peer, spin, _ = pair
     done = []
 
+    # the client matched first: a request sent before discovery is lost, whatever spins
+    client = node.create_client(GetParameters, '/peer/get_parameters')
+
     async def slow(msg):
         done.append(('start', msg.data))
-        client = node.create_client(GetParameters, '/peer/get_parameters')
         response = await client.call_async(GetParameters.Request(names=['use_sim_time']))
         done.append(('end', response.values[0].bool_value))
     node.create_subscription(Int32, 'lean_test/async', slow, RELIABLE)
     pub = peer.create_publisher(Int32, 'lean_test/async', RELIABLE)
+    assert spin(client.service_is_ready)
     _connected(pub, spin)
     pub.publish(Int32(data=7))
     assert spin(lambda: len(done) == 2)
