@@ -105,10 +105,14 @@ def _haizhe(ref: list[str], blind: list[str], jobs: int) -> dict:
     doc, info = calibrate(vpath, ref, cmap, jobs)
     calibration = time.perf_counter() - t0
     opt = options_from(info, column_map=cmap, calibration=doc)
+    first = read_trial(blind[0], cmap)
+    # the replay before and after the batch, the faster: right after it the pool's workers
+    # may still be ending, and a 0.4 ms replay measured then came out 0.66 ms
+    rep0 = replay_seconds(doc, first)
     t1 = time.perf_counter()
     entries = batch.run([[p] for p in blind], vpath, opt, jobs=jobs)
     per_trial = (time.perf_counter() - t1) / len(blind)
-    rep = replay_seconds(doc, read_trial(blind[0], cmap))
+    rep = min(rep0, replay_seconds(doc, first))
     counts: dict[str, int] = {}
     work = [e['timing']['replays'] for e in entries if 'timing' in e]
     for e in entries:
