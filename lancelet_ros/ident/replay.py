@@ -127,8 +127,6 @@ def prepare_trial(log: TrialLog, actuators: list[str]) -> Trial:
         notes.append(f'{name}: time steps vary ({steps.min():.4g} to {steps.max():.4g} s); '
                      f'resampled onto a {dt:.4g} s grid')
         t = tg
-    if supply is not None and not np.any(np.isfinite(supply) & (supply > 0.0)):
-        supply = None
     return Trial(name=name, t=t - t[0], dt=dt, U=U, y=y,
                  warnings=list(getattr(log, 'warnings', [])) + notes, supply=supply)
 

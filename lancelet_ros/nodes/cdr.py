@@ -75,7 +75,6 @@ class Packer:
         # as found in memory): the packed bytes keep its length, with zeros
         if layout.size > len(data):
             raise Unsupported(f'{name}: the layout needs {layout.size} of {len(data)} bytes')
-        self.msg_type = type(template)
         # what the bytes between the numbers hold: the encapsulation header, the length
         # prefixes and the strings; the rest is alignment, which rclpy's serializer leaves
         # as it finds it in memory (here: zeros)
@@ -121,13 +120,11 @@ class Packer:
                 args.append(f'm.{path}.tobytes()')
                 pos = offset + count * size
         const(bytes(kept[pos:]))
-        self.struct = struct.Struct(''.join(fmt))
-        self.size = len(data)
         source = (f'def pack(m):\n'
                   f'    if {" or ".join(checks) or "False"}:\n'
                   f'        return None\n'
                   f'    return _pack({", ".join(args)})\n')
-        scope = dict(consts, _pack=self.struct.pack)
+        scope = dict(consts, _pack=struct.Struct(''.join(fmt)).pack)
         exec(compile(source, f'<cdr packer of {name}>', 'exec'), scope)   # noqa: S102
         self._pack: Callable[[Any], bytes | None] = scope['pack']
 

@@ -43,7 +43,6 @@ class _Entities:
     clients: list = field(default_factory=list)
     guards: list = field(default_factory=list)
     waitables: list = field(default_factory=list)
-    own_guard: Any = None
     wait_set: Any = None
 
 
@@ -84,14 +83,9 @@ class LeanExecutor(SingleThreadedExecutor):
             e.clients.extend(filter(_allowed, node.clients))
             e.guards.extend(filter(_allowed, node.guards))
             e.waitables.extend(filter(_allowed, node.waitables))
-        # the executor's own guard is triggered by `wake` (the lists are rebuilt then), by
-        # `create_task` (pending tasks send the turn to rclpy's path) and after every callback
-        # rclpy's path runs (nothing to do): it only ends the wait here. The SIGINT guard
-        # comes with a context shut down.
-        e.guards.append(self._sigint_gc)
-        e.own_guard = self._guard
+        e.guards.append(self._sigint_gc)    # triggered with the context's shutdown
         events = 0
-        subs, guards, timers = len(e.subscriptions), len(e.guards) + 1, len(e.timers)
+        subs, guards, timers = len(e.subscriptions), len(e.guards) + 1, len(e.timers)  # + own
         clients, services = len(e.clients), len(e.services)
         for w in e.waitables:
             n = w.get_num_entities()
@@ -131,7 +125,10 @@ class LeanExecutor(SingleThreadedExecutor):
             ws.add_timer(tmr.handle)
         for gc in e.guards:
             ws.add_guard_condition(gc.handle)
-        ws.add_guard_condition(e.own_guard.handle)
+        # the executor's own guard, triggered by `wake` (the lists are rebuilt then), by
+        # `create_task` (pending tasks send the turn to rclpy's path) and after every callback
+        # rclpy's path runs (nothing to do): it only ends the wait here
+        ws.add_guard_condition(self._guard.handle)
         for w in e.waitables:
             w.add_to_wait_set(ws)
         ws.wait(timeout_sec_to_nsec(timeout_sec))
