@@ -101,8 +101,15 @@ def test_a_vehicle_loaded_like_another_is_the_one_loaded_afresh(vehicle, path, f
     changed = setter(values)
     like = vehicle_from_dict(changed, like=(setter.base, base))
     fresh = vehicle_from_dict(changed)
+    # the base's vehicle built first: the like one's water model and thruster set are then
+    # the base's where their sections are (model.vehicle._shared)
+    from lancelet_ros.model.vehicle import Vehicle
+    v_base, v_like = Vehicle(base), Vehicle(like)
     for a, b in zip(_packed(like), _packed(fresh)):
         np.testing.assert_array_equal(a, b)
+    water = path.startswith(('hydrodynamics.', 'lumped.'))
+    assert (v_like.hydro is v_base.hydro) == (not water)
+    assert (v_like.thrusters is v_base.thrusters) == (not path.startswith('thrusters.'))
     assert like.sensors == fresh.sensors and like.coefficients == fresh.coefficients
     # not read again: the mass where the path is elsewhere, every thruster unit but one
     # whose value changed (all of them for a default they take)

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lancelet_ros.model import fast
 from lancelet_ros.model.params import Thruster, VehicleParams
 
 
@@ -97,12 +98,43 @@ class ThrusterSet:
         self.rA = np.array([inflow_coefficient(t, self.rho) for t in self.thrusters])
         # duty_for_thrust's constants per thruster: rho A, the voltage-scaled gain, the dead
         # band, and per direction the curve's duties, thrusts and scaled reach, as floats
+        self._packed: tuple | None = None
         self._inverse = []
         for t, rA in zip(self.thrusters, self.rA.tolist()):
             scale = t.gain * (self.supply_voltage / t.nominal_voltage) ** 2
             self._inverse.append((rA, scale, float(t.deadband), *(
                 (c[:, 0].tolist(), c[:, 1].tolist(), float(c[-1, 1] * scale))
                 for c in (t.curve_forward, t.curve_reverse))))
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The thrusters as the numba kernels' arrays (lancelet_ros.model.fast): thr
+        (n, TH_N), curves (n, 2, K, 3) (duty, thrust, slope to the next point) and n_curve
+        (n, 2), built once (every vehicle sharing this set holds them: nothing writes them;
+        numba would compile another kernel for arrays flagged read-only)."""
+        if self._packed is None:
+            ths = self.thrusters
+            thr = np.zeros((len(ths), fast.TH_N))
+            K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
+            curves = np.zeros((len(ths), 2, K, 3))
+            n_curve = np.zeros((len(ths), 2), dtype=np.int64)
+            for i, (t, rA) in enumerate(zip(ths, self.rA)):
+                thr[i, fast.TH_POS:fast.TH_POS + 3] = t.position
+                thr[i, fast.TH_DIR:fast.TH_DIR + 3] = t.direction
+                thr[i, fast.TH_REACT] = t.reaction_torque
+                thr[i, fast.TH_DB] = t.deadband
+                thr[i, fast.TH_TAU] = t.time_constant
+                thr[i, fast.TH_GAIN] = t.gain
+                thr[i, fast.TH_VS] = (self.supply_voltage / t.nominal_voltage) ** 2
+                thr[i, fast.TH_RA] = rA
+                for side, c in enumerate((t.curve_forward, t.curve_reverse)):
+                    n = len(c)
+                    n_curve[i, side] = n
+                    curves[i, side, :n, :2] = c
+                    step = np.diff(c, axis=0)
+                    curves[i, side, :n - 1, 2] = step[:, 1] / step[:, 0]
+                    thr[i, fast.TH_KF + side] = (1.0 - c[0, 0]) / (1.0 - t.deadband)
+            self._packed = (thr, curves, n_curve)
+        return self._packed
 
     def level_rate(self, duty: np.ndarray, s: np.ndarray) -> np.ndarray:
         """s_dot (n,), 1/s; zero for a thruster without lag (its level is the duty itself)."""

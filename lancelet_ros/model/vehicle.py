@@ -29,7 +29,7 @@ from lancelet_ros.model.hydrodynamics import water_model
 from lancelet_ros.model.params import VehicleFileError, VehicleParams
 from lancelet_ros.model.restoring import restoring_force, weight_and_buoyancy
 from lancelet_ros.model.rigid_body import coriolis_matrix, mass_matrix
-from lancelet_ros.model.thrusters import ThrusterSet, inflow_coefficient
+from lancelet_ros.model.thrusters import ThrusterSet
 from lancelet_ros.model.types import SimulationError, Trajectory
 
 
@@ -50,7 +50,12 @@ class Vehicle:
         self.n_u = len(self.actuators)
         ma = params.mass
         self.m, self.r_G, self.I_o = ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float)
-        self.hydro = water_model(params)          # HydroModel, or LumpedModel without a hull
+        # HydroModel, or LumpedModel without a hull; it and the thruster set are shared with
+        # every vehicle made of the same sections (_shared)
+        self.hydro = _shared(('water', params.source, tuple(t.name for t in params.thrusters),
+                              tuple(params.coefficients.items())),
+                             (params.hull, params.lumped, params.hydro, params.fluid,
+                              params.appendages), lambda: water_model(params))
         self.M_RB = mass_matrix(self.m, self.r_G, self.I_o)
         self.M_A = np.asarray(self.hydro.M_A, dtype=float)
         self.M = self.M_RB + self.M_A
@@ -60,7 +65,8 @@ class Vehicle:
                                    '`mass` and the added mass (`lumped`, `coefficients`)')
         self.M_inv = np.linalg.inv(self.M)
         self.W, self.B = weight_and_buoyancy(params)
-        self.thrusters = ThrusterSet(params)
+        self.thrusters = _shared(('thrusters', params.environment.supply_voltage),
+                                 (*params.thrusters, params.fluid), lambda: ThrusterSet(params))
         self.current = np.asarray(params.environment.current, dtype=float)
         # saturation of each fin input: the tightest of its fins (0 in the file: no limit)
         self.fin_max = np.array([min((a.max_deflection for a in params.appendages
@@ -182,6 +188,29 @@ class Vehicle:
         return integrators.simulate(self, x0, u, dt, steps=steps, t_end=t_end, method=method)
 
 
+# Parts built once per distinct set of the sections they are made of. An identification or a
+# diagnosis builds a Vehicle per parameter set (~150 in a Haizhe diagnosis), and those differ
+# in a section or two: ident.parameters.ValueSetter's documents share every section none of
+# their values is in, and vehicle_from_dict(like=) keeps those sections' very objects (frozen
+# dataclasses; thruster units one by one). A section is known by its identity here (a key by
+# value cost as much as the building it saved); `coefficients`, a dict that a document without
+# them makes anew, by its items. Nothing changes a water model or a thruster set once built.
+_SHARED: dict[tuple, tuple] = {}
+
+
+def _shared(tag: tuple, sections: tuple, build: Callable[[], object]):
+    """build(), or what it gave for the same tag and the very same section objects."""
+    key = tag + tuple(id(s) for s in sections)
+    hit = _SHARED.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], sections)):
+        return hit[1]
+    if len(_SHARED) > 64:
+        _SHARED.clear()
+    value = build()
+    _SHARED[key] = (sections, value)            # the sections kept alive: their ids stay theirs
+    return value
+
+
 def pack(vehicle: Vehicle) -> tuple:
     """The model as the flat arrays the numba kernels take (see lancelet_ros.model.fast)."""
     p = vehicle.params
@@ -197,28 +226,7 @@ def pack(vehicle: Vehicle) -> tuple:
     rb[fast.RB_H] = p.lumped.height if p.lumped is not None else 0.0
     rb[fast.RB_COEF:fast.RB_COEF + terms.N_DAMPING] = vehicle.hydro.coef
     rb[fast.RB_HAS_COEF] = float(np.any(vehicle.hydro.coef != 0.0))
-    ths = p.thrusters
-    thr = np.zeros((len(ths), fast.TH_N))
-    K = max(max(len(t.curve_forward), len(t.curve_reverse)) for t in ths)
-    curves = np.zeros((len(ths), 2, K, 3))
-    n_curve = np.zeros((len(ths), 2), dtype=np.int64)
-    V = p.environment.supply_voltage
-    for i, t in enumerate(ths):
-        thr[i, fast.TH_POS:fast.TH_POS + 3] = t.position
-        thr[i, fast.TH_DIR:fast.TH_DIR + 3] = t.direction
-        thr[i, fast.TH_REACT] = t.reaction_torque
-        thr[i, fast.TH_DB] = t.deadband
-        thr[i, fast.TH_TAU] = t.time_constant
-        thr[i, fast.TH_GAIN] = t.gain
-        thr[i, fast.TH_VS] = (V / t.nominal_voltage) ** 2
-        thr[i, fast.TH_RA] = inflow_coefficient(t, p.fluid.density)
-        for side, c in enumerate((t.curve_forward, t.curve_reverse)):
-            n = len(c)
-            n_curve[i, side] = n
-            curves[i, side, :n, :2] = c
-            step = np.diff(c, axis=0)
-            curves[i, side, :n - 1, 2] = step[:, 1] / step[:, 0]
-            thr[i, fast.TH_KF + side] = (1.0 - c[0, 0]) / (1.0 - t.deadband)
+    thr, curves, n_curve = vehicle.thrusters.packed()
     packed = tuple(np.ascontiguousarray(a, dtype=float) for a in vehicle.hydro.packed)
     return (np.ascontiguousarray(vehicle.M_inv), np.ascontiguousarray(vehicle.M_A), rb, thr,
             vehicle.fin_max, curves, n_curve, packed)
