@@ -42,8 +42,8 @@ def synthetic_log(doc: dict, truth: dict, U: np.ndarray, dt: float, noise: float
     v = Vehicle(params)
     if x0 is None:
         x0 = v.initial_state(position=(0.0, 0.0, -depth))
+    # as given; initial_state's thrusters are at rest, as the replay takes a log's start
     x0 = np.array(x0, dtype=float)
-    x0[13:] = np.clip(U[0, :v.n_thrusters], -1.0, 1.0)    # thrusters settled at the start
     tr = v.simulate(x0, U, dt)
     ch = Observer.from_params(params).channels(tr.x, tr.nu_dot, FITTED_CHANNELS)
     rng = np.random.default_rng(seed)
@@ -65,7 +65,6 @@ def sensor_logs(params, U: np.ndarray, dt: float, seeds, x0: np.ndarray, sub: in
     from lancelet_ros.sensors.suite import SensorSuite
     v = Vehicle(params)
     x0 = np.array(x0, dtype=float)
-    x0[13:] = np.clip(U[0, :v.n_thrusters], -1.0, 1.0)
     tr = v.simulate(x0, np.repeat(U, sub, axis=0), dt / sub)
     T = np.round(tr.t / (dt / sub)) * (dt / sub)
     tg = T[::sub]

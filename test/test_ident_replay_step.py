@@ -85,3 +85,21 @@ def test_a_logged_supply_voltage_drives_the_thrust_as_the_vehicle_files_would():
     y_file = unlogged.predict([params], [S])[0]
     depth = logged.slices['depth']
     assert np.max(np.abs(y_logged[depth] - y_file[depth])) > 0.01
+
+
+def test_a_log_starts_with_its_thrusters_at_rest_as_the_plant_does():
+    # a turn in place commands its side jets from the first sample; the plant starts them from
+    # rest, and the replay's lag states (every segment's initial thruster levels) must be the
+    # plant's, not levels already settled at that first command
+    from lancelet_ros.ident.replay import thruster_levels
+    from lancelet_ros.model.vehicle import Vehicle
+    vehicle = Vehicle(load_vehicle('lancelet_4jet'))
+    taus = vehicle.thrusters.time_constant
+    dt, sub = 0.02, 4
+    U = np.zeros((100, vehicle.n_u))
+    U[:60, 1], U[:60, 3] = -1.0, 0.73                       # from t = 0, then off
+    x = vehicle.simulate(vehicle.initial_state(position=(0.0, 0.0, -2.0)),
+                         np.repeat(U[:-1], sub, axis=0), dt / sub).x[::sub]
+    levels = thruster_levels(U, taus, dt, sub)
+    np.testing.assert_allclose(levels, x[:, 13:], atol=1e-12)
+    assert levels[0, 1] == 0.0 and levels[7, 1] < -0.6      # rising over ~3 time constants

@@ -204,15 +204,21 @@ def rk4_lag_factor(dt: float, tau: float, substeps: int = 1) -> float:
 
 @nb.njit(cache=True)
 def _lag_nb(d, a, out):
-    """out[k+1] = a out[k] + (1 - a) d[k], out[0] = d[0] (one column)."""
-    out[0] = d[0]
+    """out[k+1] = a out[k] + (1 - a) d[k], out[0] = 0 (one column)."""
+    out[0] = 0.0
     for k in range(d.shape[0] - 1):
         out[k + 1] = a * out[k] + (1.0 - a) * d[k]
 
 
 def thruster_levels(U: np.ndarray, taus: np.ndarray, dt: float, substeps: int) -> np.ndarray:
-    """(N, n_thr) lag states at the samples: settled at the first command, then the model's
-    lag s' = (clip(d) - s) / tau through its RK4."""
+    """(N, n_thr) lag states at the samples: at rest (0) at the first sample, then the
+    model's lag s' = (clip(d) - s) / tau through its RK4. A log starts before or as its
+    thrusters start: a manoeuvre from rest, a mission from power-on (`lancelet sim`, a
+    vehicle's own log). Taken as settled at the first command instead, a log whose first
+    command is already a turn's or a dive's replays its first tenths of a second with full
+    thrust the jets had not reached yet: on clean turn-in-place trials the diagnosis fitted
+    that as 2-7% more damping or a shorter motor lag. A piece cut from a longer trial takes
+    its levels from the whole trial's commands (_levels_of)."""
     n_thr = len(taus)
     d = np.ascontiguousarray(np.clip(U[:, :n_thr], -1.0, 1.0).T)
     out = np.empty_like(d)
