@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lancelet_ros.gap.effects import Effect
+from lancelet_ros.ident.savgol import savgol_filter
 
 QUIET_FORCE = 0.03          # |f| within this fraction of g
 QUIET_RATE = 0.1            # rad/s
@@ -105,7 +106,6 @@ def tilt_reference(log, params) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         # the surge acceleration the pitot sees is not gravity: its slope over SURGE_WINDOW
         # (over 7 samples the pitot's noise, 0.1 m/s at low speed, made it 1 m/s^2 of
         # noise, 0.1 rad of pitch, far more than what it removed)
-        from scipy.signal import savgol_filter
         dt = float(np.median(np.diff(np.asarray(log['t'], float))))
         n = min(2 * round(SURGE_WINDOW / dt / 2) + 1, len(f) - (1 - len(f) % 2))
         if n >= 5:
@@ -270,7 +270,6 @@ def euler_rates(log, t: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     tan theta, theta' = q c_phi - r s_phi, psi' = (q s_phi + r c_phi) / c_theta)."""
     if len(t) < 10 or not all(c in log for c in ('p', 'q', 'r', 'roll', 'pitch')):
         return {}
-    from scipy.signal import savgol_filter
     dt = float(np.median(np.diff(t)))
     p, q, r = (np.asarray(log[c], float) for c in ('p', 'q', 'r'))
     phi, th = np.asarray(log['roll'], float), np.asarray(log['pitch'], float)

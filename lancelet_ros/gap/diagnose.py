@@ -50,6 +50,7 @@ from lancelet_ros.gap import consistency, screen, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
 from lancelet_ros.ident.observe import WRAPPED, wrap
 from lancelet_ros.ident.replay import Replay, Trial, intervals_replayed, prepare_trial
+from lancelet_ros.ident.savgol import savgol_filter
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 from lancelet_ros.model.vehicle import SimulationError
 
@@ -170,12 +171,11 @@ def _dof_residual(rp: Replay, nominal: VehicleParams, S: np.ndarray) -> np.ndarr
 
 def _smooth_derivative(y: np.ndarray, dt: float, half: int = 3) -> np.ndarray:
     """Derivative by a local linear fit over 2 half + 1 samples (Savitzky-Golay, order 1)."""
-    from scipy.signal import savgol_filter
     n = len(y)
     window = min(2 * half + 1, n - (1 - n % 2))
     if window < 3:
         return np.gradient(y, dt)
-    return savgol_filter(y, window, 1, deriv=1, delta=dt, mode='interp')
+    return savgol_filter(y, window, 1, deriv=1, delta=dt)
 
 
 

@@ -33,6 +33,7 @@ import numpy as np
 from lancelet_ros.errors import InputError
 from lancelet_ros.ident.parameters import get_value, set_values
 from lancelet_ros.ident.replay import Trial, prepare_trial, thruster_levels
+from lancelet_ros.ident.savgol import savgol_filter
 from lancelet_ros.model import quaternion as Q
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
 
@@ -62,7 +63,6 @@ class Regression:
 def vertical_plane_signals(trial: Trial, params: VehicleParams, smooth: float = DEFAULT_SMOOTH
                            ) -> dict[str, np.ndarray]:
     """Smoothed states and accelerations of a trial's vertical-plane motion (see module)."""
-    from scipy.signal import savgol_filter
     need = [c for c in ('depth', 'pitch', 'q') if c not in trial.y]
     if need:
         raise RegressionError(f'{trial.name}: the vertical-plane regression needs the '

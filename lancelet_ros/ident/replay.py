@@ -601,13 +601,15 @@ class Replay:
     def split(self, flat: np.ndarray) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
         """Per trial {channel: (t, values)} of a flat vector (predicted or measured)."""
         out: list[dict] = [{} for _ in self.trials]
+        seg_trial = np.array([s.trial for s in self.segs], dtype=int)
+        seg_k0 = np.array([s.k0 for s in self.segs], dtype=int)
         start = 0
         for c in self.channels:
             gi, ki = self.index[c]
             v = flat[start:start + len(gi)]
             start += len(gi)
-            trial = np.array([self.segs[g].trial for g in gi])
-            k = np.array([self.segs[g].k0 for g in gi]) + ki
+            trial = seg_trial[gi]
+            k = seg_k0[gi] + ki
             for i, tr in enumerate(self.trials):
                 m = trial == i
                 if m.any():
