@@ -8,11 +8,12 @@ its services is a second Context with rclpy's own executor, as another process w
 import pytest
 import rclpy
 from rcl_interfaces.srv import GetParameters
-from rclpy.callback_groups import CallbackGroup
+from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from std_msgs.msg import Int32
 
 from lancelet_ros.nodes.executor import LeanExecutor
@@ -135,8 +136,11 @@ def test_an_async_callback_runs_to_its_end(pair):
     node, peer, spin, _ = pair
     done = []
 
-    # the client matched first: a request sent before discovery is lost, whatever spins
-    client = node.create_client(GetParameters, '/peer/get_parameters')
+    # the client matched first: a request sent before discovery is lost, whatever spins. In
+    # a group of its own: the callback awaiting it holds the node's default (mutually
+    # exclusive) group until it ends, so a client there would never be served (rclpy's rule)
+    client = node.create_client(GetParameters, '/peer/get_parameters',
+                                callback_group=ReentrantCallbackGroup())
 
     async def slow(msg):
         done.append(('start', msg.data))
@@ -147,8 +151,32 @@ def test_an_async_callback_runs_to_its_end(pair):
     assert spin(client.service_is_ready)
     _connected(pub, spin)
     pub.publish(Int32(data=7))
-    assert spin(lambda: len(done) == 2)
+    assert spin(lambda: len(done) == 2), done
     assert done == [('start', 7), ('end', False)]
+
+
+def test_an_async_callback_holds_its_mutually_exclusive_group_until_it_ends(pair):
+    # as with rclpy's executor: the second message's callback starts after the first's end,
+    # however the first one waits (here on a future the test completes)
+    node, peer, spin, _ = pair
+    gate, events = Future(), []
+
+    async def held(msg):
+        events.append(('start', msg.data))
+        if msg.data == 1:
+            await gate
+        events.append(('end', msg.data))
+    node.create_subscription(Int32, 'lean_test/held', held, RELIABLE)
+    pub = peer.create_publisher(Int32, 'lean_test/held', RELIABLE)
+    _connected(pub, spin)
+    pub.publish(Int32(data=1))
+    pub.publish(Int32(data=2))
+    assert spin(lambda: events == [('start', 1)])
+    spin(lambda: False, timeout=0.3)
+    assert events == [('start', 1)]
+    gate.set_result(None)
+    assert spin(lambda: len(events) == 4), events
+    assert events == [('start', 1), ('end', 1), ('start', 2), ('end', 2)]
 
 
 def test_a_callback_group_that_refuses_is_never_run(pair):

@@ -14,7 +14,8 @@ runs the ready subscriptions and timers itself: take the message, call the callb
 rclpy executor does for a synchronous callback. Everything else it leaves to rclpy's own
 path, which it hands the turn to with a zero timeout: services (the parameter services), clients,
 guard conditions (a trigger the lean wait took is triggered again first), QoS events, tasks
-and async callbacks (a coroutine returned by a callback becomes an rclpy task). Callbacks of
+and `async def` callbacks (rclpy runs each as a task that holds its callback group until the
+coroutine ends; a coroutine a plain callback returns becomes an rclpy task too). Callbacks of
 one node run one at a time in the spinning thread, as with SingleThreadedExecutor.
 
     executor = LeanExecutor()
@@ -43,6 +44,10 @@ class _Entities:
     clients: list = field(default_factory=list)
     guards: list = field(default_factory=list)
     waitables: list = field(default_factory=list)
+    # subscriptions and timers with `async def` callbacks: rclpy's path runs them, as a task
+    # that holds its callback group until the coroutine ends (a mutually exclusive group's
+    # other callbacks wait for it, as with SingleThreadedExecutor)
+    awaiting: list = field(default_factory=list)
     wait_set: Any = None
 
 
@@ -77,15 +82,22 @@ class LeanExecutor(SingleThreadedExecutor):
             # what a callback group refuses stays out (the recorder's timer takes its
             # subscriptions itself); nothing runs between here and the wait, so a group's
             # answer now is its answer for the wait
-            e.subscriptions.extend(filter(_allowed, node.subscriptions))
-            e.timers.extend(filter(_allowed, node.timers))
+            for entity in filter(_allowed, [*node.subscriptions, *node.timers]):
+                if inspect.iscoroutinefunction(entity.callback):
+                    e.awaiting.append(entity)
+                elif isinstance(entity, Subscription):
+                    e.subscriptions.append(entity)
+                else:
+                    e.timers.append(entity)
             e.services.extend(filter(_allowed, node.services))
             e.clients.extend(filter(_allowed, node.clients))
             e.guards.extend(filter(_allowed, node.guards))
             e.waitables.extend(filter(_allowed, node.waitables))
         e.guards.append(self._sigint_gc)    # triggered with the context's shutdown
         events = 0
-        subs, guards, timers = len(e.subscriptions), len(e.guards) + 1, len(e.timers)  # + own
+        awaiting_subs = sum(isinstance(a, Subscription) for a in e.awaiting)
+        subs, guards = len(e.subscriptions) + awaiting_subs, len(e.guards) + 1      # + own
+        timers = len(e.timers) + len(e.awaiting) - awaiting_subs
         clients, services = len(e.clients), len(e.services)
         for w in e.waitables:
             n = w.get_num_entities()
@@ -125,6 +137,11 @@ class LeanExecutor(SingleThreadedExecutor):
             ws.add_timer(tmr.handle)
         for gc in e.guards:
             ws.add_guard_condition(gc.handle)
+        for a in e.awaiting:
+            if isinstance(a, Subscription):
+                ws.add_subscription(a.handle)
+            else:
+                ws.add_timer(a.handle)
         # the executor's own guard, triggered by `wake` (the lists are rebuilt then), by
         # `create_task` (pending tasks send the turn to rclpy's path) and after every callback
         # rclpy's path runs (nothing to do): it only ends the wait here
@@ -145,6 +162,10 @@ class LeanExecutor(SingleThreadedExecutor):
                 others = True
         others = others or bool(ws.get_ready_entities('service')) or \
             bool(ws.get_ready_entities('client')) or any(w.is_ready(ws) for w in e.waitables)
+        if e.awaiting and not others:
+            ready = set(ws.get_ready_entities('subscription')) | \
+                set(ws.get_ready_entities('timer'))
+            others = any(a.handle.pointer in ready for a in e.awaiting)
 
         timers_ready = ws.get_ready_entities('timer')
         if timers_ready:
