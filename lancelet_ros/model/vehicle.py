@@ -50,20 +50,16 @@ class Vehicle:
         self.n_u = len(self.actuators)
         ma = params.mass
         self.m, self.r_G, self.I_o = ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float)
-        # HydroModel, or LumpedModel without a hull; it and the thruster set are shared with
-        # every vehicle made of the same sections (_shared)
+        # HydroModel, or LumpedModel without a hull; it, the mass matrices and the thruster set
+        # are shared with every vehicle made of the same sections (_shared)
         self.hydro = _shared(('water', params.source, tuple(t.name for t in params.thrusters),
                               tuple(params.coefficients.items())),
                              (params.hull, params.lumped, params.hydro, params.fluid,
                               params.appendages), lambda: water_model(params))
-        self.M_RB = mass_matrix(self.m, self.r_G, self.I_o)
         self.M_A = np.asarray(self.hydro.M_A, dtype=float)
-        self.M = self.M_RB + self.M_A
-        if np.linalg.eigvalsh(self.M)[0] <= 0.0:
-            raise VehicleFileError(f'{params.source}: M_RB + M_A is not positive definite '
-                                   f'(eigenvalues {np.linalg.eigvalsh(self.M)}): check '
-                                   '`mass` and the added mass (`lumped`, `coefficients`)')
-        self.M_inv = np.linalg.inv(self.M)
+        self.M_RB, self.M, self.M_inv = _shared(('inertia', params.source),
+                                                (params.mass, self.hydro),
+                                                lambda: _inertia(params, self.M_A))
         self.W, self.B = weight_and_buoyancy(params)
         self.thrusters = _shared(('thrusters', params.environment.supply_voltage),
                                  (*params.thrusters, params.fluid), lambda: ThrusterSet(params))
@@ -194,7 +190,8 @@ class Vehicle:
 # their values is in, and vehicle_from_dict(like=) keeps those sections' very objects (frozen
 # dataclasses; thruster units one by one). A section is known by its identity here (a key by
 # value cost as much as the building it saved); `coefficients`, a dict that a document without
-# them makes anew, by its items. Nothing changes a water model or a thruster set once built.
+# them makes anew, by its items. Nothing changes a water model, a thruster set or the mass
+# matrices once built.
 _SHARED: dict[tuple, tuple] = {}
 
 
@@ -204,11 +201,23 @@ def _shared(tag: tuple, sections: tuple, build: Callable[[], object]):
     hit = _SHARED.get(key)
     if hit is not None and all(a is b for a, b in zip(hit[0], sections)):
         return hit[1]
-    if len(_SHARED) > 64:
-        _SHARED.clear()
+    if len(_SHARED) >= 64:
+        del _SHARED[next(iter(_SHARED))]         # the oldest
     value = build()
     _SHARED[key] = (sections, value)            # the sections kept alive: their ids stay theirs
     return value
+
+
+def _inertia(params: VehicleParams, M_A: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(M_RB, M = M_RB + M_A, M^-1); VehicleFileError unless M is positive definite."""
+    ma = params.mass
+    M_RB = mass_matrix(ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float))
+    M = M_RB + M_A
+    if np.linalg.eigvalsh(M)[0] <= 0.0:
+        raise VehicleFileError(f'{params.source}: M_RB + M_A is not positive definite '
+                               f'(eigenvalues {np.linalg.eigvalsh(M)}): check '
+                               '`mass` and the added mass (`lumped`, `coefficients`)')
+    return M_RB, M, np.linalg.inv(M)
 
 
 def pack(vehicle: Vehicle) -> tuple:
