@@ -176,8 +176,12 @@ def write_case(case: Case, folder: str, vehicle: str = VEHICLE) -> str:
 
 def _write_sim_case(case: Case, folder: str, vehicle: str) -> str:
     from lancelet_ros.cli.main import main as lancelet
+    from lancelet_ros.nodes.domains import claim_domain
+    # on a domain of the bench's own: on the user's, another stack running there (`make sim`)
+    # would fly this case with its commands and readings mixed in
     args = ['sim', '--vehicle', vehicle, '--duration', f'{SIM_DURATION:g}', '--seed',
-            str(case.seed % 100_000), '--out', folder, '--quiet']
+            str(case.seed % 100_000), '--out', folder, '--quiet',
+            '--domain-id', str(claim_domain())]
     if case.spec:
         args += ['--inject', case.spec]
     if lancelet(args) != 0:
