@@ -78,7 +78,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import fcntl
 import math
 import os
 import resource
@@ -88,6 +87,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from lancelet_ros.nodes.domains import DOMAINS, claim_domains
 
 WARMUP_S = 60.0          # s of sim time before RTF and memory are measured
 MIX_WINDOW_S = 10.0      # s of sim time of the stack's messages the floor replays
@@ -176,31 +177,6 @@ class MachineLoad:
         return {'load_average': [round(x, 2) for x in os.getloadavg()],
                 'other_processes_cpus': round(max(0.0, others / self._hz) / wall, 2)
                 if wall > 0 else None}
-
-
-def claim_domains(n: int, skip: tuple = ()) -> list[int]:
-    """`n` free ROS domain ids, each held by a lock file for the life of the process (the test
-    suite's files: tests count up from 1, this counts down from 100)."""
-    got = []
-    for domain in range(100, 0, -1):
-        if domain in skip:
-            continue
-        f = open(os.path.join(tempfile.gettempdir(),  # noqa: SIM115 (held open on purpose)
-                              f'lancelet-ros-test-domain-{domain}.lock'), 'w')
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        _held.append(f)
-        got.append(domain)
-        if len(got) == n:
-            return got
-    raise RuntimeError(f'no {n} free ROS domain ids in 1..100 (lock files in '
-                       f'{tempfile.gettempdir()})')
-
-
-_held: list = []
 
 
 def _timed(run: Callable[[], Any]) -> tuple[Any, float]:
@@ -748,9 +724,10 @@ def run(args) -> dict:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise CommandError(f'--domain-id must be in [0, 232], got {args.domain_id}')
     if args.domain_id is None:
-        domain, floor_domain = claim_domains(2)
+        domain, floor_domain = claim_domains(2, order=reversed(DOMAINS))
     else:
-        domain, floor_domain = args.domain_id, claim_domains(1, skip=(args.domain_id,))[0]
+        domain, floor_domain = args.domain_id, claim_domains(
+            1, skip=(args.domain_id,), order=reversed(DOMAINS))[0]
     out: dict = {'vehicle': args.vehicle, 'domains': {'stack': domain, 'floor': floor_domain},
                  'targets': {'rtf_fraction': '>= 0.7', 'postprocess_fraction': '<= 0.1',
                              'jitter_p99_ms': '<= 2', 'latency_p99_ms': '<= 5',
