@@ -57,9 +57,9 @@ class Vehicle:
                              (params.hull, params.lumped, params.hydro, params.fluid,
                               params.appendages), lambda: water_model(params))
         self.M_A = np.asarray(self.hydro.M_A, dtype=float)
-        self.M_RB, self.M, self.M_inv = _shared(('inertia', params.source),
-                                                (params.mass, self.hydro),
-                                                lambda: _inertia(params, self.M_A))
+        self.M_RB, self.M, self.M_inv = _shared(
+            ('inertia', params.source), (params.mass, self.hydro),
+            lambda: _inertia(self.m, self.r_G, self.I_o, self.M_A, params.source))
         self.W, self.B = weight_and_buoyancy(params)
         self.thrusters = _shared(('thrusters', params.environment.supply_voltage),
                                  (*params.thrusters, params.fluid), lambda: ThrusterSet(params))
@@ -208,13 +208,13 @@ def _shared(tag: tuple, sections: tuple, build: Callable[[], object]):
     return value
 
 
-def _inertia(params: VehicleParams, M_A: np.ndarray) -> tuple[np.ndarray, ...]:
+def _inertia(m: float, r_G: np.ndarray, I_o: np.ndarray, M_A: np.ndarray, source: str
+             ) -> tuple[np.ndarray, ...]:
     """(M_RB, M = M_RB + M_A, M^-1); VehicleFileError unless M is positive definite."""
-    ma = params.mass
-    M_RB = mass_matrix(ma.m, np.asarray(ma.r_G, float), np.asarray(ma.inertia, float))
+    M_RB = mass_matrix(m, r_G, I_o)
     M = M_RB + M_A
     if np.linalg.eigvalsh(M)[0] <= 0.0:
-        raise VehicleFileError(f'{params.source}: M_RB + M_A is not positive definite '
+        raise VehicleFileError(f'{source}: M_RB + M_A is not positive definite '
                                f'(eigenvalues {np.linalg.eigvalsh(M)}): check '
                                '`mass` and the added mass (`lumped`, `coefficients`)')
     return M_RB, M, np.linalg.inv(M)

@@ -44,10 +44,11 @@ class _Entities:
     clients: list = field(default_factory=list)
     guards: list = field(default_factory=list)
     waitables: list = field(default_factory=list)
-    # subscriptions and timers with `async def` callbacks: rclpy's path runs them, as a task
-    # that holds its callback group until the coroutine ends (a mutually exclusive group's
-    # other callbacks wait for it, as with SingleThreadedExecutor)
-    awaiting: list = field(default_factory=list)
+    # subscriptions and timers with `async def` callbacks: waited on here, run by rclpy's
+    # path, as a task that holds its callback group until the coroutine ends (a mutually
+    # exclusive group's other callbacks wait for it, as with SingleThreadedExecutor)
+    async_subscriptions: list = field(default_factory=list)
+    async_timers: list = field(default_factory=list)
     wait_set: Any = None
 
 
@@ -82,22 +83,20 @@ class LeanExecutor(SingleThreadedExecutor):
             # what a callback group refuses stays out (the recorder's timer takes its
             # subscriptions itself); nothing runs between here and the wait, so a group's
             # answer now is its answer for the wait
-            for entity in filter(_allowed, [*node.subscriptions, *node.timers]):
-                if inspect.iscoroutinefunction(entity.callback):
-                    e.awaiting.append(entity)
-                elif isinstance(entity, Subscription):
-                    e.subscriptions.append(entity)
-                else:
-                    e.timers.append(entity)
+            for sub in filter(_allowed, node.subscriptions):
+                (e.async_subscriptions if inspect.iscoroutinefunction(sub.callback)
+                 else e.subscriptions).append(sub)
+            for tmr in filter(_allowed, node.timers):
+                (e.async_timers if inspect.iscoroutinefunction(tmr.callback)
+                 else e.timers).append(tmr)
             e.services.extend(filter(_allowed, node.services))
             e.clients.extend(filter(_allowed, node.clients))
             e.guards.extend(filter(_allowed, node.guards))
             e.waitables.extend(filter(_allowed, node.waitables))
         e.guards.append(self._sigint_gc)    # triggered with the context's shutdown
         events = 0
-        awaiting_subs = sum(isinstance(a, Subscription) for a in e.awaiting)
-        subs, guards = len(e.subscriptions) + awaiting_subs, len(e.guards) + 1      # + own
-        timers = len(e.timers) + len(e.awaiting) - awaiting_subs
+        subs = len(e.subscriptions) + len(e.async_subscriptions)
+        guards, timers = len(e.guards) + 1, len(e.timers) + len(e.async_timers)     # + own
         clients, services = len(e.clients), len(e.services)
         for w in e.waitables:
             n = w.get_num_entities()
@@ -129,19 +128,18 @@ class LeanExecutor(SingleThreadedExecutor):
         ws.clear_entities()
         for sub in e.subscriptions:
             ws.add_subscription(sub.handle)
+        for sub in e.async_subscriptions:
+            ws.add_subscription(sub.handle)
         for cli in e.clients:
             ws.add_client(cli.handle)
         for srv in e.services:
             ws.add_service(srv.handle)
         for tmr in e.timers:
             ws.add_timer(tmr.handle)
+        for tmr in e.async_timers:
+            ws.add_timer(tmr.handle)
         for gc in e.guards:
             ws.add_guard_condition(gc.handle)
-        for a in e.awaiting:
-            if isinstance(a, Subscription):
-                ws.add_subscription(a.handle)
-            else:
-                ws.add_timer(a.handle)
         # the executor's own guard, triggered by `wake` (the lists are rebuilt then), by
         # `create_task` (pending tasks send the turn to rclpy's path) and after every callback
         # rclpy's path runs (nothing to do): it only ends the wait here
@@ -162,18 +160,16 @@ class LeanExecutor(SingleThreadedExecutor):
                 others = True
         others = others or bool(ws.get_ready_entities('service')) or \
             bool(ws.get_ready_entities('client')) or any(w.is_ready(ws) for w in e.waitables)
-        if e.awaiting and not others:
-            ready = set(ws.get_ready_entities('subscription')) | \
-                set(ws.get_ready_entities('timer'))
-            others = any(a.handle.pointer in ready for a in e.awaiting)
-
         timers_ready = ws.get_ready_entities('timer')
+        subs_ready = ws.get_ready_entities('subscription')
+        others = others or any(a.handle.pointer in subs_ready for a in e.async_subscriptions) \
+            or any(a.handle.pointer in timers_ready for a in e.async_timers)
+
         if timers_ready:
             for tmr in e.timers:
                 if tmr.handle.pointer in timers_ready and tmr.handle.is_timer_ready():
                     tmr.handle.call_timer()
                     self._spawn(tmr.callback())
-        subs_ready = ws.get_ready_entities('subscription')
         if subs_ready:
             message_only = Subscription.CallbackType.MessageOnly
             for sub in e.subscriptions:
