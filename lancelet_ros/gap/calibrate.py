@@ -19,7 +19,11 @@ before its gap is diagnosed (DESIGN.md 7: calibrate before you diagnose).
    The largest disagreement of each channel with what else measures its quantity (the
    consistency checks' gap before any sensor effect) is its `disagreement_limits` entry. So
    the reference trials' own spread (noise, trial-to-trial changes the model does not have)
-   sets what counts as a gap. The check trials are diagnosed in `jobs` processes.
+   sets what counts as a gap. The check trials are diagnosed in `jobs` processes; a check
+   trial whose diagnosis fails is left out and named in `info['check_errors']`, and when
+   more than half of them fail (e.g. the worker processes could not start) the calibration
+   raises CalibrationError instead of returning a model without its thresholds, which the
+   cache would keep and every later diagnosis would use with none of them.
 3. A raw pressure column that follows the depth channel on the references (|r| > 0.99 once
    each trial's start is taken off, e.g. the Haizhe's `press`) gets its linear relation to
    depth fitted (gap.consistency.PressureRelation), so a depth sensor's fault shows as the
@@ -35,6 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lancelet_ros.errors import InputError
 from lancelet_ros.gap.consistency import PressureRelation, tare
 from lancelet_ros.gap.diagnose import VISIBLE_CLOSURE
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, MEASURED_CHANNELS
@@ -42,6 +47,10 @@ from lancelet_ros.trials.trial_csv import CMD_PREFIX, MEASURED_CHANNELS
 MAX_FIT = 40            # reference trials the parameters are identified on
 MAX_CHECK = 30          # reference trials diagnosed for none_gap and significance
 PERCENTILE = 95.0
+
+
+class CalibrationError(InputError):
+    """Reference trials that cannot calibrate the vehicle (names them and why)."""
 
 
 def effect_range(values: Sequence[float]) -> list[float]:
@@ -91,7 +100,8 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
         log = read_trial(p, column_map)
         logs.append(log.without_outliers() if log.outliers else log)
     if len(logs) < 2:
-        raise ValueError(f'calibration needs at least 2 reference trials, got {len(logs)}')
+        raise CalibrationError(f'calibration needs at least 2 reference trials, '
+                               f'got {len(logs)}')
     params = default_parameters(doc, vpath)
     if params:
         fit_logs, check_logs = logs[0::2][:MAX_FIT], logs[1::2][:MAX_CHECK]
@@ -119,6 +129,15 @@ def calibrate(vehicle: str, references: Sequence[str], column_map: str | None = 
     opt = DiagnoseOptions(column_map=column_map, calibration=doc, pressure_relation=relation)
     entries = batch.run([[p] for p in check_paths], vpath, opt, jobs=jobs,
                         progress=lambda line: say(f'checking reference trials: {line}'))
+    failed = [e for e in entries if 'error' in e]
+    if 2 * len(failed) > len(entries):
+        raise CalibrationError(
+            f'{len(failed)} of {len(entries)} reference trials could not be diagnosed with '
+            f'the calibrated model, so it has no thresholds; first: {failed[0]["error"]}')
+    if failed:
+        info['check_errors'] = [{'trial': e['trial'], 'error': e['error']} for e in failed]
+        say(f'{len(failed)} reference trial(s) left out of the thresholds: '
+            + '; '.join(e['error'] for e in failed))
     for i, entry in enumerate(entries):
         if 'error' in entry:
             continue
