@@ -103,3 +103,31 @@ def test_a_log_starts_with_its_thrusters_at_rest_as_the_plant_does():
     levels = thruster_levels(U, taus, dt, sub)
     np.testing.assert_allclose(levels, x[:, 13:], atol=1e-12)
     assert levels[0, 1] == 0.0 and levels[7, 1] < -0.6      # rising over ~3 time constants
+
+
+def test_rows_of_several_vehicles_replay_as_each_vehicle_alone_shared_batch_or_not():
+    # simulate_rows stacks the vehicles of one geometry into one kernel call and runs a
+    # vehicle of another hull in a call of its own: either way a row is its own vehicle's
+    # trajectory, with its own thrust factor (the logged supply voltage's)
+    import dataclasses
+
+    from lancelet_ros.ident.replay import simulate_rows
+    from lancelet_ros.model.batch import Batch
+    p = load_vehicle('lancelet_4jet')
+    heavier = dataclasses.replace(p, mass=dataclasses.replace(p.mass, m=p.mass.m * 1.1))
+    longer = dataclasses.replace(p, hull=dataclasses.replace(p.hull, b=p.hull.b * 1.2))
+    rng = np.random.default_rng(4)
+    x0 = np.zeros(13 + len(p.thrusters))
+    x0[3], x0[7] = 1.0, 0.4
+    U = rng.uniform(0.0, 0.6, (6, 50, len(p.thrusters)))
+    which = np.array([0, 1, 0, 1, 0, 1])
+    scale = np.array([1.0, 1.0, 0.8, 1.0, 1.0, 1.2])
+    for params in ([p, heavier], [p, longer]):
+        X = simulate_rows(params, which, np.tile(x0, (6, 1)), U, 0.02, scale)
+        for row, k in enumerate(which):
+            gain = scale[row]
+            alone = dataclasses.replace(params[k], thrusters=tuple(
+                dataclasses.replace(t, gain=t.gain * gain) for t in params[k].thrusters))
+            expect = Batch([alone]).simulate(x0, U[row], 0.02)[0]
+            np.testing.assert_allclose(X[row], expect, rtol=1e-12, atol=1e-12)
+        assert not np.allclose(X[0], X[1])   # the two vehicles do differ

@@ -35,7 +35,7 @@ from lancelet_ros.ident.observe import (
     channels_rows_nb,
     initial_state_nb,
 )
-from lancelet_ros.model.batch import Batch
+from lancelet_ros.model.batch import PER_VEHICLE, Batch
 from lancelet_ros.model.fast import TH_VS
 from lancelet_ros.model.params import VehicleParams
 from lancelet_ros.trials.trial_csv import CMD_PREFIX, TrialLog
@@ -653,27 +653,30 @@ def simulate_rows(params: list[VehicleParams], which: np.ndarray, X0: np.ndarray
     thrust_scale (rows,): a factor on every thruster's thrust of each row (the supply
     voltage's, (V / V_file)^2)."""
     singles = [_single(p) for p in params]
-    X = np.empty((len(which), U.shape[1] + 1, X0.shape[1]))
     try:
-        groups = [(_stacked(singles), np.arange(len(params)))]
+        stacked = _stacked(singles)
     except ValueError:
-        groups = [(b, np.array([i])) for i, b in enumerate(singles)]
-    for batch, members in groups:
-        rows = np.flatnonzero(np.isin(which, members))
-        local = np.searchsorted(members, which[rows])
-        b = _rows_batch(batch, local)
-        if thrust_scale is not None:            # b.thr is the rows' own copy
-            b.thr[:, :, TH_VS] *= thrust_scale[rows][:, None]
-        X[rows] = b.simulate(X0[rows], np.ascontiguousarray(U[rows]), dt)
+        stacked = None
+    if stacked is not None:
+        return _run_rows(stacked, which, X0, U, dt, thrust_scale)
+    X = np.empty((len(which), U.shape[1] + 1, X0.shape[1]))
+    for i, single in enumerate(singles):
+        rows = np.flatnonzero(which == i)
+        X[rows] = _run_rows(single, np.zeros(len(rows), dtype=int), X0[rows], U[rows], dt,
+                            None if thrust_scale is None else thrust_scale[rows])
     return X
 
 
-def _per_vehicle(batch: Batch) -> list[str]:
-    """Names of the batch's per-vehicle arrays (first axis = number of vehicles)."""
-    n = len(batch.vehicles)
-    return [name for name, value in vars(batch).items()
-            if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n
-            and name != 'packed']
+def _run_rows(batch: Batch, index: np.ndarray, X0: np.ndarray, U: np.ndarray, dt: float,
+              thrust_scale: np.ndarray | None) -> np.ndarray:
+    """The batch's vehicles index[row] on the rows of X0 and U."""
+    arrays = batch.arrays(index)
+    if thrust_scale is not None:            # the rows' own copy
+        arrays[_THR][:, :, TH_VS] *= thrust_scale[:, None]
+    return batch.run(arrays, X0, np.ascontiguousarray(U), dt)
+
+
+_THR = PER_VEHICLE.index('thr')
 
 
 def _stacked(batches: list[Batch]) -> Batch:
@@ -684,27 +687,16 @@ def _stacked(batches: list[Batch]) -> Batch:
     if len(batches) == 1:
         return first
     for b in batches[1:]:
-        if len(b.packed) != len(first.packed) or not all(
-                np.array_equal(x, y) for x, y in zip(b.packed, first.packed)):
+        if b.packed is not first.packed and (len(b.packed) != len(first.packed) or not all(
+                x is y or np.array_equal(x, y) for x, y in zip(b.packed, first.packed))):
             raise ValueError('different hydrodynamic geometry')
     out = copy.copy(first)
-    for name in _per_vehicle(first):
+    for name in PER_VEHICLE:
         parts = [getattr(b, name) for b in batches]
         if any(p.shape[1:] != parts[0].shape[1:] for p in parts):
             raise ValueError(f'per-vehicle array {name} differs in shape')
         setattr(out, name, np.concatenate(parts))
     out.vehicles = [b.vehicles[0] for b in batches]
-    return out
-
-
-def _rows_batch(batch: Batch, index: np.ndarray) -> Batch:
-    """The batch with its vehicles repeated as `index` says, without rebuilding any vehicle:
-    every per-vehicle array is indexed, the shared ones kept."""
-    import copy
-    out = copy.copy(batch)
-    for name in _per_vehicle(batch):
-        setattr(out, name, np.ascontiguousarray(getattr(batch, name)[index]))
-    out.vehicles = [batch.vehicles[i] for i in index]
     return out
 
 

@@ -49,6 +49,11 @@ def _simulate_batch_nb(X0, U, dt, Minv, M_A, rb, thr, fin_max, curves, n_curve, 
             status[i] = steps
 
 
+# the Batch arrays that differ from vehicle to vehicle (first axis: the vehicle), in the
+# kernel's order; `packed`, the hydrodynamic geometry, is one for the batch
+PER_VEHICLE = ('Minv', 'M_A', 'rb', 'thr', 'fin_max', 'curves', 'n_curve')
+
+
 class Batch:
     """N vehicles packed for the batch kernel; build once, simulate many times."""
 
@@ -109,13 +114,27 @@ class Batch:
             raise ValueError(f'steps must be in [1, {U.shape[1]}], got {steps}')
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f'dt must be a positive number of seconds, got {dt}')
-        X0 = np.array(X0)
-        X0[:, 3:7] /= np.linalg.norm(X0[:, 3:7], axis=1, keepdims=True)
         U = np.ascontiguousarray(U[:, :steps])
+        return self.run(self.arrays(), X0, U, dt)
+
+    def arrays(self, index: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """The per-vehicle arrays (PER_VEHICLE order), or their rows `index` (copies: a
+        caller may scale its own rows' thrust)."""
+        if index is None:
+            return tuple(getattr(self, name) for name in PER_VEHICLE)
+        return tuple(getattr(self, name)[index] for name in PER_VEHICLE)
+
+    def run(self, arrays: tuple[np.ndarray, ...], X0: np.ndarray, U: np.ndarray,
+            dt: float) -> np.ndarray:
+        """X (N, steps + 1, n_state) of the kernel on per-vehicle `arrays` (from `arrays`,
+        N rows) with this batch's geometry; X0 (N, n_state), U (N, steps, n_u) C-contiguous,
+        unchecked (`simulate` checks them). Raises SimulationError for a bad row."""
+        X0 = np.array(X0, dtype=float)
+        X0[:, 3:7] /= np.linalg.norm(X0[:, 3:7], axis=1, keepdims=True)
+        N, steps = U.shape[0], U.shape[1]
         X = np.empty((N, steps + 1, self.n_state))
         status = np.empty(N, dtype=np.int64)
-        _simulate_batch_nb(X0, U, float(dt), self.Minv, self.M_A, self.rb, self.thr,
-                           self.fin_max, self.curves, self.n_curve, self.packed, X, status)
+        _simulate_batch_nb(X0, U, float(dt), *arrays, self.packed, X, status)
         bad = np.flatnonzero(status >= 0)
         if bad.size:
             i = int(bad[0])
