@@ -585,3 +585,30 @@ def test_lockstep_falls_back_to_the_executor_without_synchronous_delivery(monkey
     truth, got = run_pipeline(fast_clock=True, dispatch='lockstep', dispatched=dispatched)
     assert dispatched == ['executor']
     assert len(got) == 400 and got == got_ex and truth == truth_ex
+
+
+def test_a_second_graph_with_the_same_node_names_on_the_domain_is_named():
+    # two `lancelet sim` runs on one ROS domain mix their messages: the graph that finds
+    # publishers from outside on its topics names its nodes that another node shares a
+    # fully qualified name with (a node of the same name in another namespace is no twin)
+    outside = Context()
+    rclpy.init(context=outside)
+    try:
+        with Graph() as g:
+            driver = g.add(Node, 'driver')
+            talker = g.add(Node, 'talker')
+            sub = talker.create_subscription(Imu, '/chatter', lambda m: None, qos.RELIABLE)
+            talker.create_publisher(Imu, '/chatter', qos.RELIABLE)
+            g.set_driver(driver, lambda t_ns: None, period=0.005)
+            twin = Node('talker', context=outside)
+            other = Node('driver', namespace='/auv2', context=outside)
+            twin.create_publisher(Imu, '/chatter', qos.RELIABLE)
+            assert g.spin_until(lambda: sub.get_publisher_count() == 2 and len(
+                talker.get_node_names_and_namespaces()) == 4, timeout=5.0)
+            assert g.name_clashes == set()
+            g.run(0.5)
+            assert g.name_clashes == {'/talker'}
+            twin.destroy_node()
+            other.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=outside)

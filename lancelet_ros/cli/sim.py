@@ -32,6 +32,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -246,12 +247,16 @@ def _run(args) -> int:
             stack.close()
         graph.shutdown()
     summary = write_outputs(out, mcap_path, params, mission, args, stats, watch, can_stats,
-                            t0_ns, period, stopped, error)
+                            t0_ns, period, stopped, error, sorted(graph.name_clashes))
     if not args.quiet:
         m = summary['mission']
         print(f'lancelet sim: mission {m["result"]} at {summary["sim_s"]:.1f} s, RTF '
               f'{summary["rtf"]:.1f}, stopped by {summary["stopped_by"]}; files in {out}',
               file=sys.stderr, flush=True)
+    if summary.get('name_clashes'):
+        print(f'lancelet sim: another run on this ROS domain had nodes named '
+              f'{", ".join(summary["name_clashes"])}: its messages mixed into this one '
+              '(give each run its own --domain-id)', file=sys.stderr, flush=True)
     return 1 if error else 0
 
 
@@ -279,12 +284,13 @@ def _topic_counts(mcap_path: str) -> dict:
 
 def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch, can_stats,
                   t0_ns: int, period: float, stopped: str | None = None,
-                  error: str | None = None) -> dict:
+                  error: str | None = None, name_clashes: Sequence[str] = ()) -> dict:
     """trial.csv, truth.csv, summary.json and plots.png from the finished recording, the CSVs
     on the grid of `period` (s, the control period).
 
     `stopped` overrides `stats.stopped_by` (a SIGINT outside the run, an error); `error` is
-    the message of the error that ended the run."""
+    the message of the error that ended the run; `name_clashes` the stack's nodes that
+    another node on the ROS domain was named as (Graph.name_clashes: its messages mixed in)."""
     from lancelet_ros.trials.trial_csv import write_csv
     jets = [th.name for th in params.thrusters]
     a = recorded_arrays(mcap_path, t0_ns, jets)
@@ -324,6 +330,8 @@ def write_outputs(out: str, mcap_path: str, params, mission, args, stats, watch,
     }
     if error:
         summary['error'] = error
+    if name_clashes:
+        summary['name_clashes'] = list(name_clashes)
     if stats is not None and stats.timing is not None:
         # wall clock: achieved timer rates, late and skipped ticks, worst lateness, per node
         summary['timing'] = stats.timing

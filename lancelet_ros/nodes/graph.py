@@ -237,6 +237,8 @@ class _Lockstep:
                 inside[pub.topic_name] = inside.get(pub.topic_name, 0) + 1
         self._external = [sub for topic, subs in self._subs.items() for sub in subs
                           if sub.get_publisher_count() > inside.get(topic, 0)]
+        if self._external:
+            self._graph.note_twins()
 
     def poll_external(self) -> int:
         """Take whatever came from outside the graph into the subscriptions that have such
@@ -442,6 +444,7 @@ class Graph:
         self._time_sources: list = []
         self._callbacks = 0
         self.synchronous_delivery: bool | None = None   # checked at the first lock-step run
+        self.name_clashes: set[str] = set()   # nodes another node on the domain is named as
 
     def _entities_changed(self) -> None:
         self._lockstep.stale = True
@@ -580,6 +583,29 @@ class Graph:
                     out.append(f'{n.get_name()} -> {p.topic_name} '
                                f'({p.get_subscription_count()} of {want} subscriptions)')
         return out
+
+    def twins(self) -> list[str]:
+        """Fully qualified names of this graph's nodes that another node on the ROS domain
+        also has: a second stack in the same namespace (another `lancelet sim` on the same
+        domain), whose messages then mix with this one's."""
+        if not self.nodes:
+            return []
+        seen = collections.Counter(f'{ns.rstrip("/")}/{name}' for name, ns
+                                   in self.nodes[0].get_node_names_and_namespaces())
+        return sorted(n.get_fully_qualified_name() for n in self.nodes
+                      if seen[n.get_fully_qualified_name()] > 1)
+
+    def note_twins(self) -> None:
+        """Add the graph's twins (`twins`) to `name_clashes` and log the new ones once: the
+        lock step looks whenever it finds publishers outside the graph on its topics."""
+        new = [t for t in self.twins() if t not in self.name_clashes]
+        if new:
+            self.name_clashes.update(new)
+            (self._driver or self.nodes[0]).get_logger().error(
+                f'another node named {", ".join(new)} is on ROS domain '
+                f'{self.context.get_domain_id()}: its messages mix with this graph\'s (a second '
+                'run on the same domain and namespace: give each its own domain id or '
+                'namespace; a run killed in the last ~20 s lingers in DDS discovery that long)')
 
     def wait_for_discovery(self, timeout: float = 5.0) -> None:
         """Block until every in-graph publisher has matched every in-graph subscription of its
