@@ -169,17 +169,24 @@ import numba                      # at the top, as a user's script would: the fo
 from lancelet_ros.gap import batch
 
 def threads(paths, vehicle, options):
-    return {'trial': paths[0], 'threads': numba.get_num_threads()}
+    # a kernel compiled in the worker (a cold numba cache: the first run after an install or
+    # an edit), which makes numba read its settings from the environment again
+    twice = numba.njit(lambda x: 2 * x)
+    return {'trial': paths[0], 'threads': numba.get_num_threads(), 'twice': twice(21)}
 
 if __name__ == '__main__':
     entries = batch.run([['a'], ['b'], ['c']], 'veh.yaml', None, jobs=2, fn=threads)
-    print(json.dumps([e['threads'] for e in entries]))
+    print(json.dumps([[e.get('threads', e.get('error')), e.get('twice')] for e in entries]))
 '''
 
 
 def test_pool_workers_share_the_cores_when_the_caller_imported_numba_first(tmp_path):
     # each of N workers runs its kernels on cpu_count / N threads, whatever the process that
-    # started the pool had imported (two workers on every core each ran 2.5 times slower)
+    # started the pool had imported (two workers on every core each ran 2.5 times slower),
+    # and compiles kernels there (seen: with the thread count set in the environment after
+    # numba's import, every compilation in a worker raised 'Cannot set NUMBA_NUM_THREADS to
+    # a different value once the threads have been launched', so a cold cache made every
+    # reference check of a calibration an error entry)
     import subprocess
     script = tmp_path / 'user_script.py'
     script.write_text(WORKER_THREADS_SCRIPT)
@@ -188,7 +195,7 @@ def test_pool_workers_share_the_cores_when_the_caller_imported_numba_first(tmp_p
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                          env=env, timeout=120, check=True)
     counts = json.loads(out.stdout.strip().splitlines()[-1])
-    assert counts == [max(1, (os.cpu_count() or 1) // 2)] * 3
+    assert counts == [[max(1, (os.cpu_count() or 1) // 2), 42]] * 3
 
 
 def test_a_worker_that_dies_is_one_error_entry_and_the_others_come_back(tmp_path):

@@ -134,14 +134,17 @@ def diagnose_unit(fn: DiagnoseFn | None, unit: Sequence[str], vehicle: str,
 
 
 def _worker_init(threads: int) -> None:
-    for var in _THREAD_VARS:
-        os.environ.setdefault(var, str(threads))
     # a worker forked from a server that had numba imported already (the forkserver imports
     # the caller's __main__: a script that imports lancelet_ros.gap at its top) read its
-    # thread count there, before the variable above: its kernels then ran on every core in
-    # every worker, and two workers diagnosed a Haizhe trial 2.5 times slower than one
-    # process alone. Set the count for this thread, which runs every unit
+    # thread count there, before any variable set here: its kernels then ran on every core
+    # in every worker, and two workers diagnosed a Haizhe trial 2.5 times slower than one
+    # process alone. Set the count for this thread, which runs every unit; and leave numba's
+    # variable as it was when numba read it, since numba reads it again at every compilation
+    # and refuses a new value once its threads run (a cold cache made every unit an error)
     numba = sys.modules.get('numba')
+    for var in _THREAD_VARS:
+        if not (var == 'NUMBA_NUM_THREADS' and numba is not None):
+            os.environ.setdefault(var, str(threads))
     if numba is not None:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
