@@ -318,49 +318,54 @@ def test_entities_created_during_a_run_are_served():
         assert late.fired == [500_000_000 + k * 10_000_000 for k in range(1, 51)]
 
 
-def test_messages_and_service_calls_from_outside_the_graph_are_served():
-    outside = Context()
-    rclpy.init(context=outside)
-    try:
-        with Graph() as g:
-            driver = g.add(Node, 'driver')
-            inside = g.add(Node, 'inside')
-            inside.declare_parameter('gain', 1.0)
-            got = []
-            inside.create_subscription(Imu, 'setpoint', lambda m: got.append(
-                m.linear_acceleration.x), qos.RELIABLE)
-            g.set_driver(driver, lambda t_ns: None, period=0.005)
-            other = Node('other', context=outside)
-            ex = SingleThreadedExecutor(context=outside)
-            ex.add_node(other)
-            pub = other.create_publisher(Imu, 'setpoint', qos.RELIABLE)
-            client = other.create_client(SetParameters, '/inside/set_parameters')
-            assert g.spin_until(lambda: pub.get_subscription_count() == 1
-                                and client.service_is_ready(), timeout=5.0)
-            sent, future, changed = [], [], []
+@pytest.fixture
+def outside():
+    """Another rclpy Context on the test's domain: a participant outside the graph, as
+    another process would be."""
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
 
-            def on_tick(t_ns):
-                # another participant (as another process would be) publishes every tick
-                # and asks once, at 0.2 s, for a parameter change
-                m = Imu()
-                m.linear_acceleration.x = t_ns * 1e-9
-                pub.publish(m)
-                sent.append(m.linear_acceleration.x)
-                if t_ns == 200_000_000:
-                    future.append(client.call_async(SetParameters.Request(
-                        parameters=[Parameter('gain', value=2.0).to_parameter_msg()])))
-                ex.spin_once(timeout_sec=0.0)
-                if not changed and inside.get_parameter('gain').value == 2.0:
-                    changed.append(t_ns)
 
-            g.run(2.0, on_tick=on_tick)
-            assert got == sent[:len(got)] and len(got) >= len(sent) - 1  # in order, none lost
-            # served while the sim ran, within the service period (0.1 s of sim time)
-            assert 200_000_000 < changed[0] <= 200_000_000 + round(g.service_period * 1e9)
-            assert future[0].done() and future[0].result().results[0].successful
-            other.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=outside)
+def test_messages_and_service_calls_from_outside_the_graph_are_served(outside):
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        inside = g.add(Node, 'inside')
+        inside.declare_parameter('gain', 1.0)
+        got = []
+        inside.create_subscription(Imu, 'setpoint', lambda m: got.append(
+            m.linear_acceleration.x), qos.RELIABLE)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        other = Node('other', context=outside)
+        ex = SingleThreadedExecutor(context=outside)
+        ex.add_node(other)
+        pub = other.create_publisher(Imu, 'setpoint', qos.RELIABLE)
+        client = other.create_client(SetParameters, '/inside/set_parameters')
+        assert g.spin_until(lambda: pub.get_subscription_count() == 1
+                            and client.service_is_ready(), timeout=5.0)
+        sent, future, changed = [], [], []
+
+        def on_tick(t_ns):
+            # another participant (as another process would be) publishes every tick
+            # and asks once, at 0.2 s, for a parameter change
+            m = Imu()
+            m.linear_acceleration.x = t_ns * 1e-9
+            pub.publish(m)
+            sent.append(m.linear_acceleration.x)
+            if t_ns == 200_000_000:
+                future.append(client.call_async(SetParameters.Request(
+                    parameters=[Parameter('gain', value=2.0).to_parameter_msg()])))
+            ex.spin_once(timeout_sec=0.0)
+            if not changed and inside.get_parameter('gain').value == 2.0:
+                changed.append(t_ns)
+
+        g.run(2.0, on_tick=on_tick)
+        assert got == sent[:len(got)] and len(got) >= len(sent) - 1  # in order, none lost
+        # served while the sim ran, within the service period (0.1 s of sim time)
+        assert 200_000_000 < changed[0] <= 200_000_000 + round(g.service_period * 1e9)
+        assert future[0].done() and future[0].result().results[0].successful
+        other.destroy_node()
 
 
 def test_in_process_messages_are_in_the_reader_when_publish_returns():
@@ -587,28 +592,23 @@ def test_lockstep_falls_back_to_the_executor_without_synchronous_delivery(monkey
     assert len(got) == 400 and got == got_ex and truth == truth_ex
 
 
-def test_a_second_graph_with_the_same_node_names_on_the_domain_is_named():
+def test_a_second_graph_with_the_same_node_names_on_the_domain_is_named(outside):
     # two `lancelet sim` runs on one ROS domain mix their messages: the graph that finds
     # publishers from outside on its topics names its nodes that another node shares a
     # fully qualified name with (a node of the same name in another namespace is no twin)
-    outside = Context()
-    rclpy.init(context=outside)
-    try:
-        with Graph() as g:
-            driver = g.add(Node, 'driver')
-            talker = g.add(Node, 'talker')
-            sub = talker.create_subscription(Imu, '/chatter', lambda m: None, qos.RELIABLE)
-            talker.create_publisher(Imu, '/chatter', qos.RELIABLE)
-            g.set_driver(driver, lambda t_ns: None, period=0.005)
-            twin = Node('talker', context=outside)
-            other = Node('driver', namespace='/auv2', context=outside)
-            twin.create_publisher(Imu, '/chatter', qos.RELIABLE)
-            assert g.spin_until(lambda: sub.get_publisher_count() == 2 and len(
-                talker.get_node_names_and_namespaces()) == 4, timeout=5.0)
-            assert g.name_clashes == set()
-            g.run(0.5)
-            assert g.name_clashes == {'/talker'}
-            twin.destroy_node()
-            other.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=outside)
+    with Graph() as g:
+        driver = g.add(Node, 'driver')
+        talker = g.add(Node, 'talker')
+        sub = talker.create_subscription(Imu, '/chatter', lambda m: None, qos.RELIABLE)
+        talker.create_publisher(Imu, '/chatter', qos.RELIABLE)
+        g.set_driver(driver, lambda t_ns: None, period=0.005)
+        twin = Node('talker', context=outside)
+        other = Node('driver', namespace='/auv2', context=outside)
+        twin.create_publisher(Imu, '/chatter', qos.RELIABLE)
+        assert g.spin_until(lambda: sub.get_publisher_count() == 2 and len(
+            talker.get_node_names_and_namespaces()) == 4, timeout=5.0)
+        assert g.name_clashes == set()
+        g.run(0.5)
+        assert g.name_clashes == {'/talker'}
+        twin.destroy_node()
+        other.destroy_node()
