@@ -198,6 +198,35 @@ def test_pool_workers_share_the_cores_when_the_caller_imported_numba_first(tmp_p
     assert counts == [[max(1, (os.cpu_count() or 1) // 2), 42]] * 3
 
 
+UNGUARDED_SCRIPT = '''
+from lancelet_ros.gap import batch
+
+def verdict(paths, vehicle, options):
+    return {'trial': paths[0], 'verdict': {'effect': 'none'}}
+
+# no `if __name__ == '__main__':`: every worker runs this again while it starts, and dies
+print(batch.run([['a'], ['b'], ['c'], ['d']], 'veh.yaml', None, jobs=2, fn=verdict))
+'''
+
+
+def test_workers_that_die_before_they_start_stop_the_batch_with_why(tmp_path):
+    # seen: a calibration script without a __main__ guard; each unit was tried in the pool
+    # and then alone, each worker dying while it started, for minutes, and every unit came
+    # back an error entry that said only 'died (exit code 1)'
+    import subprocess
+    script = tmp_path / 'unguarded.py'
+    script.write_text(UNGUARDED_SCRIPT)
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in [os.getcwd(), env.get('PYTHONPATH')] if p)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, timeout=300, check=False)
+    assert out.returncode != 0 and 'error' not in out.stdout
+    why = [line for line in out.stderr.splitlines() if line.startswith('lancelet_ros.')]
+    assert len(why) == 1 and why[0].startswith(
+        'lancelet_ros.gap.batch.BatchError: the 2 worker processes died before they started')
+    assert "if __name__ ==" in why[0]
+
+
 def test_a_worker_that_dies_is_one_error_entry_and_the_others_come_back(tmp_path):
     paths = _trials(tmp_path, ['none 0.2', 'crash', 'buoyancy_offset', 'none', 'crash'])
     lines = []

@@ -15,7 +15,8 @@ Where the work runs:
 - `jobs=N`: a ProcessPoolExecutor of N forkserver (or spawn) workers, at most N units in flight
   so that when a worker dies the units it may have held are known; they are run again one at a
   time in a process of their own, and the one that dies again is the error entry (with its exit
-  code or signal); the others give their results;
+  code or signal); the others give their results. Workers that die before any of them starts
+  (a calling script without a `__main__` guard) are a BatchError at once;
 - `scheduler=ADDRESS`: a Dask distributed cluster (`tcp://host:8786`). The workers need
   lancelet_ros installed and the trial and vehicle files at the same paths (a shared file
   system). The scheduler's own rule names a unit whose workers keep dying
@@ -31,6 +32,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import tempfile
 import time
 import traceback
 import uuid
@@ -52,7 +54,8 @@ CONNECT_TIMEOUT = 20.0      # s, to reach a Dask scheduler
 
 
 class BatchError(InputError):
-    """A batch that cannot start (bad jobs, no scheduler at the address); names the value."""
+    """A batch that cannot start (bad jobs, no scheduler at the address, pool workers that
+    die before they start); names the value or the cause."""
 
 
 def trial_files(paths: Iterable[str], what: str = 'trial') -> list[str]:
@@ -133,7 +136,9 @@ def diagnose_unit(fn: DiagnoseFn | None, unit: Sequence[str], vehicle: str,
     return entry
 
 
-def _worker_init(threads: int) -> None:
+def _worker_init(threads: int, started: str | None = None) -> None:
+    if started is not None:         # a file saying that the pool's workers got this far
+        open(started, 'a').close()
     # a worker forked from a server that had numba imported already (the forkserver imports
     # the caller's __main__: a script that imports lancelet_ros.gap at its top) read its
     # thread count there, before any variable set here: its kernels then ran on every core
@@ -263,38 +268,59 @@ def _run_pool(units, vehicle, options, jobs, fn, done) -> None:
     ctx = _context()
     threads = max(1, (os.cpu_count() or 1) // jobs)
     pending = collections.deque(range(len(units)))
-    while pending:
-        suspects = []
-        with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(threads,)) as pool:
-            in_flight = {}
-            broken = False
-            while in_flight or (pending and not broken):
-                while pending and not broken and len(in_flight) < jobs:
-                    i = pending.popleft()
-                    try:
-                        f = pool.submit(diagnose_unit, fn, units[i], vehicle, options)
-                    except BrokenProcessPool:
-                        pending.appendleft(i)
-                        broken = True
-                        break
-                    in_flight[f] = i
-                if not in_flight:
-                    break
-                finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    i = in_flight.pop(f)
-                    try:
-                        done(i, f.result())
-                    except BrokenProcessPool:
-                        suspects.append(i)
-                        broken = True
-                    except Exception as e:   # noqa: BLE001 - e.g. arguments that do not pickle
-                        done(i, error_entry(units[i], _describe(e)))
-        # A worker died: one of the suspects killed it, the others were cut off with it.
-        # Each runs again alone, so a second death names its unit.
-        for i in sorted(suspects):
-            done(i, _run_alone(ctx, fn, units[i], vehicle, options, threads))
+    # a file every worker's initializer touches: a pool that broke before one of them got
+    # there has workers that cannot start at all
+    started = os.path.join(tempfile.gettempdir(), f'lancelet-batch-{uuid.uuid4().hex}.started')
+    try:
+        while pending:
+            with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init,
+                                     initargs=(threads, started)) as pool:
+                suspects = _pool_round(pool, units, vehicle, options, jobs, fn, done, pending)
+            if suspects and not os.path.exists(started):
+                # no worker lived to take a unit: each would die alone too, one after another
+                raise BatchError(
+                    f'the {jobs} worker processes died before they started (most often a '
+                    'script whose work is not under `if __name__ == "__main__":`, which every '
+                    'worker imports: see "Safe importing of main module" in the '
+                    'multiprocessing docs); with jobs=1 the batch runs in this process')
+            # A worker died: one of the suspects killed it, the others were cut off with it.
+            # Each runs again alone, so a second death names its unit.
+            for i in sorted(suspects):
+                done(i, _run_alone(ctx, fn, units[i], vehicle, options, threads))
+    finally:
+        if os.path.exists(started):
+            os.remove(started)
+
+
+def _pool_round(pool, units, vehicle, options, jobs, fn, done, pending) -> list[int]:
+    """Units from `pending` through the pool, at most `jobs` in flight, until none is left
+    or the pool breaks; returns the units it held when it broke (the suspects)."""
+    suspects = []
+    in_flight = {}
+    broken = False
+    while in_flight or (pending and not broken):
+        while pending and not broken and len(in_flight) < jobs:
+            i = pending.popleft()
+            try:
+                f = pool.submit(diagnose_unit, fn, units[i], vehicle, options)
+            except BrokenProcessPool:
+                pending.appendleft(i)
+                broken = True
+                break
+            in_flight[f] = i
+        if not in_flight:
+            break
+        finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+        for f in finished:
+            i = in_flight.pop(f)
+            try:
+                done(i, f.result())
+            except BrokenProcessPool:
+                suspects.append(i)
+                broken = True
+            except Exception as e:   # noqa: BLE001 - e.g. arguments that do not pickle
+                done(i, error_entry(units[i], _describe(e)))
+    return suspects
 
 
 def _run_alone(ctx, fn, unit, vehicle, options, threads) -> dict:
