@@ -38,8 +38,8 @@ def clean_turns(tmp_path_factory):
 
 
 def test_clean_trials_set_a_none_gap_and_ranges_that_hold_the_neutral_values(clean_turns):
-    paths = clean_turns
-    _, info = calibrate(vehicle_path('lancelet_4jet'), paths, None, 1, progress=lambda _: None)
+    _, info = calibrate(vehicle_path('lancelet_4jet'), clean_turns, None, 1,
+                        progress=lambda _: None)
     assert info['checked_on'] == 3 and info['none_gap'] > 0
     ranges = info['effect_ranges']
     # a correct model on clean trials: a range comes only from a candidate significant on a
