@@ -628,6 +628,7 @@ def deep_below(params: VehicleParams) -> float:
 
 
 _BATCHES: dict[int, tuple[VehicleParams, Batch]] = {}
+_THR = PER_VEHICLE.index('thr')     # the thrusters' array among Batch.arrays()
 
 
 def _single(p: VehicleParams) -> Batch:
@@ -674,9 +675,6 @@ def _run_rows(batch: Batch, index: np.ndarray, X0: np.ndarray, U: np.ndarray, dt
     if thrust_scale is not None:            # the rows' own copy
         arrays[_THR][:, :, TH_VS] *= thrust_scale[:, None]
     return batch.run(arrays, X0, np.ascontiguousarray(U), dt)
-
-
-_THR = PER_VEHICLE.index('thr')
 
 
 def _stacked(batches: list[Batch]) -> Batch:

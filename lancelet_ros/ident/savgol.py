@@ -45,7 +45,7 @@ def savgol_filter(y, window_length: int, polyorder: int, deriv: int = 0,
         raise ValueError(f'window_length must be a positive odd integer, got {window_length}')
     if not 0 <= polyorder < w:
         raise ValueError(f'polyorder must be in [0, window_length), got {polyorder}')
-    if not 0 <= deriv:
+    if deriv < 0:
         raise ValueError(f'deriv must be >= 0, got {deriv}')
     if w > len(y):
         raise ValueError(f'window_length {w} is longer than the {len(y)} samples')

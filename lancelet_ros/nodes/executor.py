@@ -25,6 +25,7 @@ one node run one at a time in the spinning thread, as with SingleThreadedExecuto
 from __future__ import annotations
 
 import inspect
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -126,17 +127,13 @@ class LeanExecutor(SingleThreadedExecutor):
     def _lean_once(self, e: _Entities, timeout_sec: float | None) -> None:
         ws = e.wait_set
         ws.clear_entities()
-        for sub in e.subscriptions:
-            ws.add_subscription(sub.handle)
-        for sub in e.async_subscriptions:
+        for sub in itertools.chain(e.subscriptions, e.async_subscriptions):
             ws.add_subscription(sub.handle)
         for cli in e.clients:
             ws.add_client(cli.handle)
         for srv in e.services:
             ws.add_service(srv.handle)
-        for tmr in e.timers:
-            ws.add_timer(tmr.handle)
-        for tmr in e.async_timers:
+        for tmr in itertools.chain(e.timers, e.async_timers):
             ws.add_timer(tmr.handle)
         for gc in e.guards:
             ws.add_guard_condition(gc.handle)
