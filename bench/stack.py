@@ -61,6 +61,14 @@ Figures that mean the same on any machine are ratios measured in the same run:
   delivery to the probe more than one_process's in-process hooks (~0.1 ms each on an idle
   machine). `stack_cpus`: the CPU the stack's processes used; `other_processes_cpus` here
   excludes them. `without_recorder`: the same without the recorder's process.
+  `floor`: the same keys for the stack's sensor-to-CAN path with no work in it, measured
+  right after the stack the same way: every node's process replaced by a relay
+  (bench/relay.py) that publishes what the node publishes on that path (the three truth
+  messages on the plant's grid, the reading after the 2 ms link, the estimate, the duty and
+  wrench, the MOTOR_COMMAND frame; the motor board's CAN frames), with the recorder and the
+  CAN server as they are: what Python nodes of rclpy cost on this machine before any work.
+  `jitter_p99_over_floor`, `latency_p50_over_floor`, `latency_p99_over_floor`: the stack's
+  figure over the floor's (machine-free, as rtf_fraction).
   `--no-processes` skips it.
 - load: wall-clock figures depend on what else the machine runs. Each phase carries
   `load_average` (os.getloadavg at its end: 1, 5, 15 min) and `other_processes_cpus`: the CPUs'
@@ -527,8 +535,24 @@ def _shutdown_bus(bus) -> None:
         pass
 
 
+def relay_settings(settings):
+    """`settings` with every node's process a relay of bench/relay.py (the same names,
+    parameters and order; the recorder and the CAN server as they are)."""
+    import dataclasses
+
+    from lancelet_ros.cli.launch import NODES, Settings
+
+    class RelaySettings(Settings):
+        def processes(self):
+            return [dataclasses.replace(p, module='lancelet_ros.bench.relay')
+                    if p.name in NODES else p for p in super().processes()]
+    fields = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)}
+    fields['params'] = {name: {'role': name} for name in NODES}
+    return RelaySettings(**fields)
+
+
 def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = None,
-                  warmup: float = 5.0, record: bool = True) -> dict:
+                  warmup: float = 5.0, record: bool = True, floor: bool = False) -> dict:
     """The stack as `lancelet launch --realtime --record` starts it (one process per node,
     CAN over python-can-remote's server on 127.0.0.1), watched from this process: a probe
     node takes motor/duty and control/wrench (stamped with the estimate's IMU stamp), a CAN
@@ -561,6 +585,8 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
                         can=CanChoice('remote', serve=True),
                         record=os.path.join(tmp, 'pp.mcap') if record else None,
                         truth_rate=truth_rate_for(vehicle), domain_id=domain)
+    if floor:
+        settings = relay_settings(settings)
     protocol = Protocol()
     duties: list[tuple[int, tuple[float, ...]]] = []
     wrenches: list[tuple[int, int]] = []
@@ -637,6 +663,7 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
            'jitter_max_ms': round(float(jitter.max()), 3) if jitter.size else None,
            'control_steps': len(duties), 'control_rate_hz': round(len(duties) / wall, 2),
            'latency_p50_ms': _pct(lat, 50), 'latency_p99_ms': _pct(lat, 99),
+           'latency_min_ms': round(float(lat.min()), 3) if lat.size else None,
            'latency_max_ms': round(float(lat.max()), 3) if lat.size else None,
            'latency_samples': int(lat.size), 'ambiguous_steps': ambiguous,
            'unmatched_steps': len(steps) - ambiguous - int(lat.size),
@@ -750,12 +777,18 @@ def run(args) -> dict:
             'jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms', 'overruns',
             'load_average', 'other_processes_cpus')}
         if not args.no_processes:
+            keys = ('jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms',
+                    'stack_cpus', 'load_average', 'other_processes_cpus')
             per = processes_run(args.vehicle, args.realtime_seconds, tmp, domain=domain)
+            floor = processes_run(args.vehicle, args.realtime_seconds, tmp, domain=domain,
+                                  floor=True)
             bare = processes_run(args.vehicle, args.realtime_seconds, tmp, domain=domain,
                                  record=False)
-            per['without_recorder'] = {k: bare[k] for k in (
-                'jitter_p50_ms', 'jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms',
-                'stack_cpus', 'load_average', 'other_processes_cpus')}
+            per['without_recorder'] = {k: bare[k] for k in keys}
+            per['floor'] = {k: floor[k] for k in keys}
+            for k in ('jitter_p99_ms', 'latency_p50_ms', 'latency_p99_ms'):
+                if per[k] is not None and floor[k]:
+                    per[k.replace('_ms', '_over_floor')] = round(per[k] / floor[k], 3)
             out['per_node_processes'] = per
     out['cpu_count'] = os.cpu_count()
     out['load_average'] = [round(x, 2) for x in os.getloadavg()]
