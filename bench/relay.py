@@ -8,7 +8,7 @@ order, CAN server and recorder). Each publishes what its node publishes on the p
 truth sample to the MOTOR_COMMAND frame, with the same topics, types and QoS, at the same
 times, and computes nothing:
 - plant_node: a timer at the plant's step (plant_node's `step`) on the wall clock advances the
-  integration grid up to the clock and publishes truth/odom, truth/accel and
+  integration grid up to the latest time on the timer's schedule and publishes truth/odom, truth/accel and
   truth/water_velocity (zeros) every truth period (`truth_rate`), stamped on the grid, as
   drive clock does; on CAN it is the motor board (canbus.board) with zero readings: command
   frames in, status and heartbeat frames out at their rates;
@@ -89,9 +89,11 @@ class RelayNode(Node):
         grid = [None, 0]           # time of the state (ns), steps
 
         def tick() -> None:
+            # up to the latest time on the timer's schedule, as plant_node.clock_callback
             now = self.clock.now().nanoseconds
             if grid[0] is None:
-                grid[0] = now - dt_ns
+                until = timer.time_until_next_call()
+                grid[0] = (now if until is None else min(now, now + until - dt_ns)) - dt_ns
             while grid[0] + dt_ns <= now:
                 grid[0] += dt_ns
                 grid[1] += 1
@@ -104,7 +106,7 @@ class RelayNode(Node):
                     for pub, msg in pubs:
                         msg.header.stamp = stamp
                         pub.publish(msg)
-        self.create_timer(dt_ns * 1e-9, tick)
+        timer = self.create_timer(dt_ns * 1e-9, tick)
 
     def _board(self) -> None:
         from lancelet_ros.sensors import SensorSuite
