@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -125,6 +126,12 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
     says otherwise.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # the modules imported so far live as long as the process: out of the collector's sight,
+    # as Graph.run does (done before the node exists, so no peer waits on it). A full
+    # collection over them took 67 and 85 ms in the sensor board's and the estimator's
+    # processes, a few control steps' worth of latency and jitter
+    gc.collect()
+    gc.freeze()
     signals = _SignalsWithoutRaising()
     signals.install()             # before rclpy.init, whose handler chains to these
     rclpy.init(args=args)
@@ -163,4 +170,5 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         signals.restore()
+        gc.unfreeze()
     return 0
