@@ -47,7 +47,8 @@ def _default(params, name: str):
 
 
 def step_duties(k: int, n_jets: int) -> list[float]:
-    """Duties of control step k: each differs from step k - 1's by at least 1/40."""
+    """Duties of control step k: every jet's differs from its duty at step k - 1 by at least
+    1/40."""
     return [((k + 3 * j) % 40 - 20) / 40.0 for j in range(n_jets)]
 
 

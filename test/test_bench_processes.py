@@ -43,7 +43,7 @@ def test_the_floors_control_steps_each_command_other_duties_than_the_step_before
     for k in range(1, 200):
         before, now = step_duties(k - 1, 4), step_duties(k, 4)
         assert all(-1.0 <= d <= 1.0 for d in now)
-        assert max(abs(a - b) for a, b in zip(before, now)) >= 1 / 40 - 1e-12
+        assert min(abs(a - b) for a, b in zip(before, now)) >= 1 / 40 - 1e-12
 
 
 def test_the_floor_path_brings_every_control_step_to_its_frame_after_the_link(tmp_path):
