@@ -538,7 +538,7 @@ class EstimatorNode(Node):
         self._cov_stddevs = (tilt_std, yaw_std)
 
     def _publish(self, raw: Imu, t_ns: int, q: tuple, omega: tuple) -> None:
-        """imu/data, estimate/water_velocity, estimate/odom and /tf for the IMU sample `raw`
+        """estimate/water_velocity, estimate/odom, /tf and imu/data for the IMU sample `raw`
         (each where what it carries is current): q [w, x, y, z] and the bias-corrected rates
         omega (rad/s), floats. The water velocity goes first, so a reader of both has the
         speed of a stamp when its odometry arrives."""
@@ -558,11 +558,12 @@ class EstimatorNode(Node):
         out.angular_velocity_covariance = av_cov
         out.linear_acceleration = raw.linear_acceleration
         out.linear_acceleration_covariance = raw.linear_acceleration_covariance
-        self.pub_imu.publish(out)
-        self.rate_out.tick()
-
+        # what the control loop waits for first (publishing costs ~0.1 ms a message between
+        # processes here); imu/data, whose orientation estimate/odom shares, after them
         self._publish_water(raw, t_ns, w, x, y, z)
         self._publish_odom(raw, t_ns, w, x, y, z, av_cov)
+        self.pub_imu.publish(out)
+        self.rate_out.tick()
 
     def _publish_water(self, raw: Imu, t_ns: int, w: float, x: float, y: float,
                        z: float) -> None:
