@@ -36,14 +36,11 @@ from std_msgs.msg import Float64MultiArray
 
 from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.conversions import ns_from_stamp, stamp_from_ns
+from lancelet_ros.nodes.params import default_of
 from lancelet_ros.nodes.run import run_node
 
 TRUTH = (('truth/odom', Odometry), ('truth/accel', AccelStamped),
          ('truth/water_velocity', TwistStamped))
-
-
-def _default(params, name: str):
-    return next(p.default for p in params if p.name == name)
 
 
 def step_duties(k: int, n_jets: int) -> list[float]:
@@ -82,7 +79,7 @@ class RelayNode(Node):
         from lancelet_ros.nodes.plant_node import PARAMS
         n = len(self.vehicle.thrusters)
         self.board = MotorBoardEmulator(self._bus(), n_jets=n)
-        dt_ns = round(_default(PARAMS, 'step') * 1e9)
+        dt_ns = round(default_of(PARAMS, 'step') * 1e9)
         every = max(1, round(1e9 / self.get_parameter('truth_rate').value / dt_ns))
         pubs = [(self.create_publisher(kind, topic, qos.SENSOR_PUBLISHER), kind())
                 for topic, kind in TRUTH]
@@ -163,7 +160,7 @@ class RelayNode(Node):
 
     def _control(self) -> None:
         from lancelet_ros.nodes.main_control_node import PARAMS
-        period_ns = round(1e9 / _default(PARAMS, 'rate'))
+        period_ns = round(1e9 / default_of(PARAMS, 'rate'))
         n = len(self.vehicle.thrusters)
         duty_pub = self.create_publisher(Float64MultiArray, 'motor/duty', qos.RELIABLE)
         wrench_pub = self.create_publisher(WrenchStamped, 'control/wrench', qos.RELIABLE)
@@ -195,7 +192,7 @@ class RelayNode(Node):
             driver.poll(t)
         self.create_subscription(Float64MultiArray, 'motor/duty',
                                  lambda m: driver.command(m.data, now()), qos.RELIABLE)
-        self.create_timer(1.0 / _default(PARAMS, 'command_rate'), drain)
+        self.create_timer(1.0 / default_of(PARAMS, 'command_rate'), drain)
         # what lancelet launch waits for before it starts the plant (Process.ready)
         self.get_logger().info(f'relay of motor_driver_node on CAN '
                                f'{self.get_parameter("channel").value}')

@@ -117,6 +117,11 @@ class ParamSpec:
         return d
 
 
+def default_of(specs: Iterable[ParamSpec], name: str) -> Any:
+    """The default of parameter `name` among `specs` (a node's PARAMS)."""
+    return next(p.default for p in specs if p.name == name)
+
+
 def check_value(spec: ParamSpec, value: Any) -> str | None:
     """None if `value` is valid for `spec`, else the reason (e.g. 'is outside [0, 1]')."""
     t, is_list = spec.kind

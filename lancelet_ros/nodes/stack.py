@@ -36,6 +36,8 @@ from lancelet_ros.nodes.estimator_node import EstimatorNode
 from lancelet_ros.nodes.graph import Graph
 from lancelet_ros.nodes.main_control_node import MainControlNode
 from lancelet_ros.nodes.motor_driver_node import MotorDriverNode
+from lancelet_ros.nodes.params import default_of
+from lancelet_ros.nodes.plant_node import PARAMS as PLANT_PARAMS
 from lancelet_ros.nodes.plant_node import add_to_graph
 from lancelet_ros.nodes.recorder import RecorderNode
 from lancelet_ros.nodes.sensor_board_node import SensorBoardNode
@@ -82,10 +84,9 @@ def truth_rate_for(vehicle: str, step: float | None = None) -> float | None:
     """The fastest rate (Hz) of the sensors on the board of `vehicle` (a name or a path) when
     it is a whole number of plant steps (`step`, s; default plant_node's), else None."""
     from lancelet_ros.model.params import load_vehicle
-    from lancelet_ros.nodes.plant_node import PARAMS as PLANT_PARAMS
 
     if step is None:
-        step = next(p.default for p in PLANT_PARAMS if p.name == 'step')
+        step = default_of(PLANT_PARAMS, 'step')
     sensors = load_vehicle(vehicle).sensors
     rates = [float(spec['rate']) for name, spec in sensors.items()
              if name not in ('link_latency', 'attitude') and isinstance(spec, Mapping)
