@@ -533,7 +533,13 @@ class Screen(LeastSquares):
                            max_iterations=REFINE_ITERATIONS, free_states=FREE_STATES)
         except IdentificationError as err:
             return str(err)
-        t = self.start(s['cols'], res.estimate, S=s['S'], strict=False)
+        # from the states the identification fitted with its estimate: the nominal fit's
+        # can sit in a basin the estimate's trajectory has left (a CG 2.7 mm lower, BG more
+        # than doubled, on a surge: training cost 7782 from the nominal's states, 539 from
+        # the measured guess, the nominal model 1650)
+        S = res.states if res.states is not None and res.states.shape == s['S'].shape \
+            else s['S']
+        t = self.start(s['cols'], res.estimate, S=S, strict=False)
         if t['e'] is None:
             return 'its identified model cannot replay the training trials'
         # the states at the estimate with their own sensitivities: far from the nominal

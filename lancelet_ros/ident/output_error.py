@@ -90,6 +90,8 @@ class IdentResult:
     validation_traces: list[dict] = field(default_factory=list)
     trial_names: list[str] = field(default_factory=list)
     validation_names: list[str] = field(default_factory=list)
+    # (segments, free states) the training segments' initial states fitted with the estimate
+    states: np.ndarray | None = None
 
     def values(self) -> dict[str, float]:
         return dict(zip(self.names, (float(v) for v in self.estimate)))
@@ -697,6 +699,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
                    for c in replay.fit_channels},
         history=history, doc=out_doc, vehicle=vehicle, seconds=time.perf_counter() - t_start,
         traces=traces, validation_traces=vtraces, trial_names=[t.name for t in train],
+        states=S,
         validation_names=[t.name for t in held],
         replays=(replay.samples_simulated + warm_work)
         / max(1, sum(len(t.t) - 1 for t in train)))

@@ -1,0 +1,35 @@
+"""gap.screen: a candidate identified far from the nominal model is ranked by the states of
+its own trajectory."""
+
+from lancelet_ros.gap import diagnose as D
+from lancelet_ros.gap import screen
+from lancelet_ros.ident.replay import prepare_trial
+from lancelet_ros.model.params import vehicle_from_dict
+from lancelet_ros.paths import read_yaml, vehicle_path
+from lancelet_ros.trials.runner import run_trial
+from lancelet_ros.trials.trial_csv import TrialLog
+
+VEHICLE = vehicle_path('lancelet_4jet')
+
+
+def test_a_refined_cg_offset_is_scored_at_its_own_states_not_the_nominal_models():
+    # a CG 2.7 mm lower (BG 2 -> 4.7 mm) on a surge: the finless hull's pitch then moves
+    # so differently that the nominal model's segment states are a poor start for it
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    nominal = vehicle_from_dict(doc, VEHICLE)
+    r = run_trial(VEHICLE, 'surge', seed=809968073, inject=['cg_offset=0,0,-0.0027'])
+    tr = prepare_trial(TrialLog(r.trial, source='surge'), list(nominal.actuators))
+    train, _, _ = D._blocks(tr, 4.0, 3)
+    scale, _, channels = D._scales([tr], None)
+    paths = D.effect_paths(D.Effect('cg_offset', None, {'x': 0, 'y': 0, 'z': 0}), nominal)
+    sc = screen.Screen(doc, VEHICLE, train, paths, channels, scale, 4.0, nominal)
+    s = sc.candidate(paths)
+    sc.iterate([s], {id(s): sc.J[:, s['cols']]})
+    assert sc.refine(s) is None
+    # identified near the truth (r_G z = -0.002 nominal)
+    assert abs(s['theta'][2] - (-0.0047)) < 0.0005
+    # the same estimate's states fitted from the measured guess: the refined cost is as low
+    from_guess = sc.start(s['cols'], s['theta'], S=sc.guess)
+    sc.fit_states(from_guess)
+    assert s['cost'] <= 1.05 * from_guess['cost']
+    assert s['cost'] < 0.5 * sc.nominal['cost']
