@@ -9,9 +9,10 @@ nominal model; each side of a comparison gets the better of the two state fits).
 
 1. Replay: the nominal model on the logged commands, in segments whose initial states are
    fitted (lancelet_ros.ident's batch replay: a closed-loop or unstable trial cannot make the
-   replay diverge, while an effect of realistic size still builds up within a segment), with
-   the trial's gyro biases fitted on the training part (gap.screen.NUISANCE). A channel's
-   gap is the RMS of its model error (the residual with the channel's white noise taken out
+   replay diverge, while an effect of realistic size still builds up within a segment; on
+   the training part a vehicle that diverges at speed gets segments shorter than the
+   block, replay_segment), with the trial's gyro biases fitted on the training part
+   (gap.screen.NUISANCE). A channel's gap is the RMS of its model error (the residual with the channel's white noise taken out
    in quadrature: a perfect model scores 0) over its scale, the RMS of its measured
    deviation from the start in quadrature with its noise, floored at SCALE_FLOOR; only
    channels that move beyond their noise and floor take part. The overall gap weights each
@@ -52,6 +53,7 @@ from lancelet_ros.ident.observe import WRAPPED, wrap
 from lancelet_ros.ident.replay import Replay, Trial, intervals_replayed, prepare_trial
 from lancelet_ros.ident.savgol import savgol_filter
 from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
+from lancelet_ros.model.stability import divergence_rate
 from lancelet_ros.model.vehicle import SimulationError
 
 # the smallest scale a channel's residual is divided by: what a user would call a visible
@@ -75,6 +77,11 @@ DISAGREEMENT_FLOOR = 0.1
 # whatever the references show (a latency fitted on its 0.02 s grid leaves about 0.005; a
 # bias fitted to a drifting depth leaves the drift, several times this)
 LEFT_FLOOR = 0.01
+# the replay segments' bound for a vehicle that diverges at speed (replay_segment): a state
+# error may grow at most this much over one segment of straight motion at this speed (m/s,
+# a small AUV's cruise; the finless Lancelet diverges at 2.4 /s there: 4 s blocks in 2 s)
+DIVERGENCE_GROWTH = 150.0
+REFERENCE_SPEED = 1.0
 # the channels whose disagreement rules plant verdicts out: depth against the static
 # pressure measures one quantity twice; an angle against its integrated rate drifts with
 # the gyro's bias, against the accelerometer's tilt with every acceleration
@@ -96,7 +103,9 @@ class DiagnoseOptions:
     # their starts, longer ones let an unstable replay wander
     block: float = 4.0
     held_every: int = 3                  # every third block is held out (the 2nd, 5th, ...)
-    segment_length: float | None = None  # s, replay segment; None: the block
+    # s, the training replay's segment; None: the block, shortened for a vehicle that
+    # diverges at speed (replay_segment)
+    segment_length: float | None = None
     # s, the held-out replay segment: its initial states are all that is fitted there; a
     # short one absorbs an effect into its starts, so it is the block, its state fit
     # started from that over `held_start` s (from the measured guess over 4 s the unstable
@@ -211,6 +220,19 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
         else:
             train.append(part(k0, k1, 'training'))
     return train, held, intervals
+
+
+def replay_segment(block: float, params: VehicleParams) -> float:
+    """The training replay's segment (s): the block, cut into the fewest equal segments over
+    which the vehicle's fastest divergence at REFERENCE_SPEED grows at most
+    DIVERGENCE_GROWTH-fold. Over longer ones a state error of the unstable finless hull
+    grows so far that the fits' linearisation fails (a CG 2.7 mm low on a surge: its chord
+    fit stalls at a sixteenth of the offset over 4 s segments); a stable vehicle keeps the
+    block."""
+    rate = divergence_rate(params, REFERENCE_SPEED)
+    if rate <= 0:
+        return block
+    return block / math.ceil(block * rate / math.log(DIVERGENCE_GROWTH))
 
 
 def _scales(trials: Sequence[Trial], keep: Sequence[str] | None
@@ -479,7 +501,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     if not channels:
         raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
                              'to diagnose')
-    segment = opt.segment_length or opt.block
+    segment = opt.segment_length or replay_segment(opt.block, nominal)
 
     # 1. replay: the nominal model (with the trial's gyro biases fitted on the training
     # parts, gap.screen) on the training and the held-out parts, initial states fitted
