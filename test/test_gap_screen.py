@@ -3,7 +3,7 @@ its own trajectory."""
 
 from lancelet_ros.gap import diagnose as D
 from lancelet_ros.gap import screen
-from lancelet_ros.ident.replay import prepare_trial
+from lancelet_ros.ident.replay import Replay, intervals_replayed, prepare_trial
 from lancelet_ros.model.params import vehicle_from_dict
 from lancelet_ros.paths import read_yaml, vehicle_path
 from lancelet_ros.trials.runner import run_trial
@@ -33,3 +33,35 @@ def test_a_refined_cg_offset_is_scored_at_its_own_states_not_the_nominal_models(
     sc.fit_states(from_guess)
     assert s['cost'] <= 1.05 * from_guess['cost']
     assert s['cost'] < 0.5 * sc.nominal['cost']
+
+
+def test_a_state_fit_stops_replaying_converged_segments_and_ends_as_low():
+    # a dive's training part, the nominal model from the measured guess: the state fit with
+    # its converged segments frozen reaches the cost of one that replays every segment to
+    # the end, with fewer samples simulated
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    nominal = vehicle_from_dict(doc, VEHICLE)
+    r = run_trial(VEHICLE, 'dive', seed=5)
+    tr = prepare_trial(TrialLog(r.trial, source='dive'), list(nominal.actuators))
+    train, _, _ = D._blocks(tr, 4.0, 3)
+    scale, _, channels = D._scales([tr], None)
+    rep = Replay(train, 2.0, screen.FREE_STATES, fit_channels=channels)
+    fit = screen.LeastSquares(rep, doc, VEHICLE, [], channels, scale)
+
+    frozen = fit.start()
+    n0 = intervals_replayed()
+    fit.fit_states(frozen)
+    work_frozen = intervals_replayed() - n0
+
+    every = fit.start()
+    n0 = intervals_replayed()
+    for _ in range(screen.STATE_ITERATIONS):        # the loop without freezing
+        before = every['cost']
+        fit.state_sensitivities(every)
+        every['done'] = False
+        fit.iterate_states([every], iterations=2)
+        if before - every['cost'] < screen.TOL * before:
+            break
+    work_every = intervals_replayed() - n0
+    assert frozen['cost'] <= every['cost'] * (1 + 1e-3)
+    assert work_frozen < work_every

@@ -377,13 +377,24 @@ class LeastSquares:
                 except np.linalg.LinAlgError:
                     s['done'] = True
                     continue
+                if 'seg_live' in s:
+                    dx[~s['seg_live']] = 0.0
                 tries.append((s, s['S'] + dx))
             if not tries:
                 return
             params = [s.get('params') or self.prob.params(self.full(s['cols'], s['theta']))
                       for s, _ in tries]
+            # one state dict whose converged segments are frozen (fit_states): only the
+            # others are replayed, the frozen ones keep their samples
+            live_only = len(tries) == 1 and not np.all(tries[0][0].get('seg_live', True))
             try:
-                pred = self.replay.predict(params, [S for _, S in tries], fit_only=True)
+                if live_only:
+                    s0 = tries[0][0]
+                    pred = self.replay.predict(params, [tries[0][1]], fit_only=True,
+                                               segments=np.flatnonzero(s0['seg_live']),
+                                               base=self.replay.y - s0['e'])
+                else:
+                    pred = self.replay.predict(params, [S for _, S in tries], fit_only=True)
             except SimulationError:
                 pred = [None] * len(tries)
             for (s, S), p in zip(tries, pred):
@@ -410,17 +421,29 @@ class LeastSquares:
     def fit_states(self, s: dict, iterations: int = STATE_ITERATIONS) -> None:
         """Gauss-Newton on the free states of one state dict with fresh sensitivities at
         every iteration, to convergence (from the measured guess the problem is far from
-        linear); the last sensitivities stay for the chord steps that follow."""
+        linear); the last sensitivities stay for the chord steps that follow. Segments are
+        independent here: each stops once converged while the others go on."""
+        n_seg = self.sv.n_seg
+        s['seg_live'] = np.ones(n_seg, dtype=bool)
         for _ in range(iterations):
             before = s['cost']
+            seg_before = self.segment_costs(s['e'], s['S'])
             self.state_sensitivities(s)
             s['done'] = False
             self.iterate_states([s], iterations=2)
             if (before - s['cost']) < TOL * max(abs(before), 1e-12):
                 break
+            # a segment whose step lowers the cost by less than its share of the tolerance
+            # (or whose damping has run out) has converged: its states, and so its
+            # sensitivities, stay, and it is not replayed again
+            drop = seg_before - s['seg_cost']
+            s['seg_live'] &= ~(((drop > 0) & (drop < TOL * abs(before) / n_seg))
+                               | (s['lam_seg'] > 1e4))
+            if not s['seg_live'].any():
+                break
         s['done'] = False
-        s.pop('lam_seg', None)
-        s.pop('seg_cost', None)
+        for k in ('lam_seg', 'seg_cost', 'seg_live'):
+            s.pop(k, None)
 
     def residuals(self, params: Sequence[VehicleParams], Ss: Sequence[np.ndarray]) -> list:
         """Residuals of every channel of each vehicle at its initial states (one batch);
