@@ -1,4 +1,9 @@
 """The CAN bus between processes: python-can-remote's server on 127.0.0.1, its clients."""
+import contextlib
+import os
+import signal
+import time
+
 import can
 import pytest
 
@@ -132,3 +137,22 @@ def test_a_taken_port_is_a_server_error(server):
 def test_bad_port_is_refused(port):
     with pytest.raises(ValueError, match=str(port)):
         server_command(port)
+
+
+@pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
+def test_the_server_stops_at_once_on_a_signal_even_with_a_client_still_on(tmp_path, sig):
+    # can_remote's own main would wait for this client's thread (it joins them on close)
+    with open(tmp_path / 'can_server.log', 'w') as log:
+        server = CanServer(log=log).start()
+        bus = open_bus('remote', server.url)
+        try:
+            bus.send(can.Message(arbitration_id=0x10, data=b'\x01', is_extended_id=False))
+            t0 = time.monotonic()
+            os.kill(server.process.pid, getattr(signal, sig))
+            assert server.process.wait(5.0) == 0
+            assert time.monotonic() - t0 < 2.0
+        finally:
+            with contextlib.suppress(OSError):     # its server is gone: the close fails
+                bus.shutdown()
+            server.stop()
+    assert 'closing the CAN server' in (tmp_path / 'can_server.log').read_text()

@@ -1,6 +1,6 @@
 """A CAN bus between processes where the kernel has no SocketCAN: python-can-remote's server.
 
-    with CanServer() as server:          # python -m can_remote -i virtual -c 0 -H 127.0.0.1
+    with CanServer() as server:          # can_remote's server, virtual bus, on 127.0.0.1
         bus = open_bus('remote', server.url)          # ws://127.0.0.1:PORT/
 
 The server process holds one python-can virtual bus per client, all on one channel, so every
@@ -58,11 +58,40 @@ def _check_free(port: int, host: str = HOST) -> None:
 
 
 def server_command(port: int, host: str = HOST) -> list[str]:
-    """The server's command line: a virtual bus, channel 0, on host:port."""
+    """The server's command line: a virtual bus, channel 0, on host:port (`main` below)."""
     if not 0 < port < 65536:
         raise ValueError(f'CAN server port must be in 1..65535, got {port}')
-    return [sys.executable, '-m', 'can_remote', '-i', 'virtual', '-c', '0', '-H', host,
-            '-p', str(port)]
+    return [sys.executable, '-m', 'lancelet_ros.canbus.server', host, str(port)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """python-can-remote's server on a virtual bus, channel 0, at HOST PORT, as `python -m
+    can_remote` runs it, except how it stops: SIGINT or SIGTERM end it at once, without
+    waiting for the clients' threads. can_remote's own main stops on SIGINT only (SIGTERM
+    kills it, status -15) and joins the clients' threads on close (socketserver's
+    block_on_close); in 3 of 4 full test runs on 2026-12-25 it was still running
+    STOP_TIMEOUT after SIGINT, both clients gone, and the launch killed it (the cause was not
+    found: alone it stops at once)."""
+    import logging
+
+    from can_remote.server import RemoteServer
+    host, port = (argv if argv is not None else sys.argv[1:])
+    logging.basicConfig(level=logging.INFO, format='%(asctime)s %(message)s')
+    server = RemoteServer(host, int(port), bustype='virtual', channel='0')
+    server.block_on_close = False        # the clients' threads are daemons: none to wait for
+
+    def stop(signum, _frame) -> None:
+        raise KeyboardInterrupt
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    logging.getLogger('lancelet_ros.canbus.server').info('closing the CAN server on %s:%s',
+                                                        host, port)
+    server.server_close()
+    return 0
 
 
 def url_of(port: int, host: str = HOST) -> str:
@@ -152,3 +181,7 @@ class CanServer:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -18,7 +18,7 @@ RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 # python-can interface names a node may open (never udp_multicast: it leaves the machine).
 # remote: python-can-remote's client, channel ws://127.0.0.1:PORT/ of a CAN server
-# (`python -m can_remote`, which `lancelet launch --can remote` starts): the bus between
+# (python-can-remote's, which `lancelet launch --can remote` starts): the bus between
 # processes where the kernel has no SocketCAN.
 INTERFACES = ('socketcan', 'virtual', 'remote', 'slcan', 'pcan', 'kvaser', 'vector', 'ixxat',
               'gs_usb', 'socketcand', 'serial', 'neovi', 'cantact', 'usb2can', 'canalystii')
