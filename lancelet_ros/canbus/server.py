@@ -66,12 +66,10 @@ def server_command(port: int, host: str = HOST) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     """python-can-remote's server on a virtual bus, channel 0, at HOST PORT, as `python -m
-    can_remote` runs it, except how it stops: SIGINT or SIGTERM end it at once, without
-    waiting for the clients' threads. can_remote's own main stops on SIGINT only (SIGTERM
-    kills it, status -15) and joins the clients' threads on close (socketserver's
-    block_on_close); in 3 of 4 full test runs on 2026-12-25 it was still running
-    STOP_TIMEOUT after SIGINT, both clients gone, and the launch killed it (the cause was not
-    found: alone it stops at once)."""
+    can_remote` runs it, except how it stops: SIGINT or SIGTERM end it at once (status 0),
+    without waiting for the clients' threads. can_remote's own main stops on SIGINT only
+    (SIGTERM kills it) and joins those threads on close; under a loaded test suite it was
+    seen still running STOP_TIMEOUT after SIGINT, both clients gone."""
     import logging
 
     from can_remote.server import RemoteServer
@@ -79,11 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format='%(asctime)s %(message)s')
     server = RemoteServer(host, int(port), bustype='virtual', channel='0')
     server.block_on_close = False        # the clients' threads are daemons: none to wait for
-
-    def stop(signum, _frame) -> None:
-        raise KeyboardInterrupt
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, stop)
+        signal.signal(sig, signal.default_int_handler)        # KeyboardInterrupt
     try:
         server.serve_forever()
     except KeyboardInterrupt:

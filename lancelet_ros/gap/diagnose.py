@@ -12,8 +12,9 @@ nominal model; each side of a comparison gets the better of the two state fits).
    replay diverge, while an effect of realistic size still builds up within a segment; on
    the training part a vehicle that diverges at speed gets segments shorter than the
    block, replay_segment), with the trial's gyro biases fitted on the training part
-   (gap.screen.NUISANCE). A channel's gap is the RMS of its model error (the residual with the channel's white noise taken out
-   in quadrature: a perfect model scores 0) over its scale, the RMS of its measured
+   (gap.screen.NUISANCE). A channel's gap is the RMS of its model error (the residual with
+   the channel's white noise taken out in quadrature: a perfect model scores 0) over its
+   scale, the RMS of its measured
    deviation from the start in quadrature with its noise, floored at SCALE_FLOOR; only
    channels that move beyond their noise and floor take part. The overall gap weights each
    channel by its share of the nominal model's squared gap: the channels where the gap is.

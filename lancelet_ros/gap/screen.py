@@ -425,9 +425,9 @@ class LeastSquares:
         independent here: each stops once converged while the others go on."""
         n_seg = self.sv.n_seg
         s['seg_live'] = np.ones(n_seg, dtype=bool)
+        s['seg_cost'] = self.segment_costs(s['e'], s['S'])     # iterate_states keeps it
         for _ in range(iterations):
-            before = s['cost']
-            seg_before = self.segment_costs(s['e'], s['S'])
+            before, seg_before = s['cost'], s['seg_cost']
             self.state_sensitivities(s)
             s['done'] = False
             self.iterate_states([s], iterations=2)
