@@ -643,14 +643,15 @@ def processes_run(vehicle: str, seconds: float, tmp: str, domain: int | None = N
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    # a step publishes its duty, then its wrench (the estimate's stamp): the wrench arriving
-    # within half a control period of a duty is its step's
+    # a step publishes its duty, then its wrench (the estimate's stamp): the first wrench
+    # arriving from half a control period before a duty to a whole one after it is its
+    # step's (a probe stalled between taking the two sees them over 10 ms apart)
     steps = []
     w = 0
     for rx, d in duties:
         while w < len(wrenches) and wrenches[w][0] < rx - control_period_ns // 2:
             w += 1
-        if w < len(wrenches) and abs(wrenches[w][0] - rx) <= control_period_ns // 2:
+        if w < len(wrenches) and wrenches[w][0] < rx + control_period_ns:
             steps.append((wrenches[w][1], d))
             w += 1
     matched, ambiguous = match_latencies(steps, frames, protocol.duty_resolution)
