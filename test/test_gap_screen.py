@@ -65,3 +65,22 @@ def test_a_state_fit_stops_replaying_converged_segments_and_ends_as_low():
     work_every = intervals_replayed() - n0
     assert frozen['cost'] <= every['cost'] * (1 + 1e-3)
     assert work_frozen < work_every
+
+
+def test_a_clean_dives_held_out_states_fit_the_nominal_model_on_every_segment():
+    # the plant is the nominal model: every held-out segment's fitted replay should follow
+    # the measurement. On this dive the short segments' end state started the 16-20 s
+    # segment where its second half diverges (pitch 0.4 rad off, cost 106 against 2.1 from
+    # the measured guess), a gap three times the references' and a false `unexplained`
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    nominal = vehicle_from_dict(doc, VEHICLE)
+    r = run_trial(VEHICLE, 'dive', seed=1327533984)
+    tr = prepare_trial(TrialLog(r.trial, source='dive'), list(nominal.actuators))
+    _, held, _ = D._blocks(tr, 4.0, 3)
+    scale, _, channels = D._scales([tr], None)
+    fit, s = D._held_states(held, D.DiagnoseOptions(), doc, VEHICLE, channels, scale, True)
+    seg = fit.segment_costs(s['e'], s['S'])
+    assert fit.sv.n_seg == 3
+    pitch = s['e'][fit.replay.slices['pitch']]
+    assert float(abs(pitch).max()) < 0.02          # rad: about a degree, nowhere 0.4
+    assert seg.max() < 10.0, seg                   # the healthy segments: 4.2 and 6.3

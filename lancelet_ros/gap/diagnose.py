@@ -278,11 +278,13 @@ def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> 
 
 
 def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str,
-                 channels: Sequence[str], scale: dict):
+                 channels: Sequence[str], scale: dict, diverges: bool):
     """(LeastSquares of the held-out replay, the nominal model's fitted state dict). Over
-    segments longer than `held_start` s the unstable hull's state fit from the measured
-    guess can land in a local optimum: the states are first fitted over `held_start` s
-    segments from the same starts, and those are the longer segments' starting guess."""
+    segments longer than `held_start` s the state fit from the measured guess can land in
+    a local optimum: the states are first fitted over `held_start` s segments from the same
+    starts, and those are the longer segments' starting guess. For a vehicle that
+    `diverges` (the unstable hull) the measured guess is fitted too, and each segment keeps
+    the better of the two fits."""
     rep = Replay(held, opt.held_segment, screen.FREE_STATES, fit_channels=channels)
     guess = None
     if opt.held_segment > opt.held_start:
@@ -300,6 +302,14 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
     fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
     s = fit.start(S=guess)
     fit.fit_states(s)
+    if guess is not None and diverges:
+        # from the short segments' states alone, a long segment's second half can diverge
+        # (a clean dive's 16-20 s block: cost 106 from there, 2.1 from the measured guess)
+        s2 = fit.start()
+        fit.fit_states(s2)
+        e, S = fit.merge(s2['e'], s2['S'], s['e'], s['S'])
+        s.update(e=e, S=S, cost=fit.cost(e, S))
+        fit.state_sensitivities(s)        # renews the segments the second fit did not keep
     return fit, s
 
 
@@ -455,7 +465,8 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
                 own.fit_states(tries[0])
             try:
                 tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
-                                          ctx['source'], ctx['channels'], ctx['scale'])[1])
+                                          ctx['source'], ctx['channels'], ctx['scale'],
+                                          ctx['diverges'])[1])
             except SimulationError:
                 pass
             s = min(tries, key=lambda t: t['cost'])
@@ -511,12 +522,14 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale)
+    diverges = divergence_rate(nominal, REFERENCE_SPEED) > 0
+    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale, diverges)
     vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
            'held_S': S_held, 'source': source, 'held_trials': held, 'options': opt,
+           'diverges': diverges,
            'nominal': base.vehicle,
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)

@@ -318,7 +318,7 @@ class LeastSquares:
             n = len(tries)
             for i, (s, theta, S) in enumerate(tries):
                 (e1, _), (e0, _) = results[i], results[n + i]
-                e, S_new = self._merge(e1, S, e0, s['S'])
+                e, S_new = self.merge(e1, S, e0, s['S'])
                 cost = math.inf if e is None else self.cost(e, S_new)
                 if cost < s['cost']:
                     drop = (s['cost'] - cost) / max(abs(s['cost']), 1e-12)
@@ -329,7 +329,7 @@ class LeastSquares:
                     s['lam'] *= 10.0
                     s['done'] = s['lam'] > 1e4
 
-    def _merge(self, e1, S1, e0, S0):
+    def merge(self, e1, S1, e0, S0):
         """Per segment the better of two (residual, states) at one theta."""
         if e1 is None or e0 is None:
             return (e1, S1) if e0 is None else (e0, S0)
