@@ -207,3 +207,17 @@ def test_a_pitch_bias_shows_against_the_accelerometers_tilt():
         'surge', ['sensor_bias:pitch=-0.05'])['sensor_bias', 'pitch']
     assert bias == pytest.approx(-0.05, abs=0.005)
     assert score < -10 and shrink > 0.5 and visible
+
+
+def test_a_gap_far_beyond_the_references_is_named_by_the_effect_that_closes_most_of_it():
+    # a CG 11.5 mm aft in a turn in place: a held-out gap 9 times what clean trials reach
+    # (none_gap: the withheld bench's references, p95 0.10), whose smooth residual counts
+    # under 3 independent samples, so no score is significant however much a fit closes
+    none_gap = 0.1015
+    d = _diagnose('turn_in_place', ['cg_offset=0.0115,0,0'], seed=1080208590,
+                  none_gap=none_gap)
+    v = d['verdict']
+    assert v['gap_before'] > 2 * none_gap
+    assert (v['effect'], v['target']) == ('cg_offset', None)
+    assert v['params']['x'] == pytest.approx(0.0115, rel=0.15)
+    assert v['shrink'] >= 0.5

@@ -28,13 +28,14 @@ def test_the_finless_hull_diverges_at_a_rate_proportional_to_its_speed(lancelet)
 @pytest.mark.parametrize('name', ['haizhe', 'remus100'])
 def test_a_lumped_or_finned_vehicle_does_not_diverge_and_keeps_its_blocks(name):
     params = load_vehicle(vehicle_path(name))
-    assert divergence_rate(params, REFERENCE_SPEED) <= 1e-6
-    assert replay_segment(4.0, params) == 4.0
+    rate = divergence_rate(params, REFERENCE_SPEED)
+    assert rate <= 1e-6
+    assert replay_segment(4.0, rate) == 4.0
 
 
 def test_the_hulls_blocks_are_cut_into_the_fewest_segments_that_keep_the_bound(lancelet):
     rate = divergence_rate(lancelet, REFERENCE_SPEED)
-    segment = replay_segment(4.0, lancelet)
+    segment = replay_segment(4.0, rate)
     pieces = 4.0 / segment
     assert pieces == round(pieces) >= 2
     # a state error grows at most DIVERGENCE_GROWTH-fold over a segment, and would grow more
@@ -42,4 +43,4 @@ def test_the_hulls_blocks_are_cut_into_the_fewest_segments_that_keep_the_bound(l
     assert math.exp(rate * segment) <= DIVERGENCE_GROWTH
     assert math.exp(rate * 4.0 / (pieces - 1)) > DIVERGENCE_GROWTH
     # a block shorter than that stays as it is
-    assert replay_segment(1.0, lancelet) == 1.0
+    assert replay_segment(1.0, rate) == 1.0

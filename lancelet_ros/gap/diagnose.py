@@ -32,8 +32,9 @@ nominal model; each side of a comparison gets the better of the two state fits).
    The best two plant effects are also fitted together when neither closes most of the gap.
 4. How far: the held-out gap before and after, overall and per channel. Verdict: a visible
    sensor inconsistency first; else the best plant candidate whose score is below
-   -`significance` and which closes at least `min_shrink` of the gap (a pair only if it
-   beats each of its effects alone by the significance); else `none` (no candidate is
+   -`significance` and which closes at least `min_shrink` of the gap, or half of a gap
+   beyond twice the references' (a pair only if it beats each of its effects alone by the
+   significance); else `none` (no candidate is
    significant, or the gap is within what the reference trials show, `none_gap`) or
    `unexplained` (a significant candidate exists but closes too little).
 """
@@ -71,6 +72,10 @@ VISIBLE_CLOSURE = 0.005
 # `unexplained` when no candidate of the library qualifies, even if none is significant (a
 # cause outside the library need not look like any of its effects at all)
 OUTSIDE_GAP = 2.0
+# of such a gap: what a plant candidate closes to name it without the score's significance
+# (a CG 10 mm aft in a turn in place: 0.75 of a gap 9 times the references', score -3.7 from
+# 2.9 effective samples; effects outside the library close at most a quarter of theirs)
+EVIDENT_SHRINK = 0.5
 # of a channel's scale: a disagreement smaller than this is no sensor fault whatever the
 # references show (a simulated depth and its pressure agree to rounding)
 DISAGREEMENT_FLOOR = 0.1
@@ -223,14 +228,13 @@ def _blocks(tr: Trial, block: float, every: int) -> tuple[list[Trial], list[Tria
     return train, held, intervals
 
 
-def replay_segment(block: float, params: VehicleParams) -> float:
+def replay_segment(block: float, rate: float) -> float:
     """The training replay's segment (s): the block, cut into the fewest equal segments over
-    which the vehicle's fastest divergence at REFERENCE_SPEED grows at most
-    DIVERGENCE_GROWTH-fold. Over longer ones a state error of the unstable finless hull
-    grows so far that the fits' linearisation fails (a CG 2.7 mm low on a surge: its chord
-    fit stalls at a sixteenth of the offset over 4 s segments); a stable vehicle keeps the
-    block."""
-    rate = divergence_rate(params, REFERENCE_SPEED)
+    which the vehicle's fastest divergence at REFERENCE_SPEED (`rate`, 1/s:
+    model.stability.divergence_rate) grows at most DIVERGENCE_GROWTH-fold. Over longer ones
+    a state error of the unstable finless hull grows so far that the fits' linearisation
+    fails (a CG 2.7 mm low on a surge: its chord fit stalls at a sixteenth of the offset
+    over 4 s segments); a stable vehicle keeps the block."""
     if rate <= 0:
         return block
     return block / math.ceil(block * rate / math.log(DIVERGENCE_GROWTH))
@@ -278,13 +282,13 @@ def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> 
 
 
 def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str,
-                 channels: Sequence[str], scale: dict, diverges: bool):
+                 channels: Sequence[str], scale: dict, from_guess: bool):
     """(LeastSquares of the held-out replay, the nominal model's fitted state dict). Over
     segments longer than `held_start` s the state fit from the measured guess can land in
     a local optimum: the states are first fitted over `held_start` s segments from the same
-    starts, and those are the longer segments' starting guess. For a vehicle that
-    `diverges` (the unstable hull) the measured guess is fitted too, and each segment keeps
-    the better of the two fits."""
+    starts, and those are the longer segments' starting guess. With `from_guess` (a vehicle
+    that diverges: the unstable hull) the long segments are also fitted from the measured
+    guess, and each keeps the better of the two fits."""
     rep = Replay(held, opt.held_segment, screen.FREE_STATES, fit_channels=channels)
     guess = None
     if opt.held_segment > opt.held_start:
@@ -302,7 +306,7 @@ def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str
     fit = screen.LeastSquares(rep, doc, source, [], channels, scale)
     s = fit.start(S=guess)
     fit.fit_states(s)
-    if guess is not None and diverges:
+    if guess is not None and from_guess:
         # from the short segments' states alone, a long segment's second half can diverge
         # (a clean dive's 16-20 s block: cost 106 from there, 2.1 from the measured guess)
         s2 = fit.start()
@@ -455,7 +459,9 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     # From the nominal model's held-out states, and by the nominal's own procedure from the
     # measured guess: the nominal's states can sit in a basin the candidate's trajectory
     # leaves (a true cg offset on a surge fitted a held-out gap of 0.95 from there, 0.04 by
-    # the procedure), and the nominal gets the candidate's states too (e_nc below)
+    # the procedure), and the nominal gets the candidate's states too (e_nc below). The
+    # first start carries the nominal's fit from the measured guess: the procedure's own
+    # from there is not repeated
     for i, (_, fit) in enumerate(kept):
         if fit.identified:
             own = screen.LeastSquares(rep, fit.doc, ctx['source'], [], ctx['channels'],
@@ -466,7 +472,7 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
             try:
                 tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
                                           ctx['source'], ctx['channels'], ctx['scale'],
-                                          ctx['diverges'])[1])
+                                          False)[1])
             except SimulationError:
                 pass
             s = min(tries, key=lambda t: t['cost'])
@@ -513,7 +519,8 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     if not channels:
         raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
                              'to diagnose')
-    segment = opt.segment_length or replay_segment(opt.block, nominal)
+    rate = divergence_rate(nominal, REFERENCE_SPEED)
+    segment = opt.segment_length or replay_segment(opt.block, rate)
 
     # 1. replay: the nominal model (with the trial's gyro biases fitted on the training
     # parts, gap.screen) on the training and the held-out parts, initial states fitted
@@ -522,14 +529,12 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    diverges = divergence_rate(nominal, REFERENCE_SPEED) > 0
-    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale, diverges)
+    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale, rate > 0)
     vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
            'held_S': S_held, 'source': source, 'held_trials': held, 'options': opt,
-           'diverges': diverges,
            'nominal': base.vehicle,
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)
@@ -658,14 +663,24 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     """The verdict: a visible sensor inconsistency first (a plant effect cannot make channels
     disagree; significant by `sensor_significance`); else the best plant candidate that is
     significant (score below -significance), closes at least `min_shrink` and
-    VISIBLE_CLOSURE of the gap and, with reference trials, is fitted outside the range they
-    give it; else `unexplained` when the best candidate is
+    VISIBLE_CLOSURE of the gap (or, where the gap is beyond OUTSIDE_GAP times the
+    references' none_gap, EVIDENT_SHRINK of it) and, with reference trials, is fitted
+    outside the range they give it; else `unexplained` when the best candidate is
     significant (there is structure) but does not qualify, and the gap is beyond the
     reference trials' `none_gap` where they set one, or the gap is beyond OUTSIDE_GAP times
     that; else `none`."""
     def ok(r, significance=opt.significance):
         return r['score'] < -significance and r['shrink'] >= opt.min_shrink and \
             r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
+
+    # a gap beyond OUTSIDE_GAP times the references' is significant on its own: a plant
+    # candidate that closes most of it names it, however few independent samples the
+    # likelihood's score counts in a smooth held-out residual
+    evident = opt.none_gap is not None and gap_before > OUTSIDE_GAP * opt.none_gap
+
+    def explains(r) -> bool:
+        return ok(r) or (evident and r['shrink'] >= EVIDENT_SHRINK
+                         and r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE)
 
     def disagreement_limit(target: str, floor: float = DISAGREEMENT_FLOOR) -> float | None:
         if target not in DISAGREEING or target not in opt.disagreement_limits:
@@ -691,7 +706,7 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
 
     # a pair is named only if it beats each of its effects alone by the significance: a
     # second effect that adds nothing held out is not reported
-    qualified = [r for r in plant if ok(r) and (not opt.effect_ranges
+    qualified = [r for r in plant if explains(r) and (not opt.effect_ranges
                                                 or _abnormal(r, opt.effect_ranges))
                  and (len(r['effects']) == 1 or all(r['score'] < single(e) - opt.significance
                                                     for e in r['effects']))]

@@ -245,7 +245,10 @@ def score(cases: Sequence[Case], entries: Sequence[dict]) -> dict:
         rows.append({'case': case.index, 'source': case.source, 'hidden': truth,
                      'hidden_params': case.params, 'verdict': got,
                      'verdict_params': verdict.get('params'), 'right': bool(ok),
-                     'shrink': verdict.get('shrink'), 'error': entry.get('error')})
+                     'shrink': verdict.get('shrink'), 'gap_before': verdict.get('gap_before'),
+                     'gap_after': verdict.get('gap_after'),
+                     'best_candidate': verdict.get('best_candidate'),
+                     'error': entry.get('error')})
     n = len(cases)
     n_none = sum(c.effect == 'none' for c in cases)
     return {'cases': n, 'top1': right / n if n else float('nan'),
