@@ -131,6 +131,10 @@ class Batch:
         unchecked (`simulate` checks them). Raises SimulationError for a bad row."""
         X0 = np.array(X0, dtype=float)
         X0[:, 3:7] /= np.linalg.norm(X0[:, 3:7], axis=1, keepdims=True)
+        if not U.flags.writeable:
+            # a read-only view (a broadcast row) is another signature: a second compiled
+            # kernel to load (15 ms, more than copying the commands)
+            U = U.copy()
         N, steps = U.shape[0], U.shape[1]
         X = np.empty((N, steps + 1, self.n_state))
         status = np.empty(N, dtype=np.int64)
