@@ -12,15 +12,23 @@ from lancelet_ros.trials.trial_csv import TrialLog
 VEHICLE = vehicle_path('lancelet_4jet')
 
 
+def _parts(maneuver: str, seed: int, inject=()):
+    """(vehicle document, nominal vehicle, training pieces, held-out pieces, channel scales,
+    channels) of a plant trial of a manoeuvre, cut as a diagnosis cuts it."""
+    doc = read_yaml(VEHICLE, 'vehicle file')
+    nominal = vehicle_from_dict(doc, VEHICLE)
+    r = run_trial(VEHICLE, maneuver, seed=seed, inject=list(inject))
+    tr = prepare_trial(TrialLog(r.trial, source=maneuver), list(nominal.actuators))
+    train, held, _ = D._blocks(tr, 4.0, 3)
+    scale, _, channels = D._scales([tr], None)
+    return doc, nominal, train, held, scale, channels
+
+
 def test_a_refined_cg_offset_is_scored_at_its_own_states_not_the_nominal_models():
     # a CG 2.7 mm lower (BG 2 -> 4.7 mm) on a surge: the finless hull's pitch then moves
     # so differently that the nominal model's segment states are a poor start for it
-    doc = read_yaml(VEHICLE, 'vehicle file')
-    nominal = vehicle_from_dict(doc, VEHICLE)
-    r = run_trial(VEHICLE, 'surge', seed=809968073, inject=['cg_offset=0,0,-0.0027'])
-    tr = prepare_trial(TrialLog(r.trial, source='surge'), list(nominal.actuators))
-    train, _, _ = D._blocks(tr, 4.0, 3)
-    scale, _, channels = D._scales([tr], None)
+    doc, nominal, train, _, scale, channels = _parts('surge', 809968073,
+                                                     ['cg_offset=0,0,-0.0027'])
     paths = D.effect_paths(D.Effect('cg_offset', None, {'x': 0, 'y': 0, 'z': 0}), nominal)
     sc = screen.Screen(doc, VEHICLE, train, paths, channels, scale, 4.0, nominal)
     s = sc.candidate(paths)
@@ -39,12 +47,7 @@ def test_a_state_fit_stops_replaying_converged_segments_and_ends_as_low():
     # a dive's training part, the nominal model from the measured guess: the state fit with
     # its converged segments frozen reaches the cost of one that replays every segment to
     # the end, with fewer samples simulated
-    doc = read_yaml(VEHICLE, 'vehicle file')
-    nominal = vehicle_from_dict(doc, VEHICLE)
-    r = run_trial(VEHICLE, 'dive', seed=5)
-    tr = prepare_trial(TrialLog(r.trial, source='dive'), list(nominal.actuators))
-    train, _, _ = D._blocks(tr, 4.0, 3)
-    scale, _, channels = D._scales([tr], None)
+    doc, _, train, _, scale, channels = _parts('dive', 5)
     rep = Replay(train, 2.0, screen.FREE_STATES, fit_channels=channels)
     fit = screen.LeastSquares(rep, doc, VEHICLE, [], channels, scale)
 
@@ -72,12 +75,7 @@ def test_a_clean_dives_held_out_states_fit_the_nominal_model_on_every_segment():
     # the measurement. On this dive the short segments' end state started the 16-20 s
     # segment where its second half diverges (pitch 0.4 rad off, cost 106 against 2.1 from
     # the measured guess), a gap three times the references' and a false `unexplained`
-    doc = read_yaml(VEHICLE, 'vehicle file')
-    nominal = vehicle_from_dict(doc, VEHICLE)
-    r = run_trial(VEHICLE, 'dive', seed=1327533984)
-    tr = prepare_trial(TrialLog(r.trial, source='dive'), list(nominal.actuators))
-    _, held, _ = D._blocks(tr, 4.0, 3)
-    scale, _, channels = D._scales([tr], None)
+    doc, _, _, held, scale, channels = _parts('dive', 1327533984)
     fit, s = D._held_states(held, D.DiagnoseOptions(), doc, VEHICLE, channels, scale, True)
     seg = fit.segment_costs(s['e'], s['S'])
     assert fit.sv.n_seg == 3
