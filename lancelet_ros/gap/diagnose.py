@@ -14,10 +14,10 @@ nominal model; each side of a comparison gets the better of the two state fits).
    block, replay_segment), with the trial's gyro biases fitted on the training part
    (gap.screen.NUISANCE). A channel's gap is the RMS of its model error (the residual with
    the channel's white noise taken out in quadrature: a perfect model scores 0) over its
-   scale, the RMS of its measured
-   deviation from the start in quadrature with its noise, floored at SCALE_FLOOR; only
-   channels that move beyond their noise and floor take part. The overall gap weights each
-   channel by its share of the nominal model's squared gap: the channels where the gap is.
+   scale, the RMS of its measured deviation from the start in quadrature with its noise,
+   floored at SCALE_FLOOR; only channels that move beyond their noise and floor take part.
+   The overall gap weights each channel by its share of the nominal model's squared gap:
+   the channels where the gap is.
 2. Where: channels, time segments (input regimes) and degrees of freedom by their share of
    the normalised residual (gap.where); the degrees of freedom from the force and moment the
    nominal model misses at the measured motion, M (nu_dot_measured - nu_dot_model).
@@ -34,8 +34,8 @@ nominal model; each side of a comparison gets the better of the two state fits).
    sensor inconsistency first; else the best plant candidate whose score is below
    -`significance` and which closes at least `min_shrink` of the gap, or half of a gap
    beyond twice the references' (a pair only if it beats each of its effects alone by the
-   significance); else `none` (no candidate is
-   significant, or the gap is within what the reference trials show, `none_gap`) or
+   significance); else `none` (no candidate is significant, or the gap is within what the
+   reference trials show, `none_gap`) or
    `unexplained` (a significant candidate exists but closes too little).
 """
 from __future__ import annotations
@@ -73,8 +73,8 @@ VISIBLE_CLOSURE = 0.005
 # cause outside the library need not look like any of its effects at all)
 OUTSIDE_GAP = 2.0
 # of such a gap: what a plant candidate closes to name it without the score's significance
-# (a CG 10 mm aft in a turn in place: 0.75 of a gap 9 times the references', score -3.7 from
-# 2.9 effective samples; effects outside the library close at most a quarter of theirs)
+# (a CG 11.5 mm aft in a turn in place: 0.75 of a gap 9 times the references', score -3.7
+# from 2.9 effective samples; effects outside the library close at most a quarter of theirs)
 EVIDENT_SHRINK = 0.5
 # of a channel's scale: a disagreement smaller than this is no sensor fault whatever the
 # references show (a simulated depth and its pressure agree to rounding)
@@ -472,7 +472,7 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
             try:
                 tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
                                           ctx['source'], ctx['channels'], ctx['scale'],
-                                          False)[1])
+                                          from_guess=False)[1])
             except SimulationError:
                 pass
             s = min(tries, key=lambda t: t['cost'])
@@ -529,7 +529,8 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale, rate > 0)
+    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale,
+                                    from_guess=rate > 0)
     vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
@@ -669,9 +670,11 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     significant (there is structure) but does not qualify, and the gap is beyond the
     reference trials' `none_gap` where they set one, or the gap is beyond OUTSIDE_GAP times
     that; else `none`."""
+    def visible(r) -> bool:
+        return r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
+
     def ok(r, significance=opt.significance):
-        return r['score'] < -significance and r['shrink'] >= opt.min_shrink and \
-            r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE
+        return r['score'] < -significance and r['shrink'] >= opt.min_shrink and visible(r)
 
     # a gap beyond OUTSIDE_GAP times the references' is significant on its own: a plant
     # candidate that closes most of it names it, however few independent samples the
@@ -679,8 +682,7 @@ def _verdict(results: list[dict], gap_before: float, opt: DiagnoseOptions) -> di
     evident = opt.none_gap is not None and gap_before > OUTSIDE_GAP * opt.none_gap
 
     def explains(r) -> bool:
-        return ok(r) or (evident and r['shrink'] >= EVIDENT_SHRINK
-                         and r['gap_before'] - r['gap_after'] >= VISIBLE_CLOSURE)
+        return ok(r) or (evident and r['shrink'] >= EVIDENT_SHRINK and visible(r))
 
     def disagreement_limit(target: str, floor: float = DISAGREEMENT_FLOOR) -> float | None:
         if target not in DISAGREEING or target not in opt.disagreement_limits:
