@@ -83,3 +83,23 @@ def test_a_clean_dives_held_out_states_fit_the_nominal_model_on_every_segment():
     pitch = s['e'][fit.replay.slices['pitch']]
     assert float(abs(pitch).max()) < 0.02          # rad: about a degree, nowhere 0.4
     assert seg.max() < 10.0, seg                   # the healthy segments: 4.2 and 6.3
+
+
+def test_a_chord_step_past_a_loader_bound_leaves_the_other_candidates_in_one_batch():
+    # a motor lag stepped below zero cannot be loaded: that set alone gets an infinite cost,
+    # the others keep the residuals they have alone, from one replay of the batch
+    doc, _, train, _, scale, channels = _parts('dive', 5)
+    rep = Replay(train, 2.0, screen.FREE_STATES, fit_channels=channels)
+    names = ['thrusters.defaults.time_constant', 'hydrodynamics.scales.drag']
+    fit = screen.LeastSquares(rep, doc, VEHICLE, names, channels, scale)
+    good = [fit.theta0 * [1.5, 1.0], fit.theta0 * [1.0, 1.2]]
+    bad = fit.theta0 * [-1.0, 1.0]
+    alone = [fit.evaluate([t], [fit.guess])[0] for t in good]
+    calls = []
+    predict = fit.prob.predict
+    fit.prob.predict = lambda *a, **k: calls.append(len(a[0])) or predict(*a, **k)
+    out = fit.evaluate([good[0], bad, good[1]], [fit.guess] * 3)
+    assert out[1] == (None, float('inf'))
+    for (e, cost), (e_alone, cost_alone) in zip((out[0], out[2]), alone):
+        assert cost == cost_alone and (e == e_alone).all()
+    assert calls == [2]

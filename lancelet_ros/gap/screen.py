@@ -148,10 +148,26 @@ class LeastSquares:
 
     def evaluate(self, thetas: list[np.ndarray], Ss: list[np.ndarray]) -> list[tuple]:
         """(e, cost) of each (theta over all names, S) in one batch call; (None, inf) where
-        the model cannot be built or diverges (then they are evaluated one by one)."""
+        the model cannot be built (a chord step past a loader bound: a negative lag) or
+        diverges (then the others are evaluated one by one)."""
+        loads = []
+        for t in thetas:
+            try:
+                self.prob.params(t)
+                loads.append(True)
+            except (VehicleFileError, ParameterError):
+                loads.append(False)
+        if not all(loads):
+            kept = [i for i, ok in enumerate(loads) if ok]
+            done = self.evaluate([thetas[i] for i in kept], [Ss[i] for i in kept]) \
+                if kept else []
+            out = [(None, math.inf)] * len(thetas)
+            for i, r in zip(kept, done):
+                out[i] = r
+            return out
         try:
             pred = self.prob.predict(thetas, Ss, fit_only=True)
-        except (SimulationError, VehicleFileError, ParameterError):
+        except SimulationError:
             if len(thetas) == 1:
                 return [(None, math.inf)]
             return [self.evaluate([t], [S])[0] for t, S in zip(thetas, Ss)]
@@ -553,7 +569,8 @@ class Screen(LeastSquares):
         try:
             res = identify(start, self.train, names, source=self.source,
                            segment_length=self.segment, channels=self.channels,
-                           max_iterations=REFINE_ITERATIONS, free_states=FREE_STATES)
+                           max_iterations=REFINE_ITERATIONS, free_states=FREE_STATES,
+                           report=False)
         except IdentificationError as err:
             return str(err)
         # from the states the identification fitted with its estimate: the nominal fit's
