@@ -42,6 +42,21 @@ def test_perturbed_truth_is_recovered_within_5_percent_at_low_noise():
     assert res.vehicle.hydro.drag_scale == pytest.approx(res.estimate[0])
 
 
+def test_without_the_report_the_same_estimates_and_states_come_from_less_simulation():
+    # a caller that compares models itself (gap.screen's refinement) leaves out the nominal
+    # model's fit beside the estimate: nothing it is given changes
+    doc = lancelet_doc()
+    truth = {'hydrodynamics.scales.drag': 0.8, 'mass.buoyancy_offset': 0.05}
+    log = synthetic_log(doc, truth, zigzag_commands(20.0, 50.0), 0.02, noise=0.3, seed=3)
+    full = identify(doc, [log], list(truth), source=LANCELET, max_iterations=4)
+    bare = identify(doc, [log], list(truth), source=LANCELET, max_iterations=4, report=False)
+    assert np.array_equal(bare.estimate, full.estimate)
+    assert np.array_equal(bare.stderr, full.stderr)
+    assert np.array_equal(bare.states, full.states)
+    assert bare.fit == {} and bare.traces == [] and full.fit
+    assert bare.replays < full.replays
+
+
 def test_effects_injected_by_lancelet_trial_are_identified_within_5_percent():
     """The full sensor chain of `lancelet trial --inject` (noise, biases, quantisation,
     50 Hz pressure ports, the onboard attitude filter), not the model's own channels."""

@@ -461,7 +461,10 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     # leaves (a true cg offset on a surge fitted a held-out gap of 0.95 from there, 0.04 by
     # the procedure), and the nominal gets the candidate's states too (e_nc below). The
     # first start carries the nominal's fit from the measured guess: the procedure's own
-    # from there is not repeated
+    # from there is not repeated. A stable vehicle's candidate goes through the procedure
+    # only when the first start leaves it worse than the nominal model (Haizhe: 12% fewer
+    # simulated replays, no verdict moved at the same thresholds; the unstable hull needs
+    # it every time: so restricted, two more of the withheld bench's 120 cases went wrong)
     for i, (_, fit) in enumerate(kept):
         if fit.identified:
             own = screen.LeastSquares(rep, fit.doc, ctx['source'], [], ctx['channels'],
@@ -469,12 +472,14 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
             tries = [own.start(S=ctx['held_S'], strict=False)]
             if tries[0]['e'] is not None:
                 own.fit_states(tries[0])
-            try:
-                tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
-                                          ctx['source'], ctx['channels'], ctx['scale'],
-                                          from_guess=False)[1])
-            except SimulationError:
-                pass
+            if ctx['diverges'] or tries[0]['e'] is None or \
+                    tries[0]['cost'] > ctx['held_cost']:
+                try:
+                    tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
+                                              ctx['source'], ctx['channels'], ctx['scale'],
+                                              from_guess=False)[1])
+                except SimulationError:
+                    pass
             s = min(tries, key=lambda t: t['cost'])
             if s['e'] is not None and s['cost'] < sf.cost(e_c[i], S_c[i]):
                 e = own.residuals([fit.vehicle], [s['S']])[0]
@@ -536,7 +541,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
            'held_S': S_held, 'source': source, 'held_trials': held, 'options': opt,
-           'nominal': base.vehicle,
+           'nominal': base.vehicle, 'diverges': rate > 0, 'held_cost': s_held['cost'],
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)
     ctx['weights'] = gap_weights(per_before)

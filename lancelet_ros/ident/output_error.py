@@ -564,14 +564,16 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
              segment_length: float = DEFAULT_SEGMENT, free_states=STATE_KEYS,
              channels: Sequence[str] | None = None, depth_at: str = 'cb',
              max_iterations: int = 30, tol_cost: float = 1e-3, tol_step: float = 0.05,
-             progress: Progress | None = None) -> IdentResult:
+             progress: Progress | None = None, report: bool = True) -> IdentResult:
     """Identify `params` (dotted paths) of the vehicle document `doc` from trial logs.
 
     trials / validate: TrialLog (any reader) or prepared Trial objects; validation trials
     are not fitted, their fit (free initial states fitted at fixed parameters) is reported.
     prior: {path: (mean, std)} pseudo-measurements (see `empirical_prior`); std 0 fixes the
-    parameter at the mean. Returns an IdentResult; IdentificationError when a parameter is
-    not identifiable from the trials.
+    parameter at the mean. report=False: the estimates and states only, without the
+    nominal model's fit beside them (`fit`, `traces` and `validation` empty; a caller that
+    compares models its own way, gap.screen's refinement). Returns an IdentResult;
+    IdentificationError when a parameter is not identifiable from the trials.
     """
     t_start = time.perf_counter()
     names = check_parameters(doc, params, source)
@@ -635,11 +637,7 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     theta, S, e, var, F, converged, iterations, hist, Jx = solver.solve(theta0, S0)
     history += hist
     iterations += len([h for h in history if h.get('stage')])
-    e = prob.residual(prob.predict([theta], [S])[0])       # every channel, fitted or not
     warm_work = sub.samples_simulated if replay.n_seg >= 2 * WARM_SEGMENTS else 0
-    # the nominal model's fit: its own free initial states, the same protocol
-    e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
-                       max_iterations=NOMINAL_ITERATIONS)[0]
     n_t = len(free_names)
     cov = np.linalg.inv(F) if n_t else np.zeros((0, 0))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -675,12 +673,17 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
     out_doc = set_values(doc, est_all, source)
     vehicle = vehicle_from_dict(out_doc, source)
 
-    fit_nom, fit_id = _nrms(replay, e_nom), _nrms(replay, e)
-    fit = {c: {'nrms_nominal': fit_nom[c], 'nrms_identified': fit_id[c]}
-           for c in replay.channels}
-    traces = _traces(replay, replay.y, replay.y - e_nom, replay.y - e)
-    validation, vtraces = {}, []
-    if held:
+    fit, traces, validation, vtraces = {}, [], {}, []
+    if report:
+        e = prob.residual(prob.predict([theta], [S])[0])       # every channel, fitted or not
+        # the nominal model's fit: its own free initial states, the same protocol
+        e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
+                           max_iterations=NOMINAL_ITERATIONS)[0]
+        fit_nom, fit_id = _nrms(replay, e_nom), _nrms(replay, e)
+        fit = {c: {'nrms_nominal': fit_nom[c], 'nrms_identified': fit_id[c]}
+               for c in replay.channels}
+        traces = _traces(replay, replay.y, replay.y - e_nom, replay.y - e)
+    if held and report:
         vrep = Replay(held, segment_length, free_states, depth_at=depth_at,
                       fit_channels=channels, deep_below=below)
         ev_id, S_v, _v, Jv = fit_states(doc, source, names, estimate, vrep)
