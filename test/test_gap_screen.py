@@ -24,7 +24,7 @@ def _parts(maneuver: str, seed: int, inject=()):
     return doc, nominal, train, held, scale, channels
 
 
-def test_a_refined_cg_offset_is_scored_at_its_own_states_not_the_nominal_models():
+def test_a_refined_cg_offset_replays_from_its_own_states_not_the_nominal_models():
     # a CG 2.7 mm lower (BG 2 -> 4.7 mm) on a surge: the finless hull's pitch then moves
     # so differently that the nominal model's segment states are a poor start for it
     doc, nominal, train, _, scale, channels = _parts('surge', 809968073,
@@ -36,10 +36,11 @@ def test_a_refined_cg_offset_is_scored_at_its_own_states_not_the_nominal_models(
     assert sc.refine(s) is None
     # identified near the truth (r_G z = -0.002 nominal)
     assert abs(s['theta'][2] - (-0.0047)) < 0.0005
-    # the same estimate's states fitted from the measured guess: the refined cost is as low
-    from_guess = sc.start(s['cols'], s['theta'], S=sc.guess)
-    sc.fit_states(from_guess)
-    assert s['cost'] <= 1.05 * from_guess['cost']
+    # its training replay starts where the identification fitted it: from the nominal
+    # model's states the same estimate costs several times more (7782 against 539 when the
+    # case was found), from its own it explains the trial better than the nominal model
+    at_nominal_states = sc.start(s['cols'], s['theta'], S=sc.nominal['S'])
+    assert s['cost'] < 0.2 * at_nominal_states['cost']
     assert s['cost'] < 0.5 * sc.nominal['cost']
 
 

@@ -562,8 +562,10 @@ class Screen(LeastSquares):
 
     def refine(self, s: dict) -> str | None:
         """Identify a candidate's parameters on the training trials by the step-3
-        output-error method (ident.identify), from its chord fit; then its states at the
-        estimate. Returns why not, if it cannot be identified."""
+        output-error method (ident.identify), from its chord fit, with the training
+        segments' states it fitted with its estimate (only the plots' corrected training
+        replay uses them: the candidates are scored on the held-out part, whose states
+        are fitted there). Returns why not, if it cannot be identified."""
         names = [self.names[c] for c in s['cols']]
         start = self.fitted_doc(s)
         try:
@@ -582,14 +584,6 @@ class Screen(LeastSquares):
         t = self.start(s['cols'], res.estimate, S=S, strict=False)
         if t['e'] is None:
             return 'its identified model cannot replay the training trials'
-        # the states at the estimate with their own sensitivities: far from the nominal
-        # model (a tenfold motor lag) the nominal fit's mislead, and a candidate would be
-        # ranked by a state fit that did not converge (the chord steps keep the nominal's)
-        Jx = self.Jx
-        try:
-            self.fit_states(t)
-        finally:
-            self.Jx = Jx
         s.update(theta=t['theta'], S=t['S'], e=t['e'], cost=t['cost'], identified=True)
         return None
 
