@@ -530,6 +530,14 @@ def fit_states(doc: dict, source: str, names: list[str], theta: np.ndarray, repl
     return e, S, out[3], Jx
 
 
+def _compare(rep: Replay, e_nom: np.ndarray, e_id: np.ndarray) -> tuple[dict, list]:
+    """({channel: {'nrms_nominal', 'nrms_identified'}}, per-trial traces) of the nominal
+    and the identified model's residuals on one replay."""
+    a, b = _nrms(rep, e_nom), _nrms(rep, e_id)
+    return ({c: {'nrms_nominal': a[c], 'nrms_identified': b[c]} for c in rep.channels},
+            _traces(rep, rep.y, rep.y - e_nom, rep.y - e_id))
+
+
 def fit_report(doc: dict, identified_doc: dict, source: str, names: list[str],
                nominal: np.ndarray, estimate: np.ndarray, trials: Sequence,
                validate: Sequence = (), segment_length: float = DEFAULT_SEGMENT,
@@ -552,9 +560,7 @@ def fit_report(doc: dict, identified_doc: dict, source: str, names: list[str],
         e_id, S_id, _v, Jx = fit_states(identified_doc, source, names, estimate, rep)
         e_nom = fit_states(doc, source, names, nominal, rep, Jx=Jx, S0=S_id,
                            max_iterations=NOMINAL_ITERATIONS)[0]
-        a, b = _nrms(rep, e_nom), _nrms(rep, e_id)
-        out += [{c: {'nrms_nominal': a[c], 'nrms_identified': b[c]} for c in rep.channels},
-                _traces(rep, rep.y, rep.y - e_nom, rep.y - e_id)]
+        out += list(_compare(rep, e_nom, e_id))
     fit, traces, validation, vtraces = out
     return fit, validation, traces, vtraces
 
@@ -679,20 +685,14 @@ def identify(doc: dict, trials: Sequence, params: Sequence[str], *, source: str 
         # the nominal model's fit: its own free initial states, the same protocol
         e_nom = fit_states(doc, source, names, nominal, replay, Jx=Jx, S0=S,
                            max_iterations=NOMINAL_ITERATIONS)[0]
-        fit_nom, fit_id = _nrms(replay, e_nom), _nrms(replay, e)
-        fit = {c: {'nrms_nominal': fit_nom[c], 'nrms_identified': fit_id[c]}
-               for c in replay.channels}
-        traces = _traces(replay, replay.y, replay.y - e_nom, replay.y - e)
+        fit, traces = _compare(replay, e_nom, e)
     if held and report:
         vrep = Replay(held, segment_length, free_states, depth_at=depth_at,
                       fit_channels=channels, deep_below=below)
         ev_id, S_v, _v, Jv = fit_states(doc, source, names, estimate, vrep)
         ev_nom = fit_states(doc, source, names, nominal, vrep, Jx=Jv, S0=S_v,
                             max_iterations=NOMINAL_ITERATIONS)[0]
-        vn, vi = _nrms(vrep, ev_nom), _nrms(vrep, ev_id)
-        validation = {c: {'nrms_nominal': vn[c], 'nrms_identified': vi[c]}
-                      for c in vrep.channels}
-        vtraces = _traces(vrep, vrep.y, vrep.y - ev_nom, vrep.y - ev_id)
+        validation, vtraces = _compare(vrep, ev_nom, ev_id)
     return IdentResult(
         names=names, nominal=nominal, estimate=estimate, stderr=stderr, correlation=C,
         fit=fit, validation=validation, warnings=data_warn + warn, fit_warnings=warn,
