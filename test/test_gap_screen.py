@@ -77,8 +77,8 @@ def test_a_clean_dives_held_out_states_fit_the_nominal_model_on_every_segment():
     # segment where its second half diverges (pitch 0.4 rad off, cost 106 against 2.1 from
     # the measured guess), a gap three times the references' and a false `unexplained`
     doc, _, _, held, scale, channels = _parts('dive', 1327533984)
-    fit, s = D._held_states(held, D.DiagnoseOptions(), doc, VEHICLE, channels, scale,
-                            from_guess=True)
+    fit, s = D._held_states(D._held_replays(held, D.DiagnoseOptions(), channels), doc,
+                            VEHICLE, channels, scale, from_guess=True)
     seg = fit.segment_costs(s['e'], s['S'])
     assert fit.sv.n_seg == 3
     pitch = s['e'][fit.replay.slices['pitch']]

@@ -281,20 +281,29 @@ def _gap(rep: Replay, e: np.ndarray, ctx: dict, weights: dict | None = None) -> 
             math.sqrt(sum(w.get(c, 0.0) * v for c, v in raw.items())))
 
 
-def _held_states(held: list[Trial], opt: DiagnoseOptions, doc: dict, source: str,
-                 channels: Sequence[str], scale: dict, from_guess: bool):
-    """(LeastSquares of the held-out replay, the nominal model's fitted state dict). Over
-    segments longer than `held_start` s the state fit from the measured guess can land in
-    a local optimum: the states are first fitted over `held_start` s segments from the same
-    starts, and those are the longer segments' starting guess. With `from_guess` (a vehicle
-    that diverges: the unstable hull) the long segments are also fitted from the measured
-    guess, and each keeps the better of the two fits."""
+def _held_replays(held: list[Trial], opt: DiagnoseOptions, channels: Sequence[str]
+                  ) -> tuple[Replay, Replay | None]:
+    """The held-out parts' replay in `held_segment` s segments, and in `held_start` s ones
+    where those are shorter (_held_states): built once a diagnosis, for the nominal model's
+    state fit and every identified candidate's."""
     rep = Replay(held, opt.held_segment, screen.FREE_STATES, fit_channels=channels)
+    short = Replay(held, opt.held_start, screen.FREE_STATES, fit_channels=channels) \
+        if opt.held_segment > opt.held_start else None
+    return rep, short
+
+
+def _held_states(replays: tuple[Replay, Replay | None], doc: dict, source: str,
+                 channels: Sequence[str], scale: dict, from_guess: bool):
+    """(LeastSquares of the held-out replay, the nominal model's fitted state dict) on
+    _held_replays' pair. Over segments longer than `held_start` s the state fit from the
+    measured guess can land in a local optimum: the states are first fitted over the short
+    segments from the same starts, and those are the longer segments' starting guess. With
+    `from_guess` (a vehicle that diverges: the unstable hull) the long segments are also
+    fitted from the measured guess, and each keeps the better of the two fits."""
+    rep, short_rep = replays
     guess = None
-    if opt.held_segment > opt.held_start:
-        short = screen.LeastSquares(Replay(held, opt.held_start, screen.FREE_STATES,
-                                           fit_channels=channels), doc, source, [], channels,
-                                    scale)
+    if short_rep is not None:
+        short = screen.LeastSquares(short_rep, doc, source, [], channels, scale)
         s = short.start()
         short.fit_states(s)
         starts = {(g.trial, g.k0): i for i, g in enumerate(short.replay.segs)}
@@ -475,8 +484,8 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
             if ctx['diverges'] or tries[0]['e'] is None or \
                     tries[0]['cost'] > ctx['held_cost']:
                 try:
-                    tries.append(_held_states(ctx['held_trials'], ctx['options'], fit.doc,
-                                              ctx['source'], ctx['channels'], ctx['scale'],
+                    tries.append(_held_states(ctx['held_replays'], fit.doc, ctx['source'],
+                                              ctx['channels'], ctx['scale'],
                                               from_guess=False)[1])
                 except SimulationError:
                     pass
@@ -534,13 +543,14 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     sc = screen.Screen(doc, source, train, [p for ps in paths for p in ps], channels, scale,
                        segment, nominal)
     base = sc.nominal_fit()
-    held_fit, s_held = _held_states(held, opt, base.doc, source, channels, scale,
+    held_replays = _held_replays(held, opt, channels)
+    held_fit, s_held = _held_states(held_replays, base.doc, source, channels, scale,
                                     from_guess=rate > 0)
     vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
-           'held_S': S_held, 'source': source, 'held_trials': held, 'options': opt,
+           'held_S': S_held, 'source': source, 'held_replays': held_replays,
            'nominal': base.vehicle, 'diverges': rate > 0, 'held_cost': s_held['cost'],
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)
