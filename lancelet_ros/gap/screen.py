@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lancelet_ros.ident.observe import STATE_KEYS, wrap
+from lancelet_ros.ident.observe import STATE_KEYS
 from lancelet_ros.ident.output_error import (
     STATE_PRIOR_STD,
     IdentificationError,
@@ -231,9 +231,7 @@ class LeastSquares:
             frees.append(S2)
         y0 = r.y - s['e']
         pred = r.predict([params] * len(fd), frees, fit_only=True, segments=segments, base=y0)
-        dY = pred - y0[None, :]
-        dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
-        dY = dY[:, sv.mask]
+        dY = r.differences(pred, y0, sv.mask)
         rows = np.isin(self.seg_of[sv.mask], segments)
         Jx = self.Jx.copy()
         for i, j in enumerate(fd):
@@ -261,9 +259,7 @@ class LeastSquares:
         if not thetas:
             return J, moves
         pred = self.prob.predict(thetas, [s['S']] * len(thetas), fit_only=True)
-        dY = pred - (r.y - s['e'])[None, :]
-        dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
-        dY = dY[:, sv.mask]
+        dY = r.differences(pred, r.y - s['e'], sv.mask)
         ref = max(float(np.max(np.abs(r.y[sv.mask]))), 1e-12)
         for i, j in enumerate(cols):
             J[:, i] = dY[i] / h[j]

@@ -272,10 +272,8 @@ class _Solver:
             except SimulationError as err:
                 raise IdentificationError('a finite-difference copy of the model diverged: '
                                           f'{err}') from None
-            y0 = r.y - e0               # residuals e = y - y_model: the model's output
-            dY = pred - y0[None, :]
-            dY[:, r.wrapped] = wrap(dY[:, r.wrapped])
-            dY = dY[:, self.mask]
+            # residuals e = y - y_model: y - e0 is the model's output
+            dY = r.differences(pred, r.y - e0, self.mask)
         Jt = (dY[:n_t] / h_t[:n_t, None]).T
         if not states:
             return Jt, None, dY[:n_t]

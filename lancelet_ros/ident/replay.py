@@ -34,6 +34,7 @@ from lancelet_ros.ident.observe import (
     Observer,
     channels_rows_nb,
     initial_state_nb,
+    wrap,
 )
 from lancelet_ros.model.batch import PER_VEHICLE, Batch
 from lancelet_ros.model.fast import TH_VS
@@ -597,6 +598,15 @@ class Replay:
         return nd
 
     # ---- per trial, for plots and fit figures --------------------------------------------------
+
+    def differences(self, pred: np.ndarray, base: np.ndarray, mask: np.ndarray
+                    ) -> np.ndarray:
+        """(rows, samples in mask) each row of pred (predict's output) minus base, on the
+        samples `mask` selects, angles wrapped: finite differences of the fitted samples."""
+        d = pred[:, mask] - base[mask]
+        w = self.wrapped[mask]
+        d[:, w] = wrap(d[:, w])
+        return d
 
     def split(self, flat: np.ndarray) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
         """Per trial {channel: (t, values)} of a flat vector (predicted or measured)."""
