@@ -64,7 +64,7 @@ class Batch:
         v0 = self.vehicles[0]
         self.n_state, self.n_u = v0.n_state, v0.n_u
         packs = [v.arrays for v in self.vehicles]
-        for i, (v, a) in enumerate(zip(self.vehicles, packs)):
+        for i, (v, a) in enumerate(zip(self.vehicles[1:], packs[1:]), start=1):
             if v.actuators != v0.actuators:
                 raise ValueError(f'params_list[{i}] has actuators {v.actuators}, '
                                  f'params_list[0] has {v0.actuators}')
