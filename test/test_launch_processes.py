@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from lancelet_ros.cli import launch
 from lancelet_ros.errors import CommandError
-from lancelet_ros.nodes import qos
+from lancelet_ros.nodes import qos, run
 
 MISSION = '''name: launch_test
 segments:
@@ -309,3 +309,39 @@ def test_auto_is_socketcan_where_vcan0_exists_else_a_server():
         assert (choice.interface, choice.serve) == ('remote', True)
     given = launch.parse_can('remote:ws://127.0.0.1:5000/')
     assert (given.channel, given.serve) == ('ws://127.0.0.1:5000/', False)
+
+
+STUCK = '''
+import faulthandler, signal, time
+from lancelet_ros.nodes.run import STACKS_SIGNAL
+faulthandler.register(STACKS_SIGNAL, all_threads=True)     # as run_node does
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+def stuck_in_shutdown():
+    print('up', flush=True)
+    while True:
+        time.sleep(0.05)
+stuck_in_shutdown()
+'''
+
+
+def test_a_process_that_does_not_stop_leaves_where_it_hung_in_its_log(tmp_path):
+    # a node that outlives its stop timeout is killed, and its log first gets every thread's
+    # Python stack: the only trace of a hang that happens once in several runs
+    assert launch.STACKS_SIGNAL == run.STACKS_SIGNAL
+    stack = launch.Launch(launch.settings_from(_args(nodes=['sensor_board_node'])),
+                          str(tmp_path))
+    path, log = stack._open_log('sensor_board_node')
+    popen = subprocess.Popen([sys.executable, '-c', STUCK], stdout=log,
+                             stderr=subprocess.STDOUT)
+    stack.running.append(launch.Running('sensor_board_node', popen, path, log))
+    deadline = time.monotonic() + 30
+    while 'up' not in launch.tail(path):
+        assert time.monotonic() < deadline and popen.poll() is None, launch.tail(path)
+        time.sleep(0.05)
+    codes = stack.stop(timeout=0.5)
+    assert stack.killed == ['sensor_board_node']
+    assert codes == {'sensor_board_node': -signal.SIGKILL}
+    with open(path) as f:
+        text = f.read()
+    assert 'sensor_board_node did not stop within STOP_TIMEOUT' in text
+    assert 'stuck_in_shutdown' in text, text

@@ -69,6 +69,10 @@ NODES = tuple(p.name for p in PROCESSES if p.name != 'recorder')
 TRUTH_FOLLOWERS = ('recorder', 'sensor_board_node')     # the processes subscribing truth/odom
 SERVER = 'can_server'
 STOP_TIMEOUT = 10.0      # s a process has after SIGINT before it is killed
+# which then first writes every thread's Python stack to its log (nodes.run.STACKS_SIGNAL,
+# not imported: that module brings rclpy), given this long
+STACKS_SIGNAL = signal.SIGUSR1
+STACKS_WAIT = 1.0        # s
 READY_TIMEOUT = 60.0     # s a process with `ready` has to show it
 _NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 
@@ -288,7 +292,8 @@ class Launch:
 
     def stop(self, timeout: float = STOP_TIMEOUT) -> dict[str, int]:
         """Stop everything still running; every process's exit status by name (negative: the
-        signal that ended it; the ones killed after `timeout` are named in `killed`)."""
+        signal that ended it; the ones killed after `timeout` are named in `killed`, and a
+        node's log gets its threads' Python stacks before it is killed)."""
         nodes = [r for r in self.running if r.name not in ('recorder', SERVER)]
         for group in (nodes, [r for r in self.running if r.name == 'recorder'],
                       [r for r in self.running if r.name == SERVER]):
@@ -301,12 +306,26 @@ class Launch:
                     r.popen.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     self.killed.append(r.name)
+                    if r.name != SERVER:
+                        self._dump_stacks(r)
                     r.popen.kill()
                     r.popen.wait()
                 self.stopped.setdefault(r.name, r.popen.returncode)
         for r in self.running:
             r.log.close()
         return dict(self.stopped)
+
+    @staticmethod
+    def _dump_stacks(r: Running) -> None:
+        """Have a process that did not stop write its threads' Python stacks to its log
+        (nodes.run.run_node registers them on STACKS_SIGNAL), before it is killed."""
+        r.log.write(f'--- {r.name} did not stop within STOP_TIMEOUT: its threads\n')
+        r.log.flush()
+        os.kill(r.popen.pid, STACKS_SIGNAL)
+        try:
+            r.popen.wait(STACKS_WAIT)
+        except subprocess.TimeoutExpired:
+            pass
 
     def __enter__(self) -> Self:
         return self.start()

@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import faulthandler
 import gc
 import os
 import signal
@@ -114,6 +115,9 @@ def _take_failure(node: Node, topic: str, msg_type: str, e: BaseException) -> st
             f'({type(e).__name__}: {e}); publishers of {topic}: {", ".join(pubs) or "none seen"}')
 
 
+STACKS_SIGNAL = signal.SIGUSR1
+
+
 def run_node(factory: type[Node], args: list[str] | None = None) -> int:
     """The Jazzy main(): init, construct, spin until SIGINT/SIGTERM, destroy, shut down.
 
@@ -126,6 +130,10 @@ def run_node(factory: type[Node], args: list[str] | None = None) -> int:
     says otherwise.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # every thread's Python stack on stderr at SIGUSR1: a launcher about to kill a process
+    # that outlived its stop timeout asks for it first, so the log says where it hung
+    # (cli.launch.Launch.stop)
+    faulthandler.register(STACKS_SIGNAL, all_threads=True)
     # the modules imported so far live as long as the process: out of the collector's sight,
     # as Graph.run does (done before the node exists, so no peer waits on it). A full
     # collection over them took 67 and 85 ms in the sensor board's and the estimator's
