@@ -149,8 +149,10 @@ def test_stack_as_processes_flies_its_mission_and_the_can_counts_agree(tmp_path)
     finally:
         codes = stack.stop()
         probe.close()
-    assert codes == dict.fromkeys(names, 0), (codes, {r.name: launch.tail(r.log_path)
-                                                      for r in stack.running})
+    # a process killed at the stop: its log's end holds its threads' stacks
+    assert codes == dict.fromkeys(names, 0), (codes, {
+        r.name: launch.tail(r.log_path, 80 if r.name in stack.killed else 8)
+        for r in stack.running})
     # every frame the driver sent reached the board and the other way round (none lost: no
     # rolling-counter jump; none malformed) while the stack flew
     driver, board = 'motor_driver_node: CAN link', 'plant_node: motor board'
