@@ -345,5 +345,5 @@ def test_a_process_that_does_not_stop_leaves_where_it_hung_in_its_log(tmp_path):
     assert codes == {'sensor_board_node': -signal.SIGKILL}
     with open(path) as f:
         text = f.read()
-    assert 'sensor_board_node did not stop within STOP_TIMEOUT' in text
+    assert 'sensor_board_node did not stop 0.5 s after SIGINT' in text
     assert 'stuck_in_shutdown' in text, text

@@ -307,7 +307,7 @@ class Launch:
                 except subprocess.TimeoutExpired:
                     self.killed.append(r.name)
                     if r.name != SERVER:
-                        self._dump_stacks(r)
+                        self._dump_stacks(r, timeout)
                     r.popen.kill()
                     r.popen.wait()
                 self.stopped.setdefault(r.name, r.popen.returncode)
@@ -316,10 +316,10 @@ class Launch:
         return dict(self.stopped)
 
     @staticmethod
-    def _dump_stacks(r: Running) -> None:
+    def _dump_stacks(r: Running, timeout: float) -> None:
         """Have a process that did not stop write its threads' Python stacks to its log
         (nodes.run.run_node registers them on STACKS_SIGNAL), before it is killed."""
-        r.log.write(f'--- {r.name} did not stop within STOP_TIMEOUT: its threads\n')
+        r.log.write(f'--- {r.name} did not stop {timeout:g} s after SIGINT: its threads\n')
         r.log.flush()
         os.kill(r.popen.pid, STACKS_SIGNAL)
         try:

@@ -534,6 +534,7 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
         raise DiagnosisError(f'{full[0].name}: no channel moves more than its noise: nothing '
                              'to diagnose')
     rate = divergence_rate(nominal, REFERENCE_SPEED)
+    diverges = rate > 0
     segment = opt.segment_length or replay_segment(opt.block, rate)
 
     # 1. replay: the nominal model (with the trial's gyro biases fitted on the training
@@ -545,13 +546,13 @@ def diagnose(logs: Sequence, doc: dict, options: DiagnoseOptions | None = None,
     base = sc.nominal_fit()
     held_replays = _held_replays(held, opt, channels)
     held_fit, s_held = _held_states(held_replays, base.doc, source, channels, scale,
-                                    from_guess=rate > 0)
+                                    from_guess=diverges)
     vrep = held_fit.replay
     S_held = s_held['S']
     e_held = held_fit.residuals([base.vehicle], [S_held])[0]
     ctx = {'channels': channels, 'scale': scale, 'noise': noise, 'held': held_fit,
            'held_S': S_held, 'source': source, 'held_replays': held_replays,
-           'nominal': base.vehicle, 'diverges': rate > 0, 'held_cost': s_held['cost'],
+           'nominal': base.vehicle, 'diverges': diverges, 'held_cost': s_held['cost'],
            'skipped': [f'{k}: not a candidate: {why}' for k, why in UNOBSERVED.items()]}
     gap_before, per_before, _ = _gap(vrep, e_held, ctx)
     ctx['weights'] = gap_weights(per_before)

@@ -597,8 +597,6 @@ class Replay:
             nd[g, k] = (-3.0 * nu[g, k] + 4.0 * nu[g, k + 1] - nu[g, k + 2]) / (2.0 * dt)
         return nd
 
-    # ---- per trial, for plots and fit figures --------------------------------------------------
-
     def differences(self, pred: np.ndarray, base: np.ndarray, mask: np.ndarray
                     ) -> np.ndarray:
         """(rows, samples in mask) each row of pred (predict's output) minus base, on the
@@ -607,6 +605,8 @@ class Replay:
         w = self.wrapped[mask]
         d[:, w] = wrap(d[:, w])
         return d
+
+    # ---- per trial, for plots and fit figures --------------------------------------------------
 
     def split(self, flat: np.ndarray) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
         """Per trial {channel: (t, values)} of a flat vector (predicted or measured)."""
