@@ -372,7 +372,7 @@ class Replay:
         self._gi = np.concatenate([self.index[c][0] for c in self.channels]).astype(np.int64)
         self._ki = np.concatenate([self.index[c][1] for c in self.channels]).astype(np.int64)
         self._layouts: dict[tuple, tuple] = {}
-        self._observers: dict[int, tuple[VehicleParams, Observer, np.ndarray]] = {}
+        self._observers: dict[tuple, tuple[tuple, Observer, np.ndarray]] = {}
         self.samples_simulated = 0        # log intervals replayed, all calls (work counter)
         # segments that stay far below the surface: there the initial depth only offsets the
         # depth channel (d depth_k / d depth_0 = 1), no other channel
@@ -514,15 +514,19 @@ class Replay:
         _INTERVALS[0] += intervals
 
     def observer(self, params: VehicleParams) -> tuple[Observer, np.ndarray]:
-        """(Observer, Observer.packed()) of a parameter set, kept while it is (a fit
-        observes its current parameters at every iteration)."""
-        hit = self._observers.get(id(params))
-        if hit is None or hit[0] is not params:
+        """(Observer, Observer.packed()) of a parameter set, kept while the sections it is
+        made of are (a fit observes its current parameters at every iteration, and the
+        parameter sets of one fit share their sensors, fluid and environment unless a
+        parameter is in them: vehicle_from_dict's `like`)."""
+        sections = (params.sensors, params.fluid, params.environment)
+        key = tuple(id(s) for s in sections)
+        hit = self._observers.get(key)
+        if hit is None or not all(a is b for a, b in zip(hit[0], sections)):
             if len(self._observers) > 256:
                 self._observers.clear()
             obs = Observer.from_params(params, self.depth_at)
-            hit = (params, obs, obs.packed())
-            self._observers[id(params)] = hit
+            hit = (sections, obs, obs.packed())       # the sections kept: their ids stay
+            self._observers[key] = hit
         return hit[1], hit[2]
 
     def _observe_fast(self, params: VehicleParams, X: np.ndarray, fit_only: bool,

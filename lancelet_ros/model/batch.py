@@ -78,16 +78,21 @@ class Batch:
         K = max(a[5].shape[2] for a in packs)
 
         def pad(c):
+            if c.shape[2] == K:
+                return c
             out = np.zeros(c.shape[:2] + (K, 3))
             out[:, :, :c.shape[2]] = c
             return out
-        self.Minv = np.stack([a[0] for a in packs])
-        self.M_A = np.stack([a[1] for a in packs])
-        self.rb = np.stack([a[2] for a in packs])
-        self.thr = np.stack([a[3] for a in packs])
-        self.fin_max = np.stack([a[4] for a in packs])
-        self.curves = np.stack([pad(a[5]) for a in packs])
-        self.n_curve = np.stack([a[6] for a in packs])
+
+        def stacked(k, f=lambda c: c):
+            # one vehicle: a copy with the vehicle axis (np.stack's result, at a fraction of
+            # its cost: an identification builds a batch per parameter set)
+            if len(packs) == 1:
+                return f(packs[0][k])[None].copy()
+            return np.stack([f(a[k]) for a in packs])
+        self.Minv, self.M_A, self.rb, self.thr, self.fin_max = (stacked(k) for k in range(5))
+        self.curves = stacked(5, pad)
+        self.n_curve = stacked(6)
         self.packed = packs[0][7]
 
     def __len__(self) -> int:

@@ -17,6 +17,7 @@ The thruster pushes T * direction at position, plus reaction_torque * T about di
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections.abc import Sequence
 
@@ -93,18 +94,28 @@ class ThrusterSet:
         self.n = len(self.thrusters)
         self.rho = params.fluid.density
         self.supply_voltage = params.environment.supply_voltage
-        self.B = allocation_matrix(self.thrusters)
         self.time_constant = np.array([t.time_constant for t in self.thrusters])
         self.rA = np.array([inflow_coefficient(t, self.rho) for t in self.thrusters])
-        # duty_for_thrust's constants per thruster: rho A, the voltage-scaled gain, the dead
-        # band, and per direction the curve's duties, thrusts and scaled reach, as floats
         self._packed: tuple | None = None
-        self._inverse = []
+
+    # what only the per-sample models use is built on first use: an identification builds a
+    # set per parameter set and hands the batch kernel its packed arrays alone
+    @functools.cached_property
+    def B(self) -> np.ndarray:
+        """The allocation matrix (allocation_matrix)."""
+        return allocation_matrix(self.thrusters)
+
+    @functools.cached_property
+    def _inverse(self) -> list[tuple]:
+        """duty_for_thrust's constants per thruster: rho A, the voltage-scaled gain, the dead
+        band, and per direction the curve's duties, thrusts and scaled reach, as floats."""
+        out = []
         for t, rA in zip(self.thrusters, self.rA.tolist()):
             scale = t.gain * (self.supply_voltage / t.nominal_voltage) ** 2
-            self._inverse.append((rA, scale, float(t.deadband), *(
+            out.append((rA, scale, float(t.deadband), *(
                 (c[:, 0].tolist(), c[:, 1].tolist(), float(c[-1, 1] * scale))
                 for c in (t.curve_forward, t.curve_reverse))))
+        return out
 
     def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The thrusters as the numba kernels' arrays (lancelet_ros.model.fast): thr
@@ -130,7 +141,7 @@ class ThrusterSet:
                     n = len(c)
                     n_curve[i, side] = n
                     curves[i, side, :n, :2] = c
-                    step = np.diff(c, axis=0)
+                    step = c[1:] - c[:-1]           # np.diff's numbers, without its checks
                     curves[i, side, :n - 1, 2] = step[:, 1] / step[:, 0]
                     thr[i, fast.TH_KF + side] = (1.0 - c[0, 0]) / (1.0 - t.deadband)
             self._packed = (thr, curves, n_curve)

@@ -71,7 +71,7 @@ class Vehicle:
                                  for name in self.actuators[self.n_thrusters:]], dtype=float)
         self.arrays = pack(self)
         self.n_strips = len(self.hydro.strip_x)
-        self._work = fast.workspace(self.n_state, self.n_thrusters, self.n_fins, self.n_strips)
+        self._work: tuple | None = None     # step's scratch arrays, on its first call
 
     # ---- states and inputs -------------------------------------------------------------
 
@@ -170,6 +170,9 @@ class Vehicle:
         """One fixed RK4 step of dt (s) with u held; q renormalised. Returns a new state."""
         x, u = self._check(t, x, u)
         out = np.empty(self.n_state)
+        if self._work is None:
+            self._work = fast.workspace(self.n_state, self.n_thrusters, self.n_fins,
+                                        self.n_strips)
         fast.rk4_step_nb(x, u, float(dt), *self.arrays, out, *self._work)
         if not fast.state_ok_nb(out):
             raise SimulationError('diverging state after a step', t + dt, out, u)
