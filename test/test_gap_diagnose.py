@@ -64,6 +64,16 @@ def test_a_buoyancy_offset_on_a_dive_is_found_with_its_sign():
     assert v['shrink'] > 0.15
 
 
+def test_an_added_mass_far_from_the_files_is_named_with_its_size():
+    # 2.5 times the file's added mass: its chord fit from the nominal model stops near 1.1
+    # (the segments' states move with it, which the nominal fit's state sensitivities do not
+    # follow), and a weaker thruster was named instead
+    v = _diagnose('zigzag', ['added_mass_scale=2.5'])['verdict']
+    assert (v['effect'], v['target']) == ('added_mass_scale', None)
+    assert v['params']['factor'] == pytest.approx(2.5, rel=0.05)
+    assert v['shrink'] >= 0.8
+
+
 def test_a_clean_trial_has_no_effect():
     v = _diagnose('turn_in_place')['verdict']
     assert v['effect'] == 'none'

@@ -104,3 +104,19 @@ def test_a_chord_step_past_a_loader_bound_leaves_the_other_candidates_in_one_bat
     for (e, cost), (e_alone, cost_alone) in zip((out[0], out[2]), alone):
         assert cost == cost_alone and (e == e_alone).all()
     assert calls == [2]
+
+
+def test_a_promising_step_past_a_loader_bound_is_not_identified():
+    # the first chord step's linearisation can promise most at a negative drag scale (a
+    # Haizhe trial's did, and its diagnosis failed loading that vehicle): that candidate
+    # keeps its chord fit, the diagnosis goes on
+    doc, nominal, train, _, scale, channels = _parts('dive', 5)
+    paths = D.effect_paths(D.Effect('drag_scale', None, {'factor': 1.0}), nominal)
+    sc = screen.Screen(doc, VEHICLE, train, paths, channels, scale, 2.0, nominal)
+    s = sc.candidate(paths)
+    sc.iterate([s], {id(s): sc.J[:, s['cols']]})
+    assert 'linear' in s                      # the first step's prediction, kept
+    s['linear'] = (0.0, -0.5 * sc.theta0[s['cols']])
+    chord = dict(s)
+    screen._refine_promising(sc, [s], best=s['cost'])
+    assert not s.get('identified') and s['theta'] is chord['theta'] and s['cost'] == chord['cost']

@@ -298,11 +298,24 @@ class LeastSquares:
         gx -= self.prior * (s['S'] - self.guess)
         return sv.step((Att, Atx, Axx, Bt.T @ ew, gx), s['lam'])
 
+    def _linear_cost(self, lin: tuple, s: dict, dt: np.ndarray, dx: np.ndarray) -> float:
+        """The cost the linearisation predicts after a step (dt, dx) of a state dict."""
+        sv = self.sv
+        o, b = sv.order, sv.bounds
+        Bt, Bx = lin[0], lin[1]
+        r = s['e'][sv.mask][o] * self.sw - Bt @ dt
+        for g in range(sv.n_seg):
+            r[b[g]:b[g + 1]] -= Bx[b[g]:b[g + 1]] @ dx[g]
+        return 0.5 * float(r @ r) + \
+            0.5 * float(np.sum(self.prior * (s['S'] + dx - self.guess) ** 2))
+
     def iterate(self, states: list[dict], J: dict[int, np.ndarray] | None = None,
                 iterations: int = CHORD_ITERATIONS) -> None:
         """Chord Levenberg-Marquardt steps of each state dict on the current sensitivities
         (Jx, and J[id] columns for its cols; none: states only), a step kept only where it
-        lowers the cost; the state dicts are updated."""
+        lowers the cost; the state dicts are updated. With parameter columns, each state
+        dict's first step also leaves `linear`: (the cost its linearisation predicts there,
+        the parameters it steps to)."""
         lin: dict[int, tuple] = {}          # the sensitivities stay: so do these parts
         for _ in range(iterations):
             tries = []
@@ -317,6 +330,8 @@ class LeastSquares:
                 except np.linalg.LinAlgError:
                     s['done'] = True
                     continue
+                if J and 'linear' not in s:
+                    s['linear'] = (self._linear_cost(lin[id(s)], s, dt, dx), s['theta'] + dt)
                 # no parameter columns: the states alone move
                 tries.append((s, s['theta'] + dt if J else s['theta'], s['S'] + dx))
             if not tries:
@@ -597,6 +612,28 @@ class Screen(LeastSquares):
         return self.result([], {**self.nominal, 'cols': [], 'theta': np.zeros(0)})
 
 
+def _refine_promising(sc: Screen, rest: list[dict], best: float) -> None:
+    """Identify also the candidate, among those not refined, whose first chord step's
+    linearisation promises a lower training cost than every chord fit reached: an effect
+    far from its nominal value (an added mass doubled) moves the segments' states with it,
+    which the nominal fit's state sensitivities do not follow, so its chord stops short
+    while the linear model points the way. It starts where that step leads, and is kept
+    only where its identified fit beats its chord fit."""
+    def loads(s: dict) -> bool:            # a step past a loader bound (a negative drag)
+        try:
+            sc.prob.params(sc.full(s['cols'], s['linear'][1]))
+        except (VehicleFileError, ParameterError):
+            return False
+        return True
+    promising = [s for s in rest if 'linear' in s and s['linear'][0] < best and loads(s)]
+    if not promising:
+        return
+    s = min(promising, key=lambda s: s['linear'][0])
+    trial = dict(s, theta=np.asarray(s['linear'][1], dtype=float))
+    if sc.refine(trial) is None and trial['cost'] < s['cost']:
+        s.update(trial)
+
+
 def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
                    refine: int = REFINE) -> tuple[list[Fit | None], list[str]]:
     """Fit every candidate (a list of effect parameter paths each, all among the Screen's)
@@ -613,11 +650,14 @@ def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
             states.append(s)
     live = [s for s in states if s is not None]
     sc.iterate(live, {id(s): sc.J[:, s['cols']] for s in live})
-    for s, paths in sorted(((s, p) for s, p in zip(states, candidates) if s is not None),
-                           key=lambda sp: sp[0]['cost'])[:refine]:
+    ranked = sorted(((s, p) for s, p in zip(states, candidates) if s is not None),
+                    key=lambda sp: sp[0]['cost'])
+    for s, paths in ranked[:refine]:
         why = sc.refine(s)
         if why:
             notes.append(f'{", ".join(paths)}: not identified ({why})')
+    _refine_promising(sc, [s for s, _ in ranked[refine:]],
+                      ranked[0][0]['cost'] if ranked else math.inf)
     fits: list[Fit | None] = []
     for paths, s in zip(candidates, states):
         if s is None:
