@@ -74,6 +74,16 @@ def test_an_added_mass_far_from_the_files_is_named_with_its_size():
     assert v['shrink'] >= 0.8
 
 
+def test_a_lower_cg_on_a_surge_is_named_not_a_drag_change():
+    # 2.7 mm lower (BG 2 -> 4.7 mm): the first chord step's linear model promises most of an
+    # added mass, then of the CG; both identified, the CG explains the surge, where a 12%
+    # drag change had left four fifths of the gap
+    v = _diagnose('surge', ['cg_offset=0,0,-0.0027'], seed=5)['verdict']
+    assert v['effect'] == 'cg_offset'
+    assert v['params']['z'] == pytest.approx(-0.0027, abs=0.0004)
+    assert v['shrink'] >= 0.8
+
+
 def test_a_clean_trial_has_no_effect():
     v = _diagnose('turn_in_place')['verdict']
     assert v['effect'] == 'none'

@@ -13,7 +13,9 @@ chord iterations on its columns of those sensitivities and the nominal fit's sta
 sensitivities: Levenberg-Marquardt steps through the Schur complement of the free states (a
 segment's states act on its own samples only), each followed by one replay of the training
 part at the new point, all candidates of an iteration in one batch call. The best few are
-then identified by the step-3 method (ident.identify) from their chord estimates.
+then identified by the step-3 method (ident.identify) from their chord estimates, and so
+are the few whose first chord step's linear model promised more than any chord reached,
+from that step (an effect far from the file's value, whose chord stops short).
 
 Every fit here is least squares with fixed weights. On the training part they are the
 output-error method's (each channel over its residual variance at the nominal fit). On the
@@ -54,6 +56,10 @@ STATE_ITERATIONS = 20           # at most, Gauss-Newton iterations of a model's 
 CHORD_ITERATIONS = 8            # chord steps of every candidate (one replay each)
 REFINE = 2                      # best candidates identified (ident.identify) from there
 REFINE_ITERATIONS = 4           # from a chord estimate (10 gave the same verdicts on 60 cases)
+# and at most this many more, those the linearisation promises most (_refine_promising):
+# withheld bench (seeds 3, 5, 7, 11) 109 of 120 right with none, 112 with one, 113 with two;
+# twelve REFINE_ITERATIONS instead: 110, and 20% more replays of the 60 s Lancelet trial
+PROMISING = 2
 TOL = 1e-4                      # relative cost drop below which an iteration has converged
 _LAMBDA0 = 1e-3
 # A segment's initial states fitted with every model: all but the body rates, so a start
@@ -613,12 +619,13 @@ class Screen(LeastSquares):
 
 
 def _refine_promising(sc: Screen, rest: list[dict], best: float) -> None:
-    """Identify also the candidate, among those not refined, whose first chord step's
-    linearisation promises a lower training cost than every chord fit reached: an effect
-    far from its nominal value (an added mass doubled) moves the segments' states with it,
-    which the nominal fit's state sensitivities do not follow, so its chord stops short
-    while the linear model points the way. It starts where that step leads, and is kept
-    only where its identified fit beats its chord fit."""
+    """Identify also the PROMISING candidates, among those not refined, whose first chord
+    step's linearisation promises the lowest training cost, lower than every chord fit
+    reached: an effect far from its nominal value (an added mass doubled, a CG 2.7 mm
+    lower) moves the segments' states with it, which the nominal fit's state sensitivities
+    do not follow, so its chord stops short while the linear model points the way. Each
+    starts where that step leads, and is kept only where its identified fit beats its
+    chord fit."""
     def loads(s: dict) -> bool:            # a step past a loader bound (a negative drag)
         try:
             sc.prob.params(sc.full(s['cols'], s['linear'][1]))
@@ -628,10 +635,10 @@ def _refine_promising(sc: Screen, rest: list[dict], best: float) -> None:
     promising = [s for s in rest if 'linear' in s and s['linear'][0] < best and loads(s)]
     if not promising:
         return
-    s = min(promising, key=lambda s: s['linear'][0])
-    trial = dict(s, theta=np.asarray(s['linear'][1], dtype=float))
-    if sc.refine(trial) is None and trial['cost'] < s['cost']:
-        s.update(trial)
+    for s in sorted(promising, key=lambda s: s['linear'][0])[:PROMISING]:
+        trial = dict(s, theta=np.asarray(s['linear'][1], dtype=float))
+        if sc.refine(trial) is None and trial['cost'] < s['cost']:
+            s.update(trial)
 
 
 def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
