@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from lancelet_ros.gap.diagnose import DiagnoseOptions, DiagnosisError, diagnose
+from lancelet_ros.gap.withheld import Case, write_case
 from lancelet_ros.paths import read_yaml, vehicle_path
+from lancelet_ros.trials.reader import read_trial
 from lancelet_ros.trials.runner import run_trial
 from lancelet_ros.trials.trial_csv import TrialLog
 
@@ -81,6 +83,19 @@ def test_a_lower_cg_on_a_surge_is_named_not_a_drag_change():
     v = _diagnose('surge', ['cg_offset=0,0,-0.0027'], seed=5)['verdict']
     assert v['effect'] == 'cg_offset'
     assert v['params']['z'] == pytest.approx(-0.0027, abs=0.0004)
+    assert v['shrink'] >= 0.8
+
+
+def test_a_pair_names_first_the_effect_that_closes_more_of_the_gap(tmp_path):
+    # an added mass 1.87 times the file's on a dive (withheld bench seed 3, case 9) is
+    # fitted beside a drag 8% low: a 35% lower drag alone fits better than the added mass
+    # alone, but within the pair the added mass carries the gap
+    case = Case(index=9, source='dive', effect='added_mass_scale', target=None,
+                params={'factor': 1.8683467815916823}, seed=1046488572)
+    log = read_trial(write_case(case, str(tmp_path)))
+    v = diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions())['verdict']
+    assert v['effect'] == 'added_mass_scale' and v['also']['effect'] == 'drag_scale'
+    assert v['params']['factor'] > 1.4 and abs(v['also']['params']['factor'] - 1.0) < 0.15
     assert v['shrink'] >= 0.8
 
 

@@ -29,7 +29,9 @@ nominal model; each side of a comparison gets the better of the two state fits).
    cannot break. A candidate's score is an information criterion on the held-out part,
    n ln(raw_after^2 / raw_before^2) + k ln(n), from the raw gaps (noise kept), n the
    held-out residual's effective samples (AR(1): white noise counts every sample).
-   The best two plant effects are also fitted together when neither closes most of the gap.
+   The best two plant effects are also fitted together when neither closes most of the gap;
+   the pair names first the one that closes more of the held-out gap within it (each alone
+   at the pair's values).
 4. How far: the held-out gap before and after, overall and per channel. Verdict: a visible
    sensor inconsistency first; else the best plant candidate whose score is below
    -`significance` and which closes at least `min_shrink` of the gap, or half of a gap
@@ -52,9 +54,10 @@ from lancelet_ros.errors import InputError
 from lancelet_ros.gap import consistency, screen, where
 from lancelet_ros.gap.effects import KINDS, Effect, apply_to_channels, describe_effect
 from lancelet_ros.ident.observe import WRAPPED, wrap
+from lancelet_ros.ident.parameters import ParameterError, set_values
 from lancelet_ros.ident.replay import Replay, Trial, intervals_replayed, prepare_trial
 from lancelet_ros.ident.savgol import savgol_filter
-from lancelet_ros.model.params import VehicleParams, vehicle_from_dict
+from lancelet_ros.model.params import VehicleFileError, VehicleParams, vehicle_from_dict
 from lancelet_ros.model.stability import divergence_rate
 from lancelet_ros.model.vehicle import SimulationError
 
@@ -498,6 +501,9 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
     e_nc = sf.residuals([ctx['nominal']] * len(kept), S_c)
     e_cn = sf.residuals(vehicles, [ctx['held_S']] * len(kept))
     w = ctx['weights']
+    for i, (fitted, fit) in enumerate(kept):
+        if len(fitted) == 2 and e_c[i] is not None:
+            kept[i] = (_by_closure(fitted, fit, S_c[i], ctx), fit)
     out = []
     for i, (fitted, fit) in enumerate(kept):
         gap_before, raw_before = ctx['gap_before'], ctx['raw_before']
@@ -512,6 +518,27 @@ def _score_fits(candidates: list[tuple[list[Effect], screen.Fit | None]], ctx: d
                     'k': len(fit.paths), 'check': 'replay', 'per_channel_after': per,
                     'doc': fit.doc, 'train_e': fit.e, 'held_e': e_c[i]})
     return out
+
+
+def _by_closure(fitted: list[Effect], fit: screen.Fit, S: np.ndarray, ctx: dict
+                ) -> list[Effect]:
+    """A pair's two effects, the one that closes more of the held-out gap first: each alone
+    at the pair's fitted values (the other at its nominal ones), replayed from the pair's
+    held-out states. Within a pair one effect can carry the gap while the other barely
+    moves (a doubled added mass beside a drag 4% off), whichever fits better alone."""
+    n = len(effect_paths(fitted[0], ctx['nominal']))
+    parts = ((fit.paths[n:], fit.nominal[n:]), (fit.paths[:n], fit.nominal[:n]))
+    try:
+        alone = [vehicle_from_dict(set_values(fit.doc, dict(zip(paths, values)),
+                                              ctx['source']), ctx['source'])
+                 for paths, values in parts]
+    except (VehicleFileError, ParameterError):
+        return fitted
+    e = ctx['held'].residuals(alone, [S, S])
+    if any(x is None for x in e):
+        return fitted
+    gaps = [_gap(ctx['held'].replay, x, ctx, ctx['weights'])[0] for x in e]
+    return fitted if gaps[0] <= gaps[1] else fitted[::-1]
 
 
 # ---- the diagnosis ---------------------------------------------------------------------------
