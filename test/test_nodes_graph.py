@@ -5,6 +5,7 @@ graph are served; discovery problems are named; signals stop a run."""
 import os
 import signal
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -146,6 +147,26 @@ def test_lockstep_dispatch_gives_the_executors_messages_and_repeats_itself():
     assert len(got_a) == 400
     assert got_a == got_ex and truth_a == truth_ex   # same as rclpy's executor, bit for bit
     assert got_b == got_a and truth_b == truth_a     # and the same again on a second run
+
+
+def test_a_realtime_tick_taken_just_before_its_next_due_time_steps_to_its_own():
+    # rcl takes tick 1 a microsecond before tick 2 is due (so it keeps tick 2 on the
+    # schedule) and the callback gets the CPU just after tick 2's due time; tick 2 then runs
+    # at once. Each steps to its own due time: not both to tick 2's (one stamp twice)
+    P = 10_000_000
+    with Graph(sim_time=False) as g:
+        driver = g.add(Node, 'driver')
+        stamps = []
+        g.set_driver(driver, stamps.append, period=P * 1e-9)
+        (timer,) = driver.timers
+        t0 = 1_700_000_000 * 10**9
+        for now, until in ((t0, P), (t0 + 2 * P + 10_000, -10_000),
+                           (t0 + 2 * P + 40_000, P - 40_000)):
+            driver.get_clock = lambda now=now: SimpleNamespace(
+                now=lambda: SimpleNamespace(nanoseconds=now))
+            timer.time_until_next_call = lambda until=until: until
+            timer.callback()
+    assert stamps == [t0, t0 + P, t0 + 2 * P]
 
 
 def test_realtime_mode_steps_on_the_wall_clock():
