@@ -525,7 +525,8 @@ def _by_closure(fitted: list[Effect], fit: screen.Fit, S: np.ndarray, ctx: dict
     """A pair's two effects, the one that closes more of the held-out gap first: each alone
     at the pair's fitted values (the other at its nominal ones), replayed from the pair's
     held-out states. Within a pair one effect can carry the gap while the other barely
-    moves (a doubled added mass beside a drag 4% off), whichever fits better alone."""
+    moves (an added mass 1.9 times the file's beside a drag 8% low), whichever fits better
+    alone."""
     n = len(effect_paths(fitted[0], ctx['nominal']))
     parts = ((fit.paths[n:], fit.nominal[n:]), (fit.paths[:n], fit.nominal[:n]))
     try:

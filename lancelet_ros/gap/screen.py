@@ -58,10 +58,13 @@ REFINE = 2                      # best candidates identified (ident.identify) fr
 REFINE_ITERATIONS = 4           # from a chord estimate (10 gave the same verdicts on 60 cases)
 # and at most this many more, those the linearisation promises most (_refine_promising):
 # withheld bench (seeds 3, 5, 7, 11) 109 of 120 right with none, 112 with one, 113 with two;
-# twelve REFINE_ITERATIONS instead: 110, and 20% more replays of the 60 s Lancelet trial
+# twelve REFINE_ITERATIONS instead: 110, and 20% more replays of the 60 s Lancelet trial.
+# Seeds 13, 17, 19, 23: 103 of 120 with none, 107 with two (of the 60 cases of seeds 19
+# and 23, seen by neither choice: 51 and 53)
 PROMISING = 2
 TOL = 1e-4                      # relative cost drop below which an iteration has converged
 _LAMBDA0 = 1e-3
+_LAMBDA_GN = 1e-9               # the damping of the linear model's own (Gauss-Newton) step
 # A segment's initial states fitted with every model: all but the body rates, so a start
 # carries no depth, attitude or speed error and what is left over the segment is the dynamics.
 # The rates start where the gyro says (its local fit, less the trial's fitted bias: ~0.03
@@ -337,7 +340,9 @@ class LeastSquares:
                     s['done'] = True
                     continue
                 if J and 'linear' not in s:
-                    s['linear'] = (self._linear_cost(lin[id(s)], s, dt, dx), s['theta'] + dt)
+                    # the Gauss-Newton step's (undamped): where the linear model leads
+                    gt, gx = self._step(lin[id(s)], dict(s, lam=_LAMBDA_GN))
+                    s['linear'] = (self._linear_cost(lin[id(s)], s, gt, gx), s['theta'] + gt)
                 # no parameter columns: the states alone move
                 tries.append((s, s['theta'] + dt if J else s['theta'], s['S'] + dx))
             if not tries:
@@ -625,7 +630,8 @@ def _refine_promising(sc: Screen, rest: list[dict], best: float) -> None:
     lower) moves the segments' states with it, which the nominal fit's state sensitivities
     do not follow, so its chord stops short while the linear model points the way. Each
     starts where that step leads, and is kept only where its identified fit beats its
-    chord fit."""
+    chord fit (kept whatever its training cost, letting the held-out part judge: 2 more of
+    the 120 withheld cases of seeds 13-23 right, one more Haizhe Normal trial not none)."""
     def loads(s: dict) -> bool:            # a step past a loader bound (a negative drag)
         try:
             sc.prob.params(sc.full(s['cols'], s['linear'][1]))
