@@ -21,6 +21,14 @@ def _diagnose(maneuver, inject=(), seed=3, **options):
     return diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions(**options))
 
 
+def _diagnose_case(tmp_path, source, factor, seed):
+    """The verdict on a withheld-bench case with an added mass `factor` times the file's."""
+    case = Case(index=0, source=source, effect='added_mass_scale', target=None,
+                params={'factor': factor}, seed=seed)
+    log = read_trial(write_case(case, str(tmp_path)))
+    return diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions())['verdict']
+
+
 @pytest.fixture(scope='module')
 def doubled_drag():
     return _diagnose('zigzag', ['drag_scale=2'])
@@ -80,10 +88,7 @@ def test_an_added_mass_the_damped_first_step_undersells_is_still_identified(tmp_
     # 2.26 times the file's on a zigzag (withheld bench seed 13, case 10): the first chord
     # step, damped, promised a training cost of 1641 and the added mass was not the most
     # promising; the linear model's own step promises 815, the lowest of all, and leads to it
-    case = Case(index=10, source='zigzag', effect='added_mass_scale', target=None,
-                params={'factor': 2.259386320162459}, seed=978786453)
-    log = read_trial(write_case(case, str(tmp_path)))
-    v = diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions())['verdict']
+    v = _diagnose_case(tmp_path, 'zigzag', 2.259386320162459, 978786453)
     assert (v['effect'], v['target']) == ('added_mass_scale', None)
     assert v['params']['factor'] == pytest.approx(2.26, rel=0.05)
     assert v['shrink'] >= 0.8
@@ -103,10 +108,7 @@ def test_a_pair_names_first_the_effect_that_closes_more_of_the_gap(tmp_path):
     # an added mass 1.87 times the file's on a dive (withheld bench seed 3, case 9) is
     # fitted beside a drag 8% low: a 35% lower drag alone fits better than the added mass
     # alone, but within the pair the added mass carries the gap
-    case = Case(index=9, source='dive', effect='added_mass_scale', target=None,
-                params={'factor': 1.8683467815916823}, seed=1046488572)
-    log = read_trial(write_case(case, str(tmp_path)))
-    v = diagnose([log], read_yaml(VEHICLE, 'vehicle file'), DiagnoseOptions())['verdict']
+    v = _diagnose_case(tmp_path, 'dive', 1.8683467815916823, 1046488572)
     assert v['effect'] == 'added_mass_scale' and v['also']['effect'] == 'drag_scale'
     assert v['params']['factor'] > 1.4 and abs(v['also']['params']['factor'] - 1.0) < 0.15
     assert v['shrink'] >= 0.8
