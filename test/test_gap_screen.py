@@ -115,8 +115,6 @@ def test_a_promising_step_past_a_loader_bound_is_not_identified():
     sc = screen.Screen(doc, VEHICLE, train, paths, channels, scale, 2.0, nominal)
     s = sc.candidate(paths)
     sc.iterate([s], {id(s): sc.J[:, s['cols']]})
-    assert 'linear' in s                      # the first step's prediction, kept
-    s['linear'] = (0.0, -0.5 * sc.theta0[s['cols']])
     chord = dict(s)
-    screen._refine_promising(sc, [s], best=s['cost'])
+    screen._refine_promising(sc, [(s, (0.0, -0.5 * sc.theta0[s['cols']]))], best=s['cost'])
     assert not s.get('identified') and s['theta'] is chord['theta'] and s['cost'] == chord['cost']

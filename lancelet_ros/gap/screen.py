@@ -318,14 +318,20 @@ class LeastSquares:
         return 0.5 * float(r @ r) + \
             0.5 * float(np.sum(self.prior * (s['S'] + dx - self.guess) ** 2))
 
+    def promise(self, lin: tuple, s: dict) -> tuple[float, np.ndarray]:
+        """(the training cost a state dict's linearisation (_linearise) predicts after its
+        own Gauss-Newton step, undamped; the parameters that step leads to)."""
+        dt, dx = self._step(lin, dict(s, lam=_LAMBDA_GN))
+        return self._linear_cost(lin, s, dt, dx), s['theta'] + dt
+
     def iterate(self, states: list[dict], J: dict[int, np.ndarray] | None = None,
-                iterations: int = CHORD_ITERATIONS) -> None:
+                iterations: int = CHORD_ITERATIONS, lin: dict[int, tuple] | None = None
+                ) -> None:
         """Chord Levenberg-Marquardt steps of each state dict on the current sensitivities
         (Jx, and J[id] columns for its cols; none: states only), a step kept only where it
-        lowers the cost; the state dicts are updated. With parameter columns, each state
-        dict's first step also leaves `linear`: (the cost its linearisation predicts there,
-        the parameters it steps to)."""
-        lin: dict[int, tuple] = {}          # the sensitivities stay: so do these parts
+        lowers the cost; the state dicts are updated. `lin`: linearisations (_linearise) of
+        state dicts by id, made already at their current point."""
+        lin = dict(lin or {})               # the sensitivities stay: so do these parts
         for _ in range(iterations):
             tries = []
             for s in states:
@@ -339,10 +345,6 @@ class LeastSquares:
                 except np.linalg.LinAlgError:
                     s['done'] = True
                     continue
-                if J and 'linear' not in s:
-                    # the Gauss-Newton step's (undamped): where the linear model leads
-                    gt, gx = self._step(lin[id(s)], dict(s, lam=_LAMBDA_GN))
-                    s['linear'] = (self._linear_cost(lin[id(s)], s, gt, gx), s['theta'] + gt)
                 # no parameter columns: the states alone move
                 tries.append((s, s['theta'] + dt if J else s['theta'], s['S'] + dx))
             if not tries:
@@ -623,26 +625,24 @@ class Screen(LeastSquares):
         return self.result([], {**self.nominal, 'cols': [], 'theta': np.zeros(0)})
 
 
-def _refine_promising(sc: Screen, rest: list[dict], best: float) -> None:
-    """Identify also the PROMISING candidates, among those not refined, whose first chord
-    step's linearisation promises the lowest training cost, lower than every chord fit
-    reached: an effect far from its nominal value (an added mass doubled, a CG 2.7 mm
+def _refine_promising(sc: Screen, rest: list[tuple[dict, tuple]], best: float) -> None:
+    """Identify also the PROMISING candidates, among those not refined (each with its
+    Screen.promise from the nominal fit), whose linear model promises the lowest training
+    cost, lower than every chord fit reached: an effect far from its nominal value (an added mass doubled, a CG 2.7 mm
     lower) moves the segments' states with it, which the nominal fit's state sensitivities
     do not follow, so its chord stops short while the linear model points the way. Each
     starts where that step leads, and is kept only where its identified fit beats its
     chord fit (kept whatever its training cost, letting the held-out part judge: 2 more of
     the 120 withheld cases of seeds 13-23 right, one more Haizhe Normal trial not none)."""
-    def loads(s: dict) -> bool:            # a step past a loader bound (a negative drag)
+    def loads(s: dict, theta: np.ndarray) -> bool:      # not past a loader bound (drag < 0)
         try:
-            sc.prob.params(sc.full(s['cols'], s['linear'][1]))
+            sc.prob.params(sc.full(s['cols'], theta))
         except (VehicleFileError, ParameterError):
             return False
         return True
-    promising = [s for s in rest if 'linear' in s and s['linear'][0] < best and loads(s)]
-    if not promising:
-        return
-    for s in sorted(promising, key=lambda s: s['linear'][0])[:PROMISING]:
-        trial = dict(s, theta=np.asarray(s['linear'][1], dtype=float))
+    promising = [(s, p) for s, p in rest if p[0] < best and loads(s, p[1])]
+    for s, (_, theta) in sorted(promising, key=lambda sp: sp[1][0])[:PROMISING]:
+        trial = dict(s, theta=np.asarray(theta, dtype=float))
         if sc.refine(trial) is None and trial['cost'] < s['cost']:
             s.update(trial)
 
@@ -662,14 +662,18 @@ def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
         else:
             states.append(s)
     live = [s for s in states if s is not None]
-    sc.iterate(live, {id(s): sc.J[:, s['cols']] for s in live})
+    J = {id(s): sc.J[:, s['cols']] for s in live}
+    lin = {id(s): sc._linearise(J[id(s)], s) for s in live}
+    # where each one's linear model leads from the nominal fit, for _refine_promising
+    promises = {id(s): sc.promise(lin[id(s)], s) for s in live} if len(live) > refine else {}
+    sc.iterate(live, J, lin=lin)
     ranked = sorted(((s, p) for s, p in zip(states, candidates) if s is not None),
                     key=lambda sp: sp[0]['cost'])
     for s, paths in ranked[:refine]:
         why = sc.refine(s)
         if why:
             notes.append(f'{", ".join(paths)}: not identified ({why})')
-    _refine_promising(sc, [s for s, _ in ranked[refine:]],
+    _refine_promising(sc, [(s, promises[id(s)]) for s, _ in ranked[refine:]],
                       ranked[0][0]['cost'] if ranked else math.inf)
     fits: list[Fit | None] = []
     for paths, s in zip(candidates, states):
