@@ -14,8 +14,8 @@ sensitivities: Levenberg-Marquardt steps through the Schur complement of the fre
 segment's states act on its own samples only), each followed by one replay of the training
 part at the new point, all candidates of an iteration in one batch call. The best few are
 then identified by the step-3 method (ident.identify) from their chord estimates, and so
-are the few whose first chord step's linear model promised more than any chord reached,
-from that step (an effect far from the file's value, whose chord stops short).
+are the few whose linear model at the nominal fit promises more than the best of those
+reached, from where it leads (an effect far from the file's value, whose chord stops short).
 
 Every fit here is least squares with fixed weights. On the training part they are the
 output-error method's (each channel over its residual variance at the nominal fit). On the
@@ -628,9 +628,11 @@ class Screen(LeastSquares):
 def _refine_promising(sc: Screen, rest: list[tuple[dict, tuple]], best: float) -> None:
     """Identify also the PROMISING candidates, among those not refined (each with its
     Screen.promise from the nominal fit), whose linear model promises the lowest training
-    cost, lower than every chord fit reached: an effect far from its nominal value (an added mass doubled, a CG 2.7 mm
-    lower) moves the segments' states with it, which the nominal fit's state sensitivities
-    do not follow, so its chord stops short while the linear model points the way. Each
+    cost, lower than `best`: the best chord fit's cost once identified (the best chord
+    cost itself instead: 218 of 240 withheld cases right, not 221). An effect far from its
+    nominal value (an added mass doubled, a CG 2.7 mm lower) moves the segments' states
+    with it, which the nominal fit's state sensitivities do not follow, so its chord stops
+    short while the linear model points the way. Each
     starts where that step leads, and is kept only where its identified fit beats its
     chord fit (kept whatever its training cost, letting the held-out part judge: 2 more of
     the 120 withheld cases of seeds 13-23 right, one more Haizhe Normal trial not none)."""
@@ -673,6 +675,7 @@ def fit_candidates(sc: Screen, candidates: Sequence[list[str]],
         why = sc.refine(s)
         if why:
             notes.append(f'{", ".join(paths)}: not identified ({why})')
+    # the threshold: the best chord candidate's cost after its identification
     _refine_promising(sc, [(s, promises[id(s)]) for s, _ in ranked[refine:]],
                       ranked[0][0]['cost'] if ranked else math.inf)
     fits: list[Fit | None] = []
