@@ -1,8 +1,14 @@
 """Timer lateness (nodes.timing, no ROS): counts, and a WARN for sustained lateness only,
-whenever the status is collected."""
+whenever the status is collected; the due time a tick stands for."""
 import pytest
 
-from lancelet_ros.nodes.timing import LATE_FRACTION, SUSTAIN_S, TimerLateness, node_report
+from lancelet_ros.nodes.timing import (
+    LATE_FRACTION,
+    SUSTAIN_S,
+    TimerLateness,
+    TimerSchedule,
+    node_report,
+)
 
 MS = 1_000_000
 
@@ -60,3 +66,19 @@ def test_reset_forgets_the_windows():
     run(tl, 0.5, late_every=1)
     tl.reset()
     assert not node_report([tl])[0] and tl.recent() == (0, 0, 0) and tl.ticks == 0
+
+
+def test_a_tick_steps_to_its_due_time_on_the_schedule_of_the_first():
+    P = 5_000_000
+    s = TimerSchedule(P)
+    t0 = 1_000_000_003          # the first tick's due time; it runs 20 us late
+    assert s.due(t0 + 20_000, P - 20_000) == t0
+    # a tick taken just before the next due time and run just after it is that tick, not
+    # the next one (which then runs at once)
+    assert s.due(t0 + 2 * P + 10_000, -10_000) == t0 + P
+    assert s.due(t0 + 2 * P + 30_000, P - 30_000) == t0 + 2 * P
+    # one 2.5 periods late: rcl has moved its next call past the missed ticks, so it stands
+    # for the latest of them; the clock readings' microseconds do not move the schedule
+    assert s.due(t0 + 5 * P + 2_500_000, 500_003) == t0 + 5 * P
+    # a canceled timer (no next call): the schedule's time nearest the clock reading
+    assert s.due(t0 + 7 * P - 1_000, None) == t0 + 7 * P

@@ -72,7 +72,7 @@ from lancelet_ros.nodes import qos
 from lancelet_ros.nodes.cdr import fast_publishers
 from lancelet_ros.nodes.diagnostics import OK, WARN
 from lancelet_ros.nodes.simtime import ClockPublisher, sim_time_overrides
-from lancelet_ros.nodes.timing import TimerLateness, node_report, summarise
+from lancelet_ros.nodes.timing import TimerLateness, TimerSchedule, node_report, summarise
 
 StepFn = Callable[[int], None]
 DISPATCH = ('lockstep', 'executor')
@@ -488,26 +488,14 @@ class Graph:
         if self.sim_time:
             self.clock = ClockPublisher(node)
         else:
-            timer, anchor = None, []
+            timer, schedule = None, TimerSchedule(self._period_ns)
 
             def driver_tick() -> None:
-                # step to this tick's due time on the timer's schedule (rcl keeps a timer on
-                # it), not to the moment the tick got the CPU: a clock-driven plant keeps the
-                # phase of its first step, so its outputs would lag the wall clock by the
-                # first tick's lateness modulo the period (0 to 5 ms, a different figure each
-                # run). The due time is the timer's next call less a period (rcl moves a late
-                # timer's next call past the periods it missed), snapped to the schedule of
-                # the first tick (the clock readings differ by microseconds). Not the latest
-                # whole period before `now`: a tick that rcl took just before its next due
-                # time and that got the CPU just after it stepped to that next time, and the
-                # next tick to it again (two steps with one stamp).
+                # step to this tick's due time on the timer's schedule (TimerSchedule), not to
+                # the moment the tick got the CPU
                 self._ticks += 1
-                now, period = node.get_clock().now().nanoseconds, self._period_ns
                 until = timer.time_until_next_call() if timer is not None else None
-                due = now if until is None else min(now, now + until - period)
-                if not anchor or due < anchor[0]:
-                    anchor[:] = [due]
-                self._step(anchor[0] + (due - anchor[0] + period // 2) // period * period)
+                self._step(schedule.due(node.get_clock().now().nanoseconds, until))
             timer = node.create_timer(period, driver_tick)
 
     def lateness_of(self, timer: Any, node: Node) -> TimerLateness:

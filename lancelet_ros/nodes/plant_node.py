@@ -75,6 +75,7 @@ from lancelet_ros.nodes.frames import Frames
 from lancelet_ros.nodes.params import COMMON_PARAMS, ParamSpec, declare_parameters
 from lancelet_ros.nodes.run import param_error, run_node
 from lancelet_ros.nodes.simtime import ClockPublisher, uses_sim_time
+from lancelet_ros.nodes.timing import TimerSchedule
 from lancelet_ros.paths import vehicle_path
 
 NODE_NAME = 'plant_node'
@@ -217,7 +218,7 @@ class PlantNode(Node):
             self.create_timer(self.dt / p['real_time_factor'], self.sim_callback, clock=wall)
         elif p['drive'] == 'clock':
             self._clock_timer = self.create_timer(self.dt, self.clock_callback)
-            self._anchor_ns: int | None = None
+            self._schedule = TimerSchedule(self.dt_ns)
             self._matched, self._matched_since = -1, time.monotonic()
 
         self.diag = Diagnostics(self, p['diagnostics_period'], hardware_id='plant')
@@ -378,17 +379,14 @@ class PlantNode(Node):
         return True
 
     def clock_callback(self) -> None:
-        """drive clock: catch up with the node clock, to the latest time on the timer's
-        schedule (as graph.py's driver): stepping to the moment the tick got the CPU would
-        keep the phase of the first, late tick, and the truth of time t would go out up to a
-        step after t (5.2 ms median measured with the stack as processes)."""
+        """drive clock: catch up with the node clock, to this tick's due time on the timer's
+        schedule (TimerSchedule, as graph.py's driver): stepping to the moment the tick got
+        the CPU would keep the phase of the first, late tick, and the truth of time t would go
+        out up to a step after t (5.2 ms median measured with the stack as processes)."""
         if self._start_wait_until is not None and not self._truth_followers_ready():
             return
-        now = self.get_clock().now().nanoseconds
-        if self._anchor_ns is None or now < self._anchor_ns:
-            until = self._clock_timer.time_until_next_call()
-            self._anchor_ns = now if until is None else min(now, now + until - self.dt_ns)
-        self.step(self._anchor_ns + (now - self._anchor_ns) // self.dt_ns * self.dt_ns)
+        self.step(self._schedule.due(self.get_clock().now().nanoseconds,
+                                     self._clock_timer.time_until_next_call()))
 
     # -- truth ------------------------------------------------------------------------------
     def _accelerations(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,5 +1,5 @@
 """How late the wall-clock timers of a real-time run fire: counts per node, for /diagnostics,
-the progress line and summary.json.
+the progress line and summary.json; and the time a late tick stands for (TimerSchedule).
 
 A timer due at t that fires at t + L is late by L. rcl reschedules a late timer to its next
 period in the future when it is called (no burst of catch-up calls), so a lateness of L skips
@@ -17,6 +17,33 @@ from dataclasses import dataclass, field
 
 SUSTAIN_S = 1.0          # s of wall time: the lateness window (with the one before it)
 LATE_FRACTION = 0.05     # late ticks over ticks in those windows that make the status WARN
+
+
+class TimerSchedule:
+    """The due time of a periodic wall-clock timer's tick, from inside its callback.
+
+    A driver that steps to its tick's due time, not to the moment the tick got the CPU, keeps
+    the phase of the schedule: stepped to `now`, a clock-driven plant keeps the phase of its
+    first, late step, and its outputs lag the wall clock by that lateness modulo the period
+    (0 to 5 ms, a different figure each run). The due time is the timer's next call less a
+    period (rcl moves a late timer's next call past the periods it missed), snapped to the
+    schedule of the first tick (the clock readings differ by microseconds). Not the latest
+    whole period before `now`: a tick that rcl took just before its next due time and that
+    got the CPU just after it would step to that next time, and the next tick to it again.
+    """
+
+    def __init__(self, period_ns: int):
+        self.period_ns = int(period_ns)
+        self._anchor_ns: int | None = None
+
+    def due(self, now_ns: int, until_ns: int | None) -> int:
+        """This tick's due time (ns) at clock reading `now_ns`, `until_ns` the timer's
+        time_until_next_call() (None: a canceled timer, then `now_ns` itself)."""
+        period = self.period_ns
+        due = now_ns if until_ns is None else min(now_ns, now_ns + until_ns - period)
+        if self._anchor_ns is None or due < self._anchor_ns:
+            self._anchor_ns = due          # the first tick, or the clock went back
+        return self._anchor_ns + (due - self._anchor_ns + period // 2) // period * period
 
 
 @dataclass
