@@ -632,10 +632,12 @@ def _refine_promising(sc: Screen, rest: list[tuple[dict, tuple]], best: float) -
     cost itself instead: 218 of 240 withheld cases right, not 221). An effect far from its
     nominal value (an added mass doubled, a CG 2.7 mm lower) moves the segments' states
     with it, which the nominal fit's state sensitivities do not follow, so its chord stops
-    short while the linear model points the way. Each
-    starts where that step leads, and is kept only where its identified fit beats its
-    chord fit (kept whatever its training cost, letting the held-out part judge: 2 more of
-    the 120 withheld cases of seeds 13-23 right, one more Haizhe Normal trial not none)."""
+    short while the linear model points the way.
+
+    Each starts where that step leads and is kept only where its identified fit's training
+    cost beats its chord fit's. (Kept whatever that cost, letting the held-out part judge,
+    2 more of the 120 withheld cases of seeds 13-23 came out right but one Haizhe Normal
+    trial fewer `none`: not so.)"""
     def loads(s: dict, theta: np.ndarray) -> bool:      # not past a loader bound (drag < 0)
         try:
             sc.prob.params(sc.full(s['cols'], theta))
